@@ -1,0 +1,136 @@
+"""Frozen configuration with presets: `paper()` carries the paper's numbers, `smoke()` is for tests.
+
+Every field that can be wrong is checked by `validate()`, which raises `ConfigError` with a one-line
+message naming the field, before anything is compiled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ASSET = Path(__file__).resolve().parent.parent / "assets" / "minitaur.xml"
+
+
+class ConfigError(ValueError):
+    """A bad configuration value; the message names the field."""
+
+
+@dataclass(frozen=True)
+class TGConfig:
+    """Open-loop trajectory generator (paper Sec. 4). Leg order: fl, bl, fr, br."""
+
+    center_extension: float = 0.5  # c_e: leg extension at the TG's rest (upper links horizontal)
+    stance_amplitude: float = -0.02  # a_stance (PyBullet TG default)
+    lift_amplitude: float = 0.9  # a_lift (PyBullet TG default)
+    stance_phase: float = math.pi  # phi_stance: stance takes this much of the 2 pi cycle
+    frequency: float = 2.0  # Hz; the nominal phase rate is 2 pi * frequency
+    phase_offsets: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75)  # initial phase, fraction of a cycle
+
+    @property
+    def nominal_rate(self) -> float:
+        return 2.0 * math.pi * self.frequency
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """MJX Minitaur and its action space."""
+
+    xml_path: str = str(ASSET)
+    control_dt: float = 0.006  # paper: 6 ms control step
+    history: int = 4  # observations stacked for the model input
+    # Leg-space command limits (swing s, extension e; see legs.py): keep the five-bar away from its
+    # singular poses and the motor angles inside the joint range.
+    swing_limit: float = 0.6
+    extension_min: float = -0.5
+    extension_max: float = 1.5
+    # Action bounds: residuals added to the TG output, and phase rates (rad/s).
+    swing_residual: float = 0.6
+    extension_residual: float = 0.5
+    max_phase_rate: float = 2.0 * math.pi * 4.0
+    # Randomised initial state (uniform half-widths).
+    init_yaw: float = 0.05
+    init_motor: float = 0.02
+    init_phase: float = 0.05
+    init_drop: float = 0.005  # the base starts up to this far above touching the floor
+    # Fall detection.
+    fall_angle: float = 0.8  # |roll| or |pitch| above this (rad)
+    fall_height: float = 0.09  # base height below this (m)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Speed-profile task (paper Sec. 5.1)."""
+
+    name: str = "forward"
+    top_speed: float = 0.66  # m/s
+    ramp_time: float = 3.0  # s
+    episode_time: float = 7.5  # s
+
+
+@dataclass(frozen=True)
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    tg: TGConfig = field(default_factory=TGConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+
+    @property
+    def episode_steps(self) -> int:
+        return int(round(self.task.episode_time / self.robot.control_dt))
+
+    @classmethod
+    def paper(cls) -> "Config":
+        return cls()
+
+    @classmethod
+    def laptop(cls) -> "Config":
+        return cls()
+
+    @classmethod
+    def smoke(cls) -> "Config":
+        return cls(task=TaskConfig(episode_time=0.6))
+
+    def replace(self, **changes) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+    def validate(self) -> "Config":
+        r, tg, task = self.robot, self.tg, self.task
+        _positive("robot.control_dt", r.control_dt)
+        _positive("robot.history", r.history)
+        _positive("robot.swing_limit", r.swing_limit)
+        _positive("robot.max_phase_rate", r.max_phase_rate)
+        _positive("robot.fall_angle", r.fall_angle)
+        if not r.extension_min < r.extension_max:
+            raise ConfigError(
+                f"robot.extension_min ({r.extension_min}) must be below robot.extension_max "
+                f"({r.extension_max})")
+        if not Path(r.xml_path).is_file():
+            raise ConfigError(f"robot.xml_path: no such file: {r.xml_path}")
+        if not 0.0 < tg.stance_phase < 2.0 * math.pi:
+            raise ConfigError(f"tg.stance_phase must lie in (0, 2 pi), got {tg.stance_phase}")
+        if len(tg.phase_offsets) != 4:
+            raise ConfigError(f"tg.phase_offsets needs 4 values (fl, bl, fr, br), got {len(tg.phase_offsets)}")
+        if not 0.0 <= tg.nominal_rate <= r.max_phase_rate:
+            raise ConfigError(
+                f"tg.frequency ({tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
+        _positive("task.episode_time", task.episode_time)
+        _positive("task.ramp_time", task.ramp_time)
+        if task.episode_time < r.control_dt:
+            raise ConfigError("task.episode_time is shorter than one robot.control_dt")
+        return self
+
+
+def _positive(name: str, value) -> None:
+    if not value > 0:
+        raise ConfigError(f"{name} must be positive, got {value}")
+
+
+PRESETS = {"paper": Config.paper, "laptop": Config.laptop, "smoke": Config.smoke}
+
+
+def preset(name: str) -> Config:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return PRESETS[name]().validate()

@@ -1,0 +1,163 @@
+"""The simulated Minitaur in MJX: pure, jittable, vmappable `reset(key)` and `step(state, action)`.
+
+One `step` is one 6 ms control step: the TG turns the 12-D action into leg commands, the leg model
+turns those into 8 desired motor angles, and the MJCF's PD actuators track them over the physics
+substeps. The robot knows nothing of rewards (tasks.py) or planners.
+
+Observation (18,): [base linear velocity in the heading frame (3), roll, pitch, yaw (3),
+8 motor angles, 4 TG phases]. The heading frame is the world frame turned by the base's yaw, so
+the first component is the forward speed whatever the heading.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+
+import jax
+import jax.numpy as jnp
+import mujoco
+from flax import struct
+
+from mjx_mbrl import legs, tg
+from mjx_mbrl.config import RobotConfig, TGConfig
+
+with contextlib.redirect_stdout(io.StringIO()):  # mjx prints a notice when the optional warp is absent
+    from mujoco import mjx
+
+OBS_DIM = 18
+VEL, RPY, MOTORS, PHASES = slice(0, 3), slice(3, 6), slice(6, 14), slice(14, 18)
+
+
+@struct.dataclass
+class RobotState:
+    data: mjx.Data
+    phase: jax.Array  # (4,) TG phases
+    obs: jax.Array  # (18,)
+    history: jax.Array  # (history, 18), oldest first; history[-1] == obs
+    t: jax.Array  # () int32 control steps taken
+    fallen: jax.Array  # () bool
+    nan: jax.Array  # () bool: the physics or the action produced a non-finite value
+    done: jax.Array  # () bool: fallen or nan; a done state no longer changes
+
+
+def quat_to_rpy(q):
+    """MuJoCo quaternion (..., 4) as (w, x, y, z) -> roll, pitch, yaw (..., 3), ZYX convention."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return jnp.stack([roll, pitch, yaw], -1)
+
+
+class Robot:
+    """Holds the (static) model; its methods are pure functions of their arguments."""
+
+    def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig):
+        self.cfg, self.tg = cfg, tg_cfg
+        self.mj_model = mujoco.MjModel.from_xml_path(cfg.xml_path)
+        self.model = mjx.put_model(self.mj_model)
+        m = self.mj_model
+        self.substeps = int(round(cfg.control_dt / m.opt.timestep))
+        if not math.isclose(self.substeps * m.opt.timestep, cfg.control_dt, rel_tol=1e-6):
+            raise ValueError(
+                f"robot.control_dt ({cfg.control_dt}) is not a multiple of the MJCF timestep "
+                f"({m.opt.timestep})")
+        adr = lambda name: int(m.jnt_qposadr[m.joint(name).id])
+        self.motor_qpos = jnp.array([adr(f"motor_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
+        self.knee_qpos = jnp.array([adr(f"knee_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
+        self.motor_qvel = jnp.array(
+            [int(m.jnt_dofadr[m.joint(f"motor_{ab}_{n}").id]) for n in legs.LEGS for ab in "ab"])
+        self.toe_site = [m.site(f"toe_{n}").id for n in legs.LEGS]
+        self.toe_radius = float(m.geom("toe_fl").size[0])
+        self.action_low, self.action_high = tg.action_bounds(cfg)
+        self._data0 = mjx.make_data(self.model)
+
+    # -- pure functions ------------------------------------------------------------------------
+
+    def pose_qpos(self, motors, base_xy_yaw=(0.0, 0.0, 0.0)):
+        """Joint positions (nq,) for motor angles (8,), knees closing the loops, toes on the floor."""
+        m = self.mj_model
+        qa, qb = legs.knee_angles(motors[0::2], motors[1::2])
+        _, _, _, toe = legs.five_bar(motors[0::2], motors[1::2])
+        height = jnp.max(-toe[:, 1]) + self.toe_radius  # hips are level with the base origin
+        x, y, yaw = base_xy_yaw
+        qpos = jnp.asarray(m.qpos0, jnp.float32)
+        qpos = qpos.at[0:3].set(jnp.stack([jnp.asarray(x, jnp.float32), jnp.asarray(y, jnp.float32), height]))
+        qpos = qpos.at[3:7].set(jnp.stack([jnp.cos(yaw / 2), 0.0 * yaw, 0.0 * yaw, jnp.sin(yaw / 2)]))
+        qpos = qpos.at[self.motor_qpos].set(motors)
+        return qpos.at[self.knee_qpos].set(jnp.stack([qa, qb], -1).reshape(8))
+
+    def reset(self, key) -> RobotState:
+        """A standing robot at the TG's initial phases, with small random perturbations."""
+        c = self.cfg
+        k_yaw, k_mot, k_ph, k_drop = jax.random.split(key, 4)
+        u = lambda k, n, w: jax.random.uniform(k, n, minval=-w, maxval=w)
+        phase = jnp.mod(tg.initial_phase(self.tg) + u(k_ph, (4,), c.init_phase), tg.TWO_PI)
+        swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg)
+        motors = legs.leg_to_motor(swing, ext) + u(k_mot, (8,), c.init_motor)
+        qpos = self.pose_qpos(motors, (0.0, 0.0, u(k_yaw, (), c.init_yaw)))
+        qpos = qpos.at[2].add(jax.random.uniform(k_drop, (), maxval=c.init_drop))
+        data = self._data0.replace(qpos=qpos, ctrl=motors)
+        data = mjx.forward(self.model, data)
+        obs = self.observe(data, phase)
+        false = jnp.zeros((), bool)
+        return RobotState(
+            data=data, phase=phase, obs=obs, history=jnp.tile(obs, (c.history, 1)),
+            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false)
+
+    def clip_action(self, action):
+        return jnp.clip(action, self.action_low, self.action_high)
+
+    def motor_targets(self, phase, action):
+        """Desired motor angles (8,) for the TG phases (4,) and a clipped action (12,)."""
+        swing, ext = tg.leg_command(phase, action, self.cfg, self.tg)
+        return legs.leg_to_motor(swing, ext)
+
+    def step(self, state: RobotState, action) -> RobotState:
+        """Advance one control step. Done states are returned unchanged."""
+        bad_action = ~jnp.all(jnp.isfinite(action))
+        action = self.clip_action(jnp.nan_to_num(action))
+        ctrl = self.motor_targets(state.phase, action)
+        data = state.data.replace(ctrl=ctrl)
+        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.model, d), data)
+        phase = tg.advance(state.phase, action[8:12], self.cfg.control_dt)
+        nan = bad_action | ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
+        # Keep the last finite physics state so that nothing downstream sees NaN; the flag says why.
+        data = jax.tree.map(lambda new, old: jnp.where(nan, old, new), data, state.data)
+        obs = self.observe(data, phase)
+        rpy = obs[RPY]
+        fallen = (jnp.max(jnp.abs(rpy[:2])) > self.cfg.fall_angle) | (data.qpos[2] < self.cfg.fall_height)
+        new = RobotState(
+            data=data, phase=phase, obs=obs,
+            history=jnp.concatenate([state.history[1:], obs[None]], 0),
+            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan)
+        return jax.tree.map(lambda n, o: jnp.where(state.done, o, n), new, state)
+
+    def observe(self, data: mjx.Data, phase) -> jax.Array:
+        rpy = quat_to_rpy(data.qpos[3:7])
+        c, s = jnp.cos(rpy[2]), jnp.sin(rpy[2])
+        v = data.qvel[0:3]  # free joint: world-frame linear velocity
+        v_heading = jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+        return jnp.concatenate([v_heading, rpy, data.qpos[self.motor_qpos], phase])
+
+    # -- helpers for analysis (host or traced) ------------------------------------------------------
+
+    def toe_positions(self, data: mjx.Data):
+        """(4, 3) world toe positions."""
+        return data.site_xpos[jnp.array(self.toe_site)]
+
+    def loop_residual(self, data: mjx.Data):
+        """Largest ankle gap (m) of the four five-bar loops."""
+        m = self.mj_model
+        gaps = []
+        for n in legs.LEGS:
+            a = m.body(f"lower_a_{n}").id
+            b = m.body(f"lower_b_{n}").id
+            eq = m.equality(f"loop_{n}").id
+            pa = data.xpos[a] + data.xmat[a] @ jnp.asarray(m.eq_data[eq, 0:3])
+            pb = data.xpos[b] + data.xmat[b] @ jnp.asarray(m.eq_data[eq, 3:6])
+            gaps.append(jnp.linalg.norm(pa - pb))
+        return jnp.max(jnp.stack(gaps))
+
