@@ -71,6 +71,7 @@ Simulation settings, chosen for MJX speed with stable contacts:
     <global offwidth="640" offheight="480"/>
   </visual>
   <asset>
+    <texture type="skybox" builtin="gradient" rgb1="0.6 0.7 0.85" rgb2="0.1 0.15 0.25" width="256" height="256"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.35 0.4 0.45" rgb2="0.25 0.3 0.35"
              width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="8 8" reflectance="0.1"/>

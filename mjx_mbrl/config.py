@@ -11,7 +11,17 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ASSET = Path(__file__).resolve().parent.parent / "assets" / "minitaur.xml"
+import sys
+
+
+def _asset() -> Path:
+    """assets/minitaur.xml in a source checkout (editable install), else where the wheel put it."""
+    here = Path(__file__).resolve().parent.parent / "assets" / "minitaur.xml"
+    installed = Path(sys.prefix) / "share" / "mjx_mbrl" / "assets" / "minitaur.xml"
+    return here if here.is_file() or not installed.is_file() else installed
+
+
+ASSET = _asset()
 
 
 class ConfigError(ValueError):
@@ -115,6 +125,10 @@ class Config:
         if not 0.0 <= tg.nominal_rate <= r.max_phase_rate:
             raise ConfigError(
                 f"tg.frequency ({tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
+        from mjx_mbrl.tasks import TASKS  # tasks imports this module
+
+        if task.name not in TASKS:
+            raise ConfigError(f"task.name: unknown task {task.name!r}; known: {', '.join(TASKS)}")
         _positive("task.episode_time", task.episode_time)
         _positive("task.ramp_time", task.ramp_time)
         if task.episode_time < r.control_dt:

@@ -1,0 +1,55 @@
+"""Speed measurements (never asserted in tests): MJX physics steps/s and compile time vs batch size."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+
+from mjx_mbrl import tg
+from mjx_mbrl.config import Config
+from mjx_mbrl.robot import Robot
+from mjx_mbrl.rollout import rollout
+
+
+def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
+    """Time `steps` control steps of `envs` vmapped robots under the nominal TG action."""
+    robot = Robot(cfg.robot, cfg.tg)
+    keys = jax.random.split(jax.random.PRNGKey(0), envs)
+    actions = jnp.tile(tg.nominal_action(cfg.tg), (steps, envs, 1))
+    step = jax.vmap(robot.step)
+    run = jax.jit(lambda s, a: rollout(step, s, a, lambda s: s.done)[0].data.qpos)
+    state = jax.jit(jax.vmap(robot.reset))(keys)
+    t0 = time.perf_counter()
+    compiled = run.lower(state, actions).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(state, actions))  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(state, actions))
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    physics = envs * steps * robot.substeps
+    return {
+        "bench": "step", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+        "envs": envs, "control_steps": steps, "substeps": robot.substeps, "compile_s": round(compile_s, 2),
+        "run_s": round(best, 4), "physics_steps_per_s": round(physics / best),
+        "control_steps_per_s": round(envs * steps / best),
+    }
+
+
+def print_table(rows: list[dict], as_json: bool) -> None:
+    if as_json:
+        for r in rows:
+            print(json.dumps(r))
+        return
+    print(f"{'envs':>7} {'compile s':>10} {'run s':>9} {'physics steps/s':>16} {'control steps/s':>16}")
+    for r in rows:
+        print(f"{r['envs']:>7} {r['compile_s']:>10.2f} {r['run_s']:>9.4f} "
+              f"{r['physics_steps_per_s']:>16,} {r['control_steps_per_s']:>16,}")
+    if rows:
+        print(f"device: {rows[0]['device']} ({rows[0]['platform']}), {rows[0]['substeps']} physics steps "
+              f"per control step")

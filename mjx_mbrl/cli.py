@@ -1,0 +1,102 @@
+"""Command line: `mjx-mbrl demo`, `mjx-mbrl bench step`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mjx_mbrl.config import PRESETS, ConfigError
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not v > 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="mjx-mbrl",
+        description="Model-based RL for the Minitaur quadruped (Yang et al., CoRL 2019) on MuJoCo MJX.")
+    sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
+
+    d = sub.add_parser(
+        "demo", help="open-loop TG gait: MP4 and extension-vs-time plot (paper Fig. 3b)",
+        description="Run the open-loop trajectory generators (zero residuals, nominal phase rate) "
+                    "in MJX, render the gait offscreen to an MP4 and plot leg extension against "
+                    "time over two TG periods.")
+    d.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default: runs/demo)")
+    d.add_argument("--seconds", type=_positive_float, default=3.0, help="rollout length (default: 3)")
+    d.add_argument("--seed", type=int, default=0, help="PRNG seed of the initial state (default: 0)")
+    d.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    d.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
+
+    b = sub.add_parser("bench", help="speed measurements", description="Speed measurements.")
+    bsub = b.add_subparsers(dest="what", required=True, metavar="WHAT")
+    bs = bsub.add_parser(
+        "step", help="MJX physics steps/s and compile time vs number of envs",
+        description="Time vmapped MJX control steps (nominal TG action) for each batch size.")
+    bs.add_argument("--envs", type=_int_list, default=[1, 64, 1024],
+                    help="comma-separated batch sizes (default: 1,64,1024)")
+    bs.add_argument("--steps", type=int, default=100, help="control steps per timed run (default: 100)")
+    bs.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    bs.add_argument("--json", action="store_true", help="print one JSON object per batch size")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.verb == "demo":
+            return _demo(args)
+        if args.verb == "bench":
+            return _bench(args)
+    except ConfigError as e:
+        print(f"mjx-mbrl: config error: {e}", file=sys.stderr)
+        return 2
+    return 1
+
+
+def _bench(args) -> int:
+    from mjx_mbrl.bench import bench_step, print_table
+    from mjx_mbrl.config import preset
+
+    if args.steps < 1:
+        print("mjx-mbrl: --steps must be positive", file=sys.stderr)
+        return 2
+    cfg = preset(args.preset)
+    rows = []
+    for n in args.envs:
+        rows.append(bench_step(cfg, n, args.steps))
+        if not args.json:
+            print(f"  envs={n}: {rows[-1]['physics_steps_per_s']:,} physics steps/s", file=sys.stderr)
+    print_table(rows, args.json)
+    return 0
+
+
+def _demo(args) -> int:
+    from mjx_mbrl.demo import run_demo
+
+    summary = run_demo(args.preset, args.out, args.seconds, args.seed, video=not args.no_video)
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

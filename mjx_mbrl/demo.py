@@ -1,0 +1,60 @@
+"""The open-loop TG demo: the TG alone (zero residuals, nominal rate) steps in place (Fig. 3b)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl import legs, plots, tg
+from mjx_mbrl.config import preset
+from mjx_mbrl.robot import MOTORS, PHASES, VEL, Robot
+from mjx_mbrl.rollout import rollout
+
+
+def tg_rollout(robot: Robot, key, steps: int):
+    """Initial state and per-step (qpos, obs, done) of the nominal TG action, one jitted scan."""
+    actions = jnp.tile(tg.nominal_action(robot.tg), (steps, 1))
+    state0 = robot.reset(key)
+    _, (qpos, obs, done) = rollout(robot.step, state0, actions, lambda s: (s.data.qpos, s.obs, s.done))
+    return state0, qpos, obs, done
+
+
+def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool = True) -> dict:
+    cfg = preset(preset_name)
+    robot = Robot(cfg.robot, cfg.tg)
+    dt = cfg.robot.control_dt
+    steps = int(round(seconds / dt))
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"simulating {steps} control steps of the open-loop TG in MJX (compiling first)...", file=sys.stderr)
+    state0, qpos, obs, done = jax.jit(tg_rollout, static_argnums=(0, 2))(robot, jax.random.PRNGKey(seed), steps)
+    qpos, obs, done = np.asarray(qpos), np.asarray(obs), np.asarray(done)
+    # The command of step k used the phases before it: the initial state's, then each observation's.
+    phase_before = np.concatenate([np.asarray(state0.obs)[None, PHASES], obs[:-1, PHASES]])
+    commanded = np.asarray(tg.extension(jnp.asarray(phase_before), cfg.tg))
+    measured = np.asarray(legs.motor_to_leg(jnp.asarray(obs[:, MOTORS]))[1])
+    stance = np.asarray(tg.in_stance(jnp.asarray(phase_before), cfg.tg))
+    t = dt * np.arange(1, steps + 1)
+    window = t <= 2.0 / cfg.tg.frequency  # two TG periods
+    png = out / "tg_gait.png"
+    plots.plot_tg_gait(png, t[window], commanded[window], measured[window], stance[window])
+    files = [str(png)]
+    if video:
+        from mjx_mbrl.render import RenderError, render_rollout
+
+        try:
+            mp4 = out / "tg_gait.mp4"
+            render_rollout(mp4, robot.mj_model, qpos, dt)
+            files.append(str(mp4))
+        except RenderError as e:
+            print(f"mjx-mbrl: {e}", file=sys.stderr)
+    return {
+        "steps": steps, "fell": bool(done.any()),
+        "mean_forward_speed": float(obs[:, VEL][:, 0].mean()),
+        "base_height_min": float(qpos[:, 2].min()), "base_height_max": float(qpos[:, 2].max()),
+        "base_xy_drift": float(np.linalg.norm(qpos[-1, :2] - qpos[0, :2])),
+        "files": files,
+    }
