@@ -42,6 +42,9 @@ Simulation settings, chosen for MJX speed with stable contacts:
     <!-- stiff loop closure: time constant 2 timesteps, impedance near 1; keeps the ankle
          residual well under 1 mm while the leg carries the body -->
     <equality solref="0.004 1" solimp="0.99 0.999 0.001"/>
+    <!-- toe-floor contacts stiffer than MuJoCo's default (0.02 s), which lets a standing toe sink
+         ~2.5 mm; 0.005 s keeps it ~0.3 mm, still above 2 timesteps for stability -->
+    <pair solref="0.005 1"/>
     <default class="link">
       <geom type="capsule" size="0.006" mass="0.05" rgba="0.2 0.2 0.2 1"/>
     </default>

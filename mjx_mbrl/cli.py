@@ -60,8 +60,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def enable_compilation_cache() -> None:
+    """Persist XLA compiles across runs (MJX compiles take many seconds)."""
+    import os
+
+    import jax
+
+    default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjx_mbrl" / "jax"
+    jax.config.update("jax_compilation_cache_dir", os.environ.get("JAX_COMPILATION_CACHE_DIR", str(default)))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    try:
+        import mujoco  # noqa: F401  (fails at import when MUJOCO_GL names an unusable backend)
+    except Exception as e:
+        import os
+
+        print(f"mjx-mbrl: cannot import mujoco with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} "
+              f"({type(e).__name__}: {e}); set MUJOCO_GL=egl (after apt-get install libegl1 "
+              f"libegl-mesa0 libgl1-mesa-dri) or unset it", file=sys.stderr)
+        return 2
+    enable_compilation_cache()
     try:
         if args.verb == "demo":
             return _demo(args)

@@ -37,7 +37,10 @@ class TGConfig:
     lift_amplitude: float = 0.9  # a_lift (PyBullet TG default)
     stance_phase: float = math.pi  # phi_stance: stance takes this much of the 2 pi cycle
     frequency: float = 2.0  # Hz; the nominal phase rate is 2 pi * frequency
-    phase_offsets: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75)  # initial phase, fraction of a cycle
+    # Initial phase, fraction of a cycle: an in-place trot (diagonal pairs together). PyBullet's TG
+    # starts a walk (0, 0.25, 0.5, 0.75); the trot puts every leg at c_e when the rates are zero,
+    # so the TG's rest pose is a four-legged stand. The planner sets the rates, hence the gait.
+    phase_offsets: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
 
     @property
     def nominal_rate(self) -> float:

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Fresh-machine set-up: Debian packages for offscreen rendering (EGL on Mesa), a virtual
+# environment in .venv, and the project with its test extra. Safe to run again.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri"
+if command -v apt-get >/dev/null 2>&1 && ! dpkg -s $pkgs >/dev/null 2>&1; then
+  sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
+  $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq $pkgs >/dev/null \
+    || echo "setup: could not install $pkgs; videos need them (everything else works)" >&2
+fi
+[ -x .venv/bin/python ] || python3 -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q -e '.[test]'

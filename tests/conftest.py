@@ -1,0 +1,36 @@
+"""Shared fixtures: one Robot and one compiled rollout for the whole session (MJX compiles are slow
+on CPU), and JAX's persistent compilation cache so reruns skip them."""
+
+import os
+from pathlib import Path
+
+import jax
+import pytest
+
+jax.config.update("jax_compilation_cache_dir", os.environ.get(
+    "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parent.parent / ".cache" / "jax")))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+from mjx_mbrl.config import Config  # noqa: E402
+from mjx_mbrl.robot import Robot  # noqa: E402
+from mjx_mbrl.rollout import rollout  # noqa: E402
+
+STAND_STEPS = 834  # 5 s at 6 ms
+
+
+@pytest.fixture(scope="session")
+def cfg():
+    return Config.smoke().validate()
+
+
+@pytest.fixture(scope="session")
+def robot(cfg):
+    return Robot(cfg.robot, cfg.tg)
+
+
+@pytest.fixture(scope="session")
+def run_robot(robot):
+    """Jitted (state, actions (834, 12)) -> (qpos, obs, done, nan, loop residual, toe heights)."""
+    record = lambda s: (s.data.qpos, s.obs, s.done, s.nan, robot.loop_residual(s.data),
+                        robot.toe_positions(s.data)[:, 2])
+    return jax.jit(lambda s, a: rollout(robot.step, s, a, record)[1])

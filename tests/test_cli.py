@@ -1,0 +1,79 @@
+"""The command line: outputs of `demo` and `bench step`, one-line errors."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio_ffmpeg
+import pytest
+
+from mjx_mbrl.config import Config, ConfigError, RobotConfig, TaskConfig, TGConfig, preset
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _cli(*args, env=None):
+    full_env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))
+    return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *args], capture_output=True, text=True,
+                          env=full_env, cwd=ROOT, timeout=600)
+
+
+def test_demo_writes_plot_and_video(tmp_path):
+    r = _cli("demo", "--out", str(tmp_path), "--seconds", "0.3")
+    assert r.returncode == 0, r.stderr
+    summary = json.loads(r.stdout)
+    assert summary["steps"] == 50 and summary["fell"] is False
+    assert (tmp_path / "tg_gait.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    frames, secs = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "tg_gait.mp4"))
+    # real-time speed: 0.3 s of simulation at ~30 frames per second
+    assert abs(secs - 0.3) < 0.05 and frames >= 8
+
+
+def test_demo_without_gl_says_how_in_one_line(tmp_path):
+    # libglvnd finds no EGL vendor library: no GL context can be made
+    r = _cli("demo", "--out", str(tmp_path), "--seconds", "0.06",
+             env={"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent.json"})
+    assert r.returncode == 0
+    assert "Traceback" not in r.stderr
+    lines = [l for l in r.stderr.splitlines() if "OpenGL" in l]
+    assert len(lines) == 1 and "MUJOCO_GL=egl" in lines[0]
+    assert (tmp_path / "tg_gait.png").exists() and not (tmp_path / "tg_gait.mp4").exists()
+
+
+def test_bench_step_json(tmp_path):
+    r = _cli("bench", "step", "--envs", "2", "--steps", "3", "--json")
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(l) for l in r.stdout.splitlines()]
+    assert len(rows) == 1 and rows[0]["envs"] == 2 and rows[0]["control_steps"] == 3
+    assert rows[0]["physics_steps_per_s"] > 0 and rows[0]["compile_s"] > 0
+
+
+@pytest.mark.parametrize("args", [["bench", "step", "--envs", "0"], ["demo", "--seconds", "-1"],
+                                  ["demo", "--preset", "nope"]])
+def test_bad_arguments_are_one_line(args):
+    r = _cli(*args)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()[-1]) > 0
+
+
+@pytest.mark.parametrize("change, field", [
+    (dict(robot=RobotConfig(control_dt=0.0)), "robot.control_dt"),
+    (dict(robot=RobotConfig(extension_min=2.0)), "robot.extension_min"),
+    (dict(tg=TGConfig(stance_phase=7.0)), "tg.stance_phase"),
+    (dict(tg=TGConfig(phase_offsets=(0.0, 0.5))), "tg.phase_offsets"),
+    (dict(tg=TGConfig(frequency=100.0)), "tg.frequency"),
+    (dict(task=TaskConfig(name="moonwalk")), "task.name"),
+    (dict(task=TaskConfig(episode_time=-1.0)), "task.episode_time"),
+    (dict(robot=RobotConfig(xml_path="/no/such.xml")), "robot.xml_path"),
+])
+def test_config_errors_name_the_field(change, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")) as e:
+        Config().replace(**change).validate()
+    assert "\n" not in str(e.value)
+
+
+def test_unknown_preset_lists_known():
+    with pytest.raises(ConfigError, match="paper"):
+        preset("nope")

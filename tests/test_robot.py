@@ -1,0 +1,145 @@
+"""The MJX robot: standing (against C MuJoCo), the TG gait, loop closure, vmapping, bad inputs."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from conftest import STAND_STEPS
+from mjx_mbrl import legs, tg
+from mjx_mbrl.robot import MOTORS, PHASES, RPY
+
+
+@pytest.fixture(scope="module")
+def state0(robot):
+    return jax.jit(robot.reset)(jax.random.PRNGKey(0))
+
+
+@pytest.fixture(scope="module")
+def stand(robot, run_robot, state0):
+    return [np.asarray(x) for x in run_robot(state0, jnp.zeros((STAND_STEPS, 12)))]
+
+
+@pytest.fixture(scope="module")
+def gait(robot, run_robot, state0, cfg):
+    actions = jnp.tile(tg.nominal_action(cfg.tg), (STAND_STEPS, 1))
+    return [np.asarray(x) for x in run_robot(state0, actions)]
+
+
+def test_stands_for_5s_and_matches_c_mujoco(robot, state0, stand):
+    qpos, obs, done, nan, _, _ = stand
+    assert not done.any() and not nan.any()
+    assert 0.17 < qpos[:, 2].min() and qpos[:, 2].max() < 0.21  # hips ~0.19 m up on straight-ish legs
+    assert np.abs(obs[:, RPY][:, :2]).max() < 0.05
+    # Same model, same initial state, same (constant) targets in C MuJoCo, float64.
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(state0.data.qpos, np.float64)
+    d.ctrl[:] = np.asarray(robot.motor_targets(state0.phase, jnp.zeros(12)), np.float64)
+    ref = []
+    for _ in range(STAND_STEPS):
+        for _ in range(robot.substeps):
+            mujoco.mj_step(m, d)
+        ref.append(d.qpos.copy())
+    ref = np.array(ref)
+    # float32 MJX vs float64 C: 2 mm on the base position, 0.005 on the quaternion, 0.03 rad on the
+    # motors (the largest gap is in the first landing transient).
+    np.testing.assert_allclose(qpos[:, :3], ref[:, :3], atol=2e-3)
+    np.testing.assert_allclose(qpos[:, 3:7], ref[:, 3:7], atol=5e-3)
+    motors = np.asarray(robot.motor_qpos)
+    np.testing.assert_allclose(qpos[:, motors], ref[:, motors], atol=3e-2)
+
+
+def test_loop_stays_closed_during_tg_rollout(gait):
+    _, _, done, _, residual, _ = gait
+    three_s = 500
+    assert not done[:three_s].any()
+    assert residual[:three_s].max() < 1e-3
+
+
+def test_tg_alone_steps_in_place(robot, cfg, state0, gait):
+    """Paper Fig. 3b: with zero residuals and the nominal rate every leg alternates lift and stance."""
+    qpos, obs, _, _, _, toe_z = gait
+    phase_before = np.concatenate([np.asarray(state0.phase)[None], obs[:-1, PHASES]])
+    settle = 100  # skip the first 0.6 s
+    ps = cfg.tg.stance_phase
+    lift_mid = (phase_before > ps + 0.3 * (2 * np.pi - ps)) & (phase_before < ps + 0.7 * (2 * np.pi - ps))
+    stance_mid = (phase_before > 0.3 * ps) & (phase_before < 0.7 * ps)
+    clearance = toe_z - robot.toe_radius
+    for i in range(4):
+        assert clearance[settle:, i][lift_mid[settle:, i]].min() > 0.005  # toe off the floor
+        assert clearance[settle:, i][stance_mid[settle:, i]].max() < 0.001  # toe on the floor
+    # the joints follow the TG: measured extension correlates with the command
+    commanded = np.asarray(tg.extension(jnp.asarray(phase_before), cfg.tg))
+    measured = np.asarray(legs.motor_to_leg(jnp.asarray(obs[:, MOTORS]))[1])
+    for i in range(4):
+        assert np.corrcoef(commanded[settle:, i], measured[settle:, i])[0, 1] > 0.8
+    # in place: the base stays within 0.2 m of where it started over 3 s
+    assert np.linalg.norm(qpos[500, :2] - qpos[0, :2]) < 0.2
+
+
+@pytest.fixture(scope="module")
+def vstep(robot):
+    return jax.jit(jax.vmap(robot.step))
+
+
+def test_vmap_seeds_differ_and_stay_finite(robot, vstep, cfg):
+    states = jax.jit(jax.vmap(robot.reset))(jax.random.split(jax.random.PRNGKey(3), 4))
+    obs0 = np.asarray(states.obs)
+    assert np.isfinite(obs0).all()
+    assert len({tuple(np.round(o, 6)) for o in obs0}) == 4
+    actions = jnp.tile(tg.nominal_action(cfg.tg), (4, 1))
+    s1 = vstep(states, actions)
+    obs1 = np.asarray(s1.obs)
+    assert np.isfinite(obs1).all() and not np.asarray(s1.done).any()
+    assert len({tuple(np.round(o, 6)) for o in obs1}) == 4
+    np.testing.assert_array_equal(np.asarray(s1.t), 1)
+    np.testing.assert_array_equal(np.asarray(s1.history[:, -1]), obs1)
+    np.testing.assert_array_equal(np.asarray(s1.history[:, -2]), obs0)
+
+
+def _batch(state, n):
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), state)
+
+
+def test_huge_action_is_clipped(robot, vstep, state0):
+    low, high = robot.action_low, robot.action_high
+    huge = jnp.stack([jnp.full(12, 1e9), jnp.full(12, -1e9), high, low])
+    out = vstep(_batch(state0, 4), huge)
+    same = lambda i, j: jax.tree.map(lambda x: np.testing.assert_array_equal(x[i], x[j]), out)
+    same(0, 2)
+    same(1, 3)
+    assert np.isfinite(np.asarray(out.obs)).all() and not np.asarray(out.nan).any()
+
+
+def test_nan_is_flagged_not_propagated(robot, vstep, state0, cfg):
+    nominal = tg.nominal_action(cfg.tg)
+    bad_state = state0.replace(data=state0.data.replace(qvel=state0.data.qvel.at[0].set(jnp.nan)))
+    states = jax.tree.map(lambda a, b: jnp.stack([a, b, a]), state0, bad_state)
+    actions = jnp.stack([nominal.at[3].set(jnp.nan), nominal, nominal])
+    out = vstep(states, actions)
+    np.testing.assert_array_equal(np.asarray(out.nan), [True, True, False])
+    np.testing.assert_array_equal(np.asarray(out.done), [True, True, False])
+    # the NaN action left the physics at its last finite state
+    np.testing.assert_array_equal(np.asarray(out.data.qpos[0]), np.asarray(state0.data.qpos))
+    assert np.isfinite(np.asarray(out.obs[0])).all()
+    # done states do not change any more
+    again = vstep(out, actions.at[0].set(nominal))
+    jax.tree.map(lambda a, b: np.testing.assert_array_equal(a[:2], b[:2]), again, out)
+
+
+def test_rpy_and_heading_velocity(robot, state0):
+    rng = np.random.default_rng(0)
+    observe = jax.jit(robot.observe)
+    for _ in range(5):
+        roll, pitch, yaw = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-3, 3)
+        quat = np.zeros(4)
+        mujoco.mju_euler2Quat(quat, np.array([yaw, pitch, roll]), "zyx")  # intrinsic z, y', x'' (lowercase)
+        v = 0.7
+        qvel = np.zeros(robot.mj_model.nv)
+        qvel[0:3] = [v * np.cos(yaw), v * np.sin(yaw), 0.1]  # world frame, along the heading
+        data = state0.data.replace(qpos=state0.data.qpos.at[3:7].set(quat), qvel=jnp.asarray(qvel))
+        obs = np.asarray(observe(data, state0.phase))
+        np.testing.assert_allclose(obs[RPY], [roll, pitch, yaw], atol=1e-5)
+        np.testing.assert_allclose(obs[0:3], [v, 0.0, 0.1], atol=1e-5)
