@@ -84,10 +84,35 @@ class TaskConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """Learned dynamics model and its training (paper Sec. 3.1)."""
+
+    hidden: tuple[int, ...] = (256,)  # paper: one hidden layer of 256 tanh units
+    activation: str = "tanh"
+    multi_step: int = 20  # n in Eq. 2; 1 is the single-step loss (Eq. 1)
+    learning_rate: float = 1e-3
+    batch_size: int = 256
+    epochs: int = 20  # per training phase; the best epoch on validation is kept
+    steps_per_epoch: int = 100  # minibatch updates per epoch
+    val_every: int = 5  # every val_every-th episode (1-based) is held out for validation
+    val_windows: int = 512  # validation windows drawn per epoch (fixed draw)
+    grad_clip: float = 10.0
+
+
+@dataclass(frozen=True)
+class BufferConfig:
+    """On-device replay buffer: whole episodes, fixed capacity."""
+
+    capacity: int = 36  # episodes; the paper protocol collects 36 (45,000 transitions)
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     tg: TGConfig = field(default_factory=TGConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
 
     @property
     def episode_steps(self) -> int:
@@ -103,7 +128,10 @@ class Config:
 
     @classmethod
     def smoke(cls) -> "Config":
-        return cls(task=TaskConfig(episode_time=0.6))
+        return cls(task=TaskConfig(episode_time=0.6),
+                   model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
+                                     steps_per_epoch=5, val_every=2, val_windows=16),
+                   buffer=BufferConfig(capacity=4))
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -136,7 +164,44 @@ class Config:
         _positive("task.ramp_time", task.ramp_time)
         if task.episode_time < r.control_dt:
             raise ConfigError("task.episode_time is shorter than one robot.control_dt")
+        md = self.model
+        if not all(isinstance(h, int) and h > 0 for h in md.hidden):
+            raise ConfigError(f"model.hidden must be positive integers, got {md.hidden}")
+        if md.activation not in ACTIVATIONS:
+            raise ConfigError(f"model.activation: unknown {md.activation!r}; known: {', '.join(ACTIVATIONS)}")
+        _positive("model.multi_step", md.multi_step)
+        if md.multi_step > self.episode_steps:
+            raise ConfigError(f"model.multi_step ({md.multi_step}) is longer than an episode "
+                              f"({self.episode_steps} steps)")
+        for name in ("learning_rate", "batch_size", "epochs", "steps_per_epoch", "val_every",
+                     "val_windows", "grad_clip"):
+            _positive(f"model.{name}", getattr(md, name))
+        _positive("buffer.capacity", self.buffer.capacity)
         return self
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Config":
+        """Inverse of to_dict (JSON round trip: lists become tuples again)."""
+        return _from_dict(cls, d)
+
+
+ACTIVATIONS = ("tanh", "relu", "swish")
+
+
+def _from_dict(cls, d):
+    defaults, kwargs = cls(), {}
+    for key, value in d.items():
+        if not hasattr(defaults, key):
+            raise ConfigError(f"unknown config field {cls.__name__}.{key}")
+        sub = type(getattr(defaults, key))
+        if dataclasses.is_dataclass(sub):
+            kwargs[key] = _from_dict(sub, value)
+        else:
+            kwargs[key] = tuple(value) if isinstance(value, list) else value
+    return cls(**kwargs)
 
 
 def _positive(name: str, value) -> None:

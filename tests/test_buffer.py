@@ -1,0 +1,75 @@
+"""Replay buffer: windows never cross an episode boundary or a fall (property test)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl import buffer as B
+
+
+def tagged_buffer(rng, capacity, steps, episodes):
+    """obs[e, t] = [episode id, t, ...], actions[e, t] = [episode id, t]; random lengths (falls)."""
+    buf = B.empty(capacity, steps, 3, 2)
+    lengths = []
+    for e in range(episodes):
+        length = int(rng.integers(0, steps + 1))
+        t = np.arange(steps + 1, dtype=np.float32)
+        obs = np.stack([np.full_like(t, e), t, rng.normal(size=steps + 1)], 1)
+        acts = np.stack([np.full(steps, e, np.float32), t[:-1]], 1)
+        buf = B.add_episode(buf, jnp.asarray(obs), jnp.asarray(acts), length)
+        lengths.append(length)
+    return buf, lengths
+
+
+def test_windows_never_cross_boundaries():
+    sample = jax.jit(B.sample_windows, static_argnums=(2, 3, 4))
+    for trial in range(6):
+        rng = np.random.default_rng(trial)
+        capacity, steps = 5, 30
+        episodes = int(rng.integers(1, 9))  # sometimes more than fit: the oldest are overwritten
+        buf, lengths = tagged_buffer(rng, capacity, steps, episodes)
+        kept = {e: lengths[e] for e in range(max(0, episodes - capacity), episodes)}
+        for n in (1, 4, 12):
+            mask = B.split_mask(buf, 1000, validation=False)
+            hist, acts, obs, valid = sample(buf, jax.random.PRNGKey(trial * 10 + n), 256, n, 4, mask)
+            hist, acts, obs, valid = map(np.asarray, (hist, acts, obs, valid))
+            has_window = any(L >= n for L in kept.values())
+            assert valid.all() == has_window and (valid.any() == has_window)
+            if not has_window:
+                continue
+            for h, a, o in zip(hist, acts, obs):
+                e, t0 = int(o[0, 0]), int(o[0, 1])
+                assert e in kept and t0 + n <= kept[e]  # inside the episode, before its fall
+                assert np.all(o[:, 0] == e) and np.all(a[:, 0] == e) and np.all(h[:, 0] == e)
+                np.testing.assert_array_equal(o[:, 1], t0 + np.arange(n + 1))
+                np.testing.assert_array_equal(a[:, 1], t0 + np.arange(n))
+                np.testing.assert_array_equal(h[:, 1], np.maximum(t0 - 3 + np.arange(4), 0))
+
+
+def test_sampling_is_uniform_over_windows():
+    rng = np.random.default_rng(0)
+    buf, lengths = tagged_buffer(rng, 3, 10, 3)
+    buf = buf.replace(length=jnp.array([10, 4, 7]))
+    n = 3
+    mask = B.split_mask(buf, 1000, validation=False)
+    _, _, obs, _ = B.sample_windows(buf, jax.random.PRNGKey(0), 40000, n, 1, mask)
+    starts = [(int(e), int(t)) for e, t in np.asarray(obs[:, 0, :2])]
+    windows = [(e, t) for e, L in enumerate([10, 4, 7]) for t in range(L - n + 1)]
+    counts = np.array([starts.count(w) for w in windows])
+    assert set(starts) == set(windows)
+    expected = 40000 / len(windows)
+    assert np.abs(counts - expected).max() < 5 * np.sqrt(expected)  # 5 sigma
+
+
+def test_capacity_holds_the_paper_protocol():
+    buf = B.empty(36, 1250, 18, 12)
+    assert buf.capacity * buf.max_steps == 45000
+
+
+def test_validation_split_is_whole_episodes():
+    rng = np.random.default_rng(0)
+    buf, _ = tagged_buffer(rng, 10, 5, 10)
+    val = np.asarray(B.split_mask(buf, 5, validation=True))
+    train = np.asarray(B.split_mask(buf, 5, validation=False))
+    ids = np.asarray(buf.obs[:, 0, 0]).astype(int)
+    assert sorted(ids[val]) == [4, 9] and not np.any(val & train) and np.all(val | train)

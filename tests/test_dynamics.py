@@ -1,0 +1,206 @@
+"""Dynamics model: Eq. 1-2 against a float64 NumPy re-implementation; learning known linear systems."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_mbrl import buffer as B
+from mjx_mbrl import dynamics as D
+from mjx_mbrl.config import Config, ModelConfig
+
+# -- an independent float64 NumPy version of the Minitaur model and Eq. 2 -----------------------
+
+
+def np_wrap(x):
+    return (x + math.pi) % (2 * math.pi) - math.pi
+
+
+def np_features(hist, action, low, high):
+    frames = []
+    for f in hist:
+        frames.append(np.concatenate([f[0:5], [np_wrap(f[5] - hist[-1, 5])], f[6:14],
+                                      np.sin(f[14:18]), np.cos(f[14:18])]))
+    return np.concatenate(frames + [np.clip(action, low, high)])
+
+
+def np_mlp(net, x):
+    layers = sorted(net["params"], key=lambda k: int(k.split("_")[1]))
+    for i, name in enumerate(layers):
+        x = x @ np.asarray(net["params"][name]["kernel"], np.float64) + np.asarray(net["params"][name]["bias"], np.float64)
+        if i < len(layers) - 1:
+            x = np.tanh(x)
+    return x
+
+
+def np_multi_step(net, norm, hist0, actions, obs, spec):
+    low, high = np.array(spec.action_low), np.array(spec.action_high)
+    xm, xs, ym, ys = (np.asarray(v, np.float64) for v in (norm.x_mean, norm.x_std, norm.y_mean, norm.y_std))
+    total = 0.0
+    for h0, acts, ob in zip(hist0, actions, obs):
+        h = np.array(h0, np.float64)
+        terms = []
+        for k in range(len(acts)):
+            pred = np_mlp(net, (np_features(h, acts[k], low, high) - xm) / xs)
+            true = ob[k + 1][:14] - ob[k][:14]
+            true[5] = np_wrap(true[5])
+            terms.append(np.sum(((true - ym) / ys - pred) ** 2))
+            nxt = np.empty(18)
+            nxt[:14] = h[-1][:14] + ym + ys * pred
+            nxt[5] = np_wrap(nxt[5])
+            nxt[14:] = (h[-1][14:] + np.clip(acts[k], low, high)[8:12] * spec.control_dt) % (2 * math.pi)
+            h = np.concatenate([h[1:], nxt[None]])
+        total += np.mean(terms)
+    return total / len(hist0)
+
+
+def random_data(rng, batch, n):
+    def obs(shape):
+        o = rng.normal(size=shape + (18,)) * 0.3
+        o[..., 5] = rng.uniform(-math.pi, math.pi, shape)
+        o[..., 6:14] += math.pi / 2
+        o[..., 14:18] = rng.uniform(0, 2 * math.pi, shape + (4,))
+        return o
+    hist0 = obs((batch, 4))
+    traj = obs((batch, n + 1))
+    traj[:, 0] = hist0[:, -1]
+    actions = rng.normal(size=(batch, n, 12)) * 0.5
+    actions[..., 8:] = rng.uniform(0, 20, (batch, n, 4))
+    return hist0, actions, traj
+
+
+@pytest.fixture(scope="module")
+def minitaur_model():
+    cfg = Config.smoke()
+    spec = D.MinitaurSpec.from_config(cfg)
+    return D.Dynamics(spec, hidden=(16, 8))
+
+
+@pytest.mark.parametrize("n", [1, 3, 20])
+def test_multi_step_loss_matches_float64_numpy(minitaur_model, n):
+    model = minitaur_model
+    rng = np.random.default_rng(n)
+    hist0, actions, traj = random_data(rng, 3, n)
+    mp = model.init(jax.random.PRNGKey(n))
+    dx, dy = model.in_dim, model.spec.delta_dim
+    norm = D.Normalizer(jnp.asarray(rng.normal(size=dx) * 0.1), jnp.asarray(rng.uniform(0.5, 2, dx)),
+                        jnp.asarray(rng.normal(size=dy) * 0.01), jnp.asarray(rng.uniform(0.01, 0.1, dy)))
+    mp = mp.replace(norm=norm)
+    want = np_multi_step(mp.net, norm, hist0, actions, traj, model.spec)
+    with jax.enable_x64(True):
+        mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
+        got = D.multi_step_loss(model, mp64, jnp.asarray(hist0), jnp.asarray(actions), jnp.asarray(traj))
+        assert got.dtype == jnp.float64
+        np.testing.assert_allclose(float(got), want, rtol=1e-10)
+        if n == 1:  # Eq. 2 with n = 1 is Eq. 1
+            single = D.single_step_loss(model, mp64, jnp.asarray(hist0), jnp.asarray(actions[:, 0]),
+                                        jnp.asarray(traj[:, 1]))
+            np.testing.assert_allclose(float(single), float(got), rtol=1e-12)
+    # and in float32 the same to float32 precision
+    got32 = D.multi_step_loss(model, mp, jnp.asarray(hist0, jnp.float32), jnp.asarray(actions, jnp.float32),
+                              jnp.asarray(traj, jnp.float32))
+    np.testing.assert_allclose(float(got32), want, rtol=2e-3)
+
+
+def test_multi_step_gradient_flows_through_recursion(minitaur_model):
+    """The gradient of the last term alone reaches the weights through the predicted history: it
+    differs from the gradient with the recursion cut (stop_gradient on the fed-back states)."""
+    model = minitaur_model
+    rng = np.random.default_rng(0)
+    hist0, actions, traj = (jnp.asarray(x, jnp.float32) for x in random_data(rng, 2, 5))
+    mp = model.init(jax.random.PRNGKey(0))
+    g = jax.grad(lambda net: D.multi_step_loss(model, mp.replace(net=net), hist0, actions, traj))(mp.net)
+
+    def cut_loss(net):
+        m = mp.replace(net=net)
+        def one(h0, acts, ob):
+            def body(h, k):
+                pred = model.delta_normalized(m, h, acts[k])
+                err = model.target_normalized(m, ob[k], ob[k + 1]) - pred
+                nxt = model.spec.next_obs(h[-1], acts[k], m.norm.y_mean + m.norm.y_std * pred)
+                return jax.lax.stop_gradient(jnp.concatenate([h[1:], nxt[None]], 0)), jnp.sum(err**2)
+            return jnp.mean(jax.lax.scan(body, h0, jnp.arange(5))[1])
+        return jnp.mean(jax.vmap(one)(hist0, actions, traj))
+
+    g_cut = jax.grad(cut_loss)(mp.net)
+    assert np.isclose(float(cut_loss(mp.net)), float(D.multi_step_loss(model, mp, hist0, actions, traj)))
+    diff = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(g_cut)))
+    assert diff > 1e-4
+
+
+# -- learning known linear systems ----------------------------------------------------------------
+
+A = np.array([[0.995, 0.05, 0, 0], [-0.05, 0.995, 0, 0], [0, 0, 0.98, 0.1], [0, 0, -0.1, 0.98]])
+Bm = np.array([[0.0, 0.0], [0.05, 0.0], [0.0, 0.0], [0.0, 0.05]])
+
+
+def simulate(x0, actions):
+    xs = [x0]
+    for a in actions:
+        xs.append(A @ xs[-1] + Bm @ a)
+    return np.array(xs)
+
+
+def linear_buffer(rng, episodes, steps):
+    buf = B.empty(episodes, steps, 4, 2)
+    for e in range(episodes):
+        acts = np.cumsum(rng.normal(size=(steps, 2)) * 0.3, 0) * 0.3  # smooth random inputs
+        obs = simulate(rng.normal(size=4), acts)
+        buf = B.add_episode(buf, jnp.asarray(obs, jnp.float32), jnp.asarray(acts, jnp.float32), steps)
+    return buf
+
+
+def fit(buf, n, hidden, epochs=40, seed=0):
+    spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
+    model = D.Dynamics(spec, hidden=hidden)
+    mcfg = ModelConfig(hidden=hidden, multi_step=n, batch_size=64, epochs=epochs, steps_per_epoch=50,
+                       learning_rate=3e-3, val_every=5, val_windows=128)
+    state = D.init_train_state(model, mcfg, jax.random.PRNGKey(seed))
+    state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k))(state, buf, jax.random.PRNGKey(seed + 1))
+    return model, state, metrics
+
+
+def long_horizon_error(model, mp, rng, horizon=50, trials=20):
+    """Relative RMS error of 50-step open-loop predictions on fresh noiseless trajectories."""
+    errs = []
+    for _ in range(trials):
+        acts = np.cumsum(rng.normal(size=(horizon, 2)) * 0.3, 0) * 0.3
+        xs = simulate(rng.normal(size=4), acts)
+        pred = D.open_loop(model, mp, jnp.asarray(xs[:1], jnp.float32), jnp.asarray(acts, jnp.float32))
+        errs.append(np.sqrt(np.mean((np.asarray(pred) - xs[1:]) ** 2)) / np.sqrt(np.mean(xs[1:] ** 2)))
+    return float(np.mean(errs))
+
+
+def test_multi_step_training_recovers_linear_system():
+    rng = np.random.default_rng(0)
+    buf = linear_buffer(rng, 10, 200)
+    model, state, metrics = fit(buf, n=5, hidden=())  # a linear model: the true class
+    assert bool(metrics["held_out"])
+    err = long_horizon_error(model, state.best, np.random.default_rng(99))
+    # bound: 50-step open-loop error below 2 % of the state's RMS
+    assert err < 0.02, err
+    # the learned delta map is A - I, B up to the normalisation
+    x = jnp.asarray(np.random.default_rng(5).normal(size=(8, 1, 4)), jnp.float32)
+    a = jnp.asarray(np.random.default_rng(6).normal(size=(8, 2)), jnp.float32)
+    pred = jax.vmap(lambda h, u: model.delta(state.best, h, u))(x, a)
+    want = np.asarray(x[:, 0]) @ (A - np.eye(4)).T + np.asarray(a) @ Bm.T
+    np.testing.assert_allclose(np.asarray(pred), want, atol=2e-3)
+
+
+def test_n20_beats_n1_when_the_single_step_fit_is_imperfect():
+    """Noisy observations of the linear system: the one-step least-squares fit is biased towards
+    over-damped dynamics (errors in the regressors), so its errors compound over a long horizon;
+    the model trained with n = 20 predicts the noiseless 50-step trajectory far better."""
+    rng = np.random.default_rng(1)
+    buf = B.empty(10, 200, 4, 2)
+    for _ in range(10):
+        acts = np.cumsum(rng.normal(size=(200, 2)) * 0.3, 0) * 0.3
+        obs = simulate(rng.normal(size=4), acts) + 0.05 * rng.normal(size=(201, 4))
+        buf = B.add_episode(buf, jnp.asarray(obs, jnp.float32), jnp.asarray(acts, jnp.float32), 200)
+    m1, s1, _ = fit(buf, n=1, hidden=())
+    m20, s20, _ = fit(buf, n=20, hidden=())
+    e1 = long_horizon_error(m1, s1.best, np.random.default_rng(7))
+    e20 = long_horizon_error(m20, s20.best, np.random.default_rng(7))
+    assert e20 < 0.5 * e1, (e1, e20)
