@@ -20,7 +20,7 @@ def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
     keys = jax.random.split(jax.random.PRNGKey(0), envs)
     actions = jnp.tile(tg.nominal_action(cfg.tg), (steps, envs, 1))
     step = jax.vmap(robot.step)
-    run = jax.jit(lambda s, a: rollout(step, s, a, lambda s: s.done)[0].data.qpos)
+    run = jax.jit(lambda s, a: rollout(step, s, a, lambda s, a: s.done)[0].data.qpos)
     state = jax.jit(jax.vmap(robot.reset))(keys)
     t0 = time.perf_counter()
     compiled = run.lower(state, actions).compile()
@@ -53,3 +53,35 @@ def print_table(rows: list[dict], as_json: bool) -> None:
     if rows:
         print(f"device: {rows[0]['device']} ({rows[0]['platform']}), {rows[0]['substeps']} physics steps "
               f"per control step")
+
+
+def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int = 3) -> dict:
+    """Multi-step-loss training throughput: Adam updates on n-step windows drawn from a buffer of
+    random data the size of the paper protocol (36 episodes of 1250 steps)."""
+    from mjx_mbrl import buffer as B
+    from mjx_mbrl import dynamics as D
+    from mjx_mbrl.config import ModelConfig
+
+    mcfg = ModelConfig(**{**cfg.model.__dict__, "multi_step": n, "batch_size": batch, "epochs": 1,
+                          "steps_per_epoch": updates})
+    model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
+    key = jax.random.PRNGKey(0)
+    steps = cfg.episode_steps
+    buf = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, 18)), actions=jax.random.normal(key, (36, steps, 12)),
+                   length=jnp.full((36,), steps, jnp.int32), count=jnp.array(36, jnp.int32))
+    state = D.init_train_state(model, mcfg, key)
+    run = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k)[0].params.net)
+    t0 = time.perf_counter()
+    compiled = run.lower(state, buf, key).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(state, buf, key))
+    times = []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(state, buf, jax.random.fold_in(key, r)))
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    return {"bench": "train", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "multi_step": n, "batch": batch, "hidden": list(mcfg.hidden), "updates": updates,
+            "compile_s": round(compile_s, 2), "run_s": round(best, 4),
+            "windows_per_s": round(updates * batch / best), "updates_per_s": round(updates / best, 1)}

@@ -57,6 +57,15 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--steps", type=int, default=100, help="control steps per timed run (default: 100)")
     bs.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
     bs.add_argument("--json", action="store_true", help="print one JSON object per batch size")
+    bt = bsub.add_parser(
+        "train", help="dynamics-model training throughput (windows/s)",
+        description="Time Adam updates of the multi-step loss on a buffer the size of the paper "
+                    "protocol (36 x 1250 steps); the validation pass of each epoch is included.")
+    bt.add_argument("--multi-step", type=_int_list, default=[20], help="n values (default: 20)")
+    bt.add_argument("--batch", type=_int_list, default=[256], help="batch sizes (default: 256)")
+    bt.add_argument("--updates", type=int, default=50, help="updates per timed run (default: 50)")
+    bt.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    bt.add_argument("--json", action="store_true", help="print one JSON object per setting")
     return p
 
 
@@ -95,13 +104,24 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _bench(args) -> int:
-    from mjx_mbrl.bench import bench_step, print_table
+    from mjx_mbrl.bench import bench_step, bench_train, print_table
     from mjx_mbrl.config import preset
 
+    cfg = preset(args.preset)
+    if args.what == "train":
+        if args.updates < 1:
+            print("mjx-mbrl: --updates must be positive", file=sys.stderr)
+            return 2
+        for n in args.multi_step:
+            for b in args.batch:
+                row = bench_train(cfg, n, b, args.updates)
+                print(json.dumps(row) if args.json else
+                      f"n={n} batch={b}: {row['windows_per_s']:,} windows/s ({row['updates_per_s']} updates/s, "
+                      f"compile {row['compile_s']} s) on {row['device']}")
+        return 0
     if args.steps < 1:
         print("mjx-mbrl: --steps must be positive", file=sys.stderr)
         return 2
-    cfg = preset(args.preset)
     rows = []
     for n in args.envs:
         rows.append(bench_step(cfg, n, args.steps))

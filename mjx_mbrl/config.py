@@ -100,6 +100,17 @@ class ModelConfig:
 
 
 @dataclass(frozen=True)
+class ExploreConfig:
+    """Initial exploration: smooth random residuals and phase rates around the open-loop TG."""
+
+    episodes: int = 3
+    swing_std: float = 0.25
+    extension_std: float = 0.15
+    rate_std: float = 3.0  # rad/s around the TG's nominal rate
+    gamma: float = 0.95  # time correlation of the noise (Eq. 3 with a slow filter)
+
+
+@dataclass(frozen=True)
 class BufferConfig:
     """On-device replay buffer: whole episodes, fixed capacity."""
 
@@ -113,6 +124,7 @@ class Config:
     task: TaskConfig = field(default_factory=TaskConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     buffer: BufferConfig = field(default_factory=BufferConfig)
+    explore: ExploreConfig = field(default_factory=ExploreConfig)
 
     @property
     def episode_steps(self) -> int:
@@ -177,6 +189,13 @@ class Config:
                      "val_windows", "grad_clip"):
             _positive(f"model.{name}", getattr(md, name))
         _positive("buffer.capacity", self.buffer.capacity)
+        ex = self.explore
+        _positive("explore.episodes", ex.episodes)
+        for name in ("swing_std", "extension_std", "rate_std"):
+            if getattr(ex, name) < 0:
+                raise ConfigError(f"explore.{name} must be >= 0, got {getattr(ex, name)}")
+        if not 0.0 <= ex.gamma < 1.0:
+            raise ConfigError(f"explore.gamma must lie in [0, 1), got {ex.gamma}")
         return self
 
     def to_dict(self) -> dict:

@@ -9,18 +9,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import legs, plots, tg
+from mjx_mbrl import legs, loop, plots, tg
 from mjx_mbrl.config import preset
 from mjx_mbrl.robot import MOTORS, PHASES, VEL, Robot
-from mjx_mbrl.rollout import rollout
 
 
-def tg_rollout(robot: Robot, key, steps: int):
-    """Initial state and per-step (qpos, obs, done) of the nominal TG action, one jitted scan."""
-    actions = jnp.tile(tg.nominal_action(robot.tg), (steps, 1))
-    state0 = robot.reset(key)
-    _, (qpos, obs, done) = rollout(robot.step, state0, actions, lambda s: (s.data.qpos, s.obs, s.done))
-    return state0, qpos, obs, done
+def tg_episode(robot: Robot, key, steps: int) -> loop.Episode:
+    """The nominal TG action (zero residuals, nominal rate) from a reset state, one jitted scan."""
+    return loop.run_episode(robot, robot.reset(key), jnp.tile(tg.nominal_action(robot.tg), (steps, 1)))
 
 
 def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool = True) -> dict:
@@ -30,10 +26,11 @@ def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool
     steps = int(round(seconds / dt))
     out.mkdir(parents=True, exist_ok=True)
     print(f"simulating {steps} control steps of the open-loop TG in MJX (compiling first)...", file=sys.stderr)
-    state0, qpos, obs, done = jax.jit(tg_rollout, static_argnums=(0, 2))(robot, jax.random.PRNGKey(seed), steps)
-    qpos, obs, done = np.asarray(qpos), np.asarray(obs), np.asarray(done)
-    # The command of step k used the phases before it: the initial state's, then each observation's.
-    phase_before = np.concatenate([np.asarray(state0.obs)[None, PHASES], obs[:-1, PHASES]])
+    ep = jax.jit(tg_episode, static_argnums=(0, 2))(robot, jax.random.PRNGKey(seed), steps)
+    qpos, all_obs = np.asarray(ep.qpos), np.asarray(ep.obs)
+    obs = all_obs[1:]
+    # The command of step k used the phases before it.
+    phase_before = all_obs[:-1, PHASES]
     commanded = np.asarray(tg.extension(jnp.asarray(phase_before), cfg.tg))
     measured = np.asarray(legs.motor_to_leg(jnp.asarray(obs[:, MOTORS]))[1])
     stance = np.asarray(tg.in_stance(jnp.asarray(phase_before), cfg.tg))
@@ -52,7 +49,7 @@ def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool
         except RenderError as e:
             print(f"mjx-mbrl: {e}", file=sys.stderr)
     return {
-        "steps": steps, "fell": bool(done.any()),
+        "steps": steps, "fell": bool(ep.fell),
         "mean_forward_speed": float(obs[:, VEL][:, 0].mean()),
         "base_height_min": float(qpos[:, 2].min()), "base_height_max": float(qpos[:, 2].max()),
         "base_xy_drift": float(np.linalg.norm(qpos[-1, :2] - qpos[0, :2])),

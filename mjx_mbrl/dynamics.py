@@ -306,7 +306,7 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
 def open_loop(model: Dynamics, mp: ModelParams, hist0, actions):
     """Predict len(actions) steps ahead from a true history and recorded actions (paper Fig. 6b):
     hist0 (H, D), actions (T, A) -> predicted observations (T, D)."""
-    _, pred = rollout(lambda h, a: model.step(mp, h, a), hist0, actions, lambda h: h[-1])
+    _, pred = rollout(lambda h, a: model.step(mp, h, a), hist0, actions, lambda h, a: h[-1])
     return pred
 
 
@@ -314,3 +314,8 @@ def open_loop_error(model: Dynamics, pred, true):
     """Per-step, per-component error of predicted (T, D) vs true (T, D) observations, measured as
     the model's difference between them (angles wrapped): (T, delta_dim)."""
     return jnp.abs(jax.vmap(model.spec.delta)(true, pred))
+
+
+def build(cfg) -> Dynamics:
+    """The Minitaur dynamics model of a Config."""
+    return Dynamics.from_config(MinitaurSpec.from_config(cfg), cfg.model)

@@ -32,3 +32,20 @@ def plot_tg_gait(path, t, commanded, measured, stance, title="Open-loop TG gait"
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_open_loop(path, t, true, preds: dict, ylabel="forward velocity (m/s)",
+                   title="Open-loop prediction on an unseen trajectory") -> None:
+    """Predicted vs true signal (paper Fig. 6b). t, true: (T,); preds: label -> (T,)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    ax.plot(t, true, "k", lw=2, label="ground truth")
+    for label, p in preds.items():
+        ax.plot(t, p, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

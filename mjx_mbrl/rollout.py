@@ -11,11 +11,11 @@ from typing import Callable
 import jax
 
 
-def rollout(step: Callable, state, inputs, record: Callable = lambda s: s):
+def rollout(step: Callable, state, inputs, record: Callable = lambda s, x: s):
     """step(state, input) -> state, scanned over inputs (T, ...).
 
-    Returns (final state, record(state) stacked over the T steps)."""
+    Returns (final state, record(new state, input) stacked over the T steps)."""
     def body(s, x):
         s = step(s, x)
-        return s, record(s)
+        return s, record(s, x)
     return jax.lax.scan(body, state, inputs)

@@ -31,6 +31,6 @@ def robot(cfg):
 @pytest.fixture(scope="session")
 def run_robot(robot):
     """Jitted (state, actions (834, 12)) -> (qpos, obs, done, nan, loop residual, toe heights)."""
-    record = lambda s: (s.data.qpos, s.obs, s.done, s.nan, robot.loop_residual(s.data),
+    record = lambda s, a: (s.data.qpos, s.obs, s.done, s.nan, robot.loop_residual(s.data),
                         robot.toe_positions(s.data)[:, 2])
     return jax.jit(lambda s, a: rollout(robot.step, s, a, record)[1])
