@@ -85,3 +85,43 @@ def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int
             "multi_step": n, "batch": batch, "hidden": list(mcfg.hidden), "updates": updates,
             "compile_s": round(compile_s, 2), "run_s": round(best, 4),
             "windows_per_s": round(updates * batch / best), "updates_per_s": round(updates / best, 1)}
+
+
+def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
+    """Wall time of one CEM plan through the learned model (random weights; the arithmetic does
+    not depend on their values), `seeds` plans vmapped; median over `repeats` after warm-up."""
+    import statistics
+
+    from mjx_mbrl import cem, mpc
+    from mjx_mbrl import dynamics as D
+
+    model = D.build(cfg)
+    mp = model.init(jax.random.PRNGKey(0))
+    robot_low, robot_high = tg.action_bounds(cfg.robot)
+    ctrl = mpc.model_controller(cfg, model, mp, robot_low, robot_high)
+    start = mpc.ModelState(jnp.zeros((cfg.robot.history, 18)), jnp.zeros((), jnp.int32))
+    mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
+
+    def one(key):
+        return cem.plan(cfg.cem, ctrl.step, ctrl.reward, start, mean, key, ctrl.low, ctrl.high).mean
+
+    fn = jax.jit(jax.vmap(one)) if seeds > 1 else jax.jit(one)
+    keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)
+    t0 = time.perf_counter()
+    compiled = fn.lower(keys).compile()
+    compile_s = time.perf_counter() - t0
+    for _ in range(3):
+        jax.block_until_ready(compiled(keys))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(keys))
+        times.append(time.perf_counter() - t0)
+    med = statistics.median(times)
+    dt = cfg.robot.control_dt
+    c = cfg.cem
+    return {"bench": "plan", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "iterations": c.iterations, "population": c.population, "horizon": c.horizon,
+            "hidden": list(cfg.model.hidden), "compile_s": round(compile_s, 2), "median_ms": round(1e3 * med, 3),
+            "min_ms": round(1e3 * min(times), 3), "latency_steps": int(-(-med // dt)),
+            "control_dt_ms": round(1e3 * dt, 3)}

@@ -66,6 +66,16 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--updates", type=int, default=50, help="updates per timed run (default: 50)")
     bt.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
     bt.add_argument("--json", action="store_true", help="print one JSON object per setting")
+    bp = bsub.add_parser(
+        "plan", help="wall time of one CEM plan and the latency it implies",
+        description="Median wall time of one CEM plan through the learned model at the preset's "
+                    "sizes (paper: 5 iterations x 400 samples x 75 steps, MLP 256 tanh), alone and "
+                    "vmapped over seeds, with the latency in control steps it implies, so that "
+                    "mpc.latency can be set from a measured number.")
+    bp.add_argument("--seeds", type=_int_list, default=[1, 128], help="vmapped plans (default: 1,128)")
+    bp.add_argument("--repeats", type=int, default=30, help="timed runs (default: 30)")
+    bp.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
     return p
 
 
@@ -108,6 +118,19 @@ def _bench(args) -> int:
     from mjx_mbrl.config import preset
 
     cfg = preset(args.preset)
+    if args.what == "plan":
+        if args.repeats < 1:
+            print("mjx-mbrl: --repeats must be positive", file=sys.stderr)
+            return 2
+        from mjx_mbrl.bench import bench_plan
+
+        for n in args.seeds:
+            row = bench_plan(cfg, n, args.repeats)
+            print(json.dumps(row) if args.json else
+                  f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']}: median "
+                  f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "
+                  f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")
+        return 0
     if args.what == "train":
         if args.updates < 1:
             print("mjx-mbrl: --updates must be positive", file=sys.stderr)

@@ -111,6 +111,28 @@ class ExploreConfig:
 
 
 @dataclass(frozen=True)
+class CEMConfig:
+    """Cross-entropy planner (paper Sec. 3.2)."""
+
+    iterations: int = 5
+    population: int = 400
+    elites: int = 40
+    horizon: int = 75  # control steps (450 ms)
+    gamma: float = 0.5  # time correlation of the sampling noise (Eq. 3)
+    init_std: float = 0.5  # initial std, as a fraction of each action's half range
+    min_std: float = 0.02  # std floor, same units
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Receding-horizon control with planning latency (paper Sec. 3.3)."""
+
+    mode: str = "async"  # ideal | sync | async
+    replan_every: int = 12  # control steps (72 ms)
+    latency: int = 10  # control steps the planner takes (under 60 ms)
+
+
+@dataclass(frozen=True)
 class BufferConfig:
     """On-device replay buffer: whole episodes, fixed capacity."""
 
@@ -125,6 +147,8 @@ class Config:
     model: ModelConfig = field(default_factory=ModelConfig)
     buffer: BufferConfig = field(default_factory=BufferConfig)
     explore: ExploreConfig = field(default_factory=ExploreConfig)
+    cem: CEMConfig = field(default_factory=CEMConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
 
     @property
     def episode_steps(self) -> int:
@@ -143,7 +167,9 @@ class Config:
         return cls(task=TaskConfig(episode_time=0.6),
                    model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
                                      steps_per_epoch=5, val_every=2, val_windows=16),
-                   buffer=BufferConfig(capacity=4))
+                   buffer=BufferConfig(capacity=4),
+                   cem=CEMConfig(iterations=2, population=16, elites=4, horizon=24),
+                   mpc=MPCConfig(replan_every=12, latency=4))
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -189,6 +215,23 @@ class Config:
                      "val_windows", "grad_clip"):
             _positive(f"model.{name}", getattr(md, name))
         _positive("buffer.capacity", self.buffer.capacity)
+        c, mpc = self.cem, self.mpc
+        for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std"):
+            _positive(f"cem.{name}", getattr(c, name))
+        if c.elites > c.population:
+            raise ConfigError(f"cem.elites ({c.elites}) exceeds cem.population ({c.population})")
+        if not 0.0 <= c.gamma < 1.0:
+            raise ConfigError(f"cem.gamma must lie in [0, 1), got {c.gamma}")
+        if mpc.mode not in MPC_MODES:
+            raise ConfigError(f"mpc.mode: unknown {mpc.mode!r}; known: {', '.join(MPC_MODES)}")
+        _positive("mpc.replan_every", mpc.replan_every)
+        if mpc.replan_every > c.horizon:
+            raise ConfigError(f"mpc.replan_every ({mpc.replan_every}) is longer than cem.horizon ({c.horizon})")
+        if not 0 <= mpc.latency <= mpc.replan_every:
+            raise ConfigError(f"mpc.latency ({mpc.latency}) must lie in [0, mpc.replan_every = {mpc.replan_every}]")
+        if mpc.latency + mpc.replan_every > c.horizon:
+            raise ConfigError(f"mpc.latency + mpc.replan_every ({mpc.latency + mpc.replan_every}) exceeds "
+                              f"cem.horizon ({c.horizon}): a plan would run out before the next one lands")
         ex = self.explore
         _positive("explore.episodes", ex.episodes)
         for name in ("swing_std", "extension_std", "rate_std"):
@@ -208,6 +251,7 @@ class Config:
 
 
 ACTIVATIONS = ("tanh", "relu", "swish")
+MPC_MODES = ("ideal", "sync", "async")
 
 
 def _from_dict(cls, d):

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mjx_mbrl import cem, tg
+from mjx_mbrl import cem, mpc, tg
 from mjx_mbrl.config import Config
 from mjx_mbrl.robot import Robot
 from mjx_mbrl.rollout import rollout
@@ -46,3 +46,21 @@ def run_episode(robot: Robot, state0, actions) -> Episode:
 def explore_episode(robot: Robot, cfg: Config, key) -> Episode:
     k_reset, k_act = jax.random.split(key)
     return run_episode(robot, robot.reset(k_reset), exploration_actions(k_act, cfg, cfg.episode_steps))
+
+
+def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None):
+    """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
+    is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
+    k_reset, k_plan = jax.random.split(key)
+    state0 = robot.reset(k_reset)
+    nominal = tg.nominal_action(cfg.tg)
+    if mean0 is None:
+        mean0 = jnp.tile(nominal, (cfg.cem.horizon, 1))
+    initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
+    res = mpc.episode(cfg.mpc, cfg.cem, ctrl, robot.step, state0, k_plan, cfg.episode_steps, initial, mean0,
+                      record=lambda s, a: (s.obs, s.data.qpos, s.done), predict=lambda s: s.history[-1])
+    obs, qpos, done = res.record
+    length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, cfg.episode_steps)
+    ep = Episode(obs=jnp.concatenate([state0.obs[None], obs]), actions=res.actions, length=length,
+                 fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]))
+    return ep, res

@@ -1,0 +1,116 @@
+"""Receding-horizon control with planning latency (paper Sec. 3.3, Fig. 2), one episode as one scan.
+
+Every K control steps (a cycle starting at step t) the planner starts; its plan is ready L steps
+later, and until then the previous plan keeps executing. Modes:
+  ideal  no latency: the plan applies from the state it was computed on (L = 0);
+  sync   plan from the observed s_t, apply from t + L (Fig. 2a);
+  async  plan from s_hat_{t+L}: s_t rolled forward through the planner's model with the actions
+         that will execute during the latency, apply from t + L (Fig. 2b).
+The controller is generic: the environment (true robot, or a toy system) and the planner's model
+(learned dynamics, or the true simulator as an oracle) are passed in as functions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_mbrl import cem, tasks
+from mjx_mbrl.config import CEMConfig, Config, MPCConfig
+from mjx_mbrl.rollout import rollout
+
+
+@struct.dataclass
+class Controller:
+    """The planner's side: what it plans through and for."""
+
+    observe: Callable = struct.field(pytree_node=False)  # env state -> planner state
+    step: Callable = struct.field(pytree_node=False)  # planner state, action -> planner state
+    reward: Callable = struct.field(pytree_node=False)  # planner state (after the step), action -> ()
+    low: jax.Array = None  # (A,) action bounds
+    high: jax.Array = None
+
+
+@struct.dataclass
+class EpisodeResult:
+    record: object  # record(env state, action) per executed step, (T, ...)
+    actions: jax.Array  # (T, A) executed
+    rewards: jax.Array  # (T,) reward of each executed step on the true state
+    plans: jax.Array  # (cycles, H, A) each cycle's plan
+    predicted: object  # (cycles, H, ...) predict(planner state) along each plan, through the model
+    plan_start: object  # (cycles, ...) predict(planner state) the plan was made from
+    final_mean: jax.Array  # (H, A) warm start for whatever follows
+
+
+def latency_steps(mpc: MPCConfig) -> int:
+    return 0 if mpc.mode == "ideal" else mpc.latency
+
+
+def episode(mpc: MPCConfig, cfg: CEMConfig, ctrl: Controller, env_step: Callable, env0, key,
+            steps: int, initial_actions, mean0, record: Callable = lambda s, a: None,
+            predict: Callable = lambda s: None) -> EpisodeResult:
+    """Run `steps` control steps of MPC on the environment.
+
+    initial_actions (L, A) execute while the first plan is computed; mean0 (H, A) is the first
+    warm start. Cycle c draws its CEM key as fold_in(key, c)."""
+    K, L = mpc.replan_every, latency_steps(mpc)
+    cycles = math.ceil(steps / K)
+
+    def cycle(carry, c):
+        env, queue, mean = carry
+        start = ctrl.observe(env)
+        if mpc.mode == "async":
+            start = rollout(ctrl.step, start, queue)[0]
+        res = cem.plan(cfg, ctrl.step, ctrl.reward, start, mean, jax.random.fold_in(key, c), ctrl.low, ctrl.high)
+        plan = res.mean
+        executed = jnp.concatenate([queue, plan[: K - L]], 0)
+
+        def env_record(s, a):
+            return record(s, a), ctrl.reward(ctrl.observe(s), a)
+
+        env, (rec, rew) = rollout(env_step, env, executed, env_record)
+        _, pred = rollout(ctrl.step, start, plan, lambda s, a: predict(s))
+        out = (rec, executed, rew, plan, pred, predict(start))
+        return (env, plan[K - L: K], cem.shift(plan, K)), out
+
+    init = (env0, jnp.asarray(initial_actions)[:L], mean0)
+    (_, _, mean), (rec, acts, rew, plans, pred, starts) = jax.lax.scan(cycle, init, jnp.arange(cycles))
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])[:steps]
+    return EpisodeResult(
+        record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew), plans=plans,
+        predicted=pred, plan_start=starts, final_mean=mean)
+
+
+# -- the Minitaur's controllers -------------------------------------------------------------------
+
+
+@struct.dataclass
+class ModelState:
+    """What the learned model plans through: the observation history and the step count."""
+
+    history: jax.Array  # (H, 18)
+    t: jax.Array  # () int32 control steps since the episode began
+
+
+def task_reward(cfg: Config) -> Callable:
+    """reward(state with .history and .t, action): the configured task on the newest observation."""
+    dt = cfg.robot.control_dt
+    return lambda s, a: tasks.reward(s.history, a, s.t * dt, cfg.task)[0]
+
+
+def model_controller(cfg: Config, model, params, low, high) -> Controller:
+    """Plan through the learned dynamics model (the paper's controller)."""
+    return Controller(
+        observe=lambda rs: ModelState(rs.history, rs.t),
+        step=lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1),
+        reward=task_reward(cfg), low=low, high=high)
+
+
+def oracle_controller(cfg: Config, robot) -> Controller:
+    """Plan through the true MJX simulator: an upper bound on what a learned model can give."""
+    return Controller(observe=lambda rs: rs, step=robot.step, reward=task_reward(cfg),
+                      low=robot.action_low, high=robot.action_high)

@@ -1,0 +1,61 @@
+"""CEM: the noise's statistics (Eq. 3) and the optimum of a problem with a closed-form answer."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_mbrl import cem
+from mjx_mbrl.config import CEMConfig
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.5, 0.9])
+def test_noise_marginals_and_lag1_correlation(gamma):
+    N, H, A = 20000, 40, 2
+    n = np.asarray(cem.correlated_noise(jax.random.PRNGKey(1), (N, H, A), gamma), np.float64)
+    # N independent sequences: at each step the sample mean has std 1/sqrt(N), the sample variance
+    # ~sqrt(2/N), and the lag-1 sample correlation ~(1 - gamma^2)/sqrt(N); allow 5 sigma.
+    tol_mean, tol_var = 5 / np.sqrt(N), 5 * np.sqrt(2 / N)
+    assert np.abs(n.mean(0)).max() < tol_mean
+    assert np.abs(n.var(0) - 1).max() < tol_var
+    for t in (0, 1, 10, H - 2):
+        r = np.mean(n[:, t] * n[:, t + 1], 0)  # zero-mean, unit-variance marginals
+        assert np.abs(r - gamma).max() < 5 * (1 - gamma**2) / np.sqrt(N) + tol_var, (t, r)
+
+
+def test_cem_finds_the_closed_form_optimum():
+    """Quadratic tracking through linear dynamics: the optimal open-loop sequence is a linear
+    least-squares solution (x = Phi x0 + Gamma a stacked over the horizon)."""
+    A = np.array([[1.0, 0.1], [0.0, 1.0]])
+    Bm = np.array([[0.005], [0.1]])
+    H, target, r = 12, np.array([1.0, 0.0]), 0.01
+    x0 = np.array([0.0, 0.0])
+    Phi = np.stack([np.linalg.matrix_power(A, t + 1) for t in range(H)])  # (H, 2, 2)
+    Gamma = np.zeros((H, 2, H))
+    for t in range(H):
+        for k in range(t + 1):
+            Gamma[t, :, k] = (np.linalg.matrix_power(A, t - k) @ Bm)[:, 0]
+    # minimise sum_t |Phi_t x0 + Gamma_t a - target|^2 + r |a|^2
+    M = np.concatenate([Gamma.reshape(H * 2, H), np.sqrt(r) * np.eye(H)])
+    y = np.concatenate([(target - Phi @ x0).reshape(-1), np.zeros(H)])
+    a_star = np.linalg.lstsq(M, y, rcond=None)[0]
+    ret_star = -np.sum((M @ a_star - y) ** 2)
+
+    Aj, Bj, tj = jnp.asarray(A, jnp.float32), jnp.asarray(Bm, jnp.float32), jnp.asarray(target, jnp.float32)
+    step = lambda x, a: Aj @ x + Bj @ a
+    reward = lambda x, a: -jnp.sum((x - tj) ** 2) - r * jnp.sum(a**2)
+    cfg = CEMConfig(iterations=40, population=1000, elites=50, horizon=H, gamma=0.0, init_std=0.5, min_std=1e-5)
+    low, high = jnp.full(1, -10.0), jnp.full(1, 10.0)
+    res = jax.jit(lambda k: cem.plan(cfg, step, reward, jnp.asarray(x0, jnp.float32), jnp.zeros((H, 1)), k, low, high))(
+        jax.random.PRNGKey(0))
+    ret = float(cem.sequence_return(step, reward, jnp.asarray(x0, jnp.float32), res.mean))
+    assert np.isclose(ret_star, -np.sum((M @ a_star - y) ** 2))
+    # within 0.5 % of the optimal return, and the plan within 0.05 of the optimal actions
+    assert ret <= ret_star + 1e-4 and (ret_star - ret) < 5e-3 * abs(ret_star), (ret, ret_star)
+    np.testing.assert_allclose(np.asarray(res.mean[:, 0]), a_star, atol=0.05)
+    assert np.all(np.diff(np.asarray(res.elite_returns)) > -1e-3 * abs(ret_star))  # improves
+
+
+def test_shift_warm_start():
+    m = jnp.arange(10.0).reshape(5, 2)
+    np.testing.assert_array_equal(np.asarray(cem.shift(m, 2)), [[4, 5], [6, 7], [8, 9], [8, 9], [8, 9]])
