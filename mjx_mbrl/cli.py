@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from mjx_mbrl.checkpoint import CheckpointError
 from mjx_mbrl.config import PRESETS, ConfigError
 
 
@@ -46,6 +47,21 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--seed", type=int, default=0, help="PRNG seed of the initial state (default: 0)")
     d.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
     d.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
+
+    t = sub.add_parser(
+        "train", help="learn to walk from scratch: explore, then alternate MPC collection and retraining",
+        description="The paper's learning loop: initial exploration episodes, then rounds of MPC "
+                    "episodes (async control) through the learned model, retraining on all data after "
+                    "each round. K seeds run vmapped in one process. Writes metrics.jsonl, checkpoints/, "
+                    "learning_curve.png, speed_tracking.png, gait.png and last_episode.mp4 to --out.")
+    t.add_argument("--preset", choices=sorted(PRESETS), default="laptop",
+                   help="laptop (default: a small run for a CPU), paper (the paper's sizes) or smoke")
+    t.add_argument("--seeds", type=int, default=1, help="seeds run in parallel (default: 1)")
+    t.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder (default: runs/train)")
+    t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    t.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
+    t.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     b = sub.add_parser("bench", help="speed measurements", description="Speed measurements.")
     bsub = b.add_subparsers(dest="what", required=True, metavar="WHAT")
@@ -105,12 +121,34 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.verb == "demo":
             return _demo(args)
+        if args.verb == "train":
+            return _train(args)
         if args.verb == "bench":
             return _bench(args)
     except ConfigError as e:
         print(f"mjx-mbrl: config error: {e}", file=sys.stderr)
         return 2
+    except CheckpointError as e:
+        print(f"mjx-mbrl: {e}", file=sys.stderr)
+        return 2
     return 1
+
+
+def _train(args) -> int:
+    from mjx_mbrl.config import preset
+    from mjx_mbrl.runner import run
+
+    if args.seeds < 1:
+        print("mjx-mbrl: --seeds must be positive", file=sys.stderr)
+        return 2
+    cfg = preset(args.preset)
+    rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
+               video=not args.no_video, seed0=args.seed)
+    last = max(r["episode"] for r in rows)
+    final = [r for r in rows if r["episode"] == last]
+    print(json.dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),
+                      "last_episode": {k: [r[k] for r in final] for k in ("return", "mean_speed_const", "fell")}}))
+    return 0
 
 
 def _bench(args) -> int:

@@ -133,6 +133,14 @@ class MPCConfig:
 
 
 @dataclass(frozen=True)
+class LoopConfig:
+    """The collect/train alternation (paper Sec. 2 and 5.2)."""
+
+    total_episodes: int = 36  # exploration episodes included (45,000 control steps)
+    episodes_per_round: int = 3  # MPC episodes collected with one model (retrain every 3)
+
+
+@dataclass(frozen=True)
 class BufferConfig:
     """On-device replay buffer: whole episodes, fixed capacity."""
 
@@ -149,6 +157,7 @@ class Config:
     explore: ExploreConfig = field(default_factory=ExploreConfig)
     cem: CEMConfig = field(default_factory=CEMConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
 
     @property
     def episode_steps(self) -> int:
@@ -160,7 +169,11 @@ class Config:
 
     @classmethod
     def laptop(cls) -> "Config":
-        return cls()
+        """A small learning run that finishes on a 2-core CPU: fewer episodes, a smaller model and
+        planner; robot, TG, task and control timing as in the paper."""
+        return cls(model=ModelConfig(hidden=(128,), multi_step=10, batch_size=128, epochs=15, steps_per_epoch=50),
+                   cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50),
+                   loop=LoopConfig(total_episodes=15), buffer=BufferConfig(capacity=15))
 
     @classmethod
     def smoke(cls) -> "Config":
@@ -168,6 +181,8 @@ class Config:
                    model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
                                      steps_per_epoch=5, val_every=2, val_windows=16),
                    buffer=BufferConfig(capacity=4),
+                   explore=ExploreConfig(episodes=1),
+                   loop=LoopConfig(total_episodes=4, episodes_per_round=3),
                    cem=CEMConfig(iterations=2, population=16, elites=4, horizon=24),
                    mpc=MPCConfig(replan_every=12, latency=4))
 
@@ -232,8 +247,17 @@ class Config:
         if mpc.latency + mpc.replan_every > c.horizon:
             raise ConfigError(f"mpc.latency + mpc.replan_every ({mpc.latency + mpc.replan_every}) exceeds "
                               f"cem.horizon ({c.horizon}): a plan would run out before the next one lands")
-        ex = self.explore
+        lp, ex = self.loop, self.explore
+        _positive("loop.total_episodes", lp.total_episodes)
+        _positive("loop.episodes_per_round", lp.episodes_per_round)
         _positive("explore.episodes", ex.episodes)
+        if ex.episodes > lp.total_episodes or (lp.total_episodes - ex.episodes) % lp.episodes_per_round:
+            raise ConfigError(
+                f"loop.total_episodes ({lp.total_episodes}) minus explore.episodes ({ex.episodes}) must be "
+                f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
+        if self.buffer.capacity < lp.total_episodes:
+            raise ConfigError(f"buffer.capacity ({self.buffer.capacity}) must hold loop.total_episodes "
+                              f"({lp.total_episodes})")
         for name in ("swing_std", "extension_std", "rate_std"):
             if getattr(ex, name) < 0:
                 raise ConfigError(f"explore.{name} must be >= 0, got {getattr(ex, name)}")

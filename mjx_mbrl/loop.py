@@ -64,3 +64,91 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None
     ep = Episode(obs=jnp.concatenate([state0.obs[None], obs]), actions=res.actions, length=length,
                  fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]))
     return ep, res
+
+
+# -- the learning loop: pure per-phase functions of a per-seed RunState --------------------------------
+
+
+@struct.dataclass
+class RunState:
+    buffer: object  # buffer.Buffer
+    train: object  # dynamics.TrainState
+    key: jax.Array
+    episodes: jax.Array  # () int32 episodes collected
+    env_steps: jax.Array  # () int32 valid transitions collected
+
+
+def phases(cfg: Config) -> list[str]:
+    """explore, then (train, collect) per round, then a last train so the saved model saw all data."""
+    rounds = (cfg.loop.total_episodes - cfg.explore.episodes) // cfg.loop.episodes_per_round
+    return ["explore"] + ["train", "collect"] * rounds + ["train"]
+
+
+def init_run(cfg: Config, model, key) -> RunState:
+    from mjx_mbrl import buffer, dynamics
+
+    k_model, k_run = jax.random.split(key)
+    spec = model.spec
+    return RunState(
+        buffer=buffer.empty(cfg.buffer.capacity, cfg.episode_steps, spec.obs_dim, spec.act_dim),
+        train=dynamics.init_train_state(model, cfg.model, k_model), key=k_run,
+        episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32))
+
+
+def _add(rs: RunState, eps: Episode) -> RunState:
+    from mjx_mbrl import buffer
+
+    buf = rs.buffer
+    for i in range(eps.length.shape[0]):
+        buf = buffer.add_episode(buf, eps.obs[i], eps.actions[i], eps.length[i])
+    return rs.replace(buffer=buf, episodes=rs.episodes + eps.length.shape[0],
+                      env_steps=rs.env_steps + jnp.sum(eps.length))
+
+
+def _episode_keys(rs: RunState, n: int):
+    # one stream per episode index, so that results do not depend on how phases are batched
+    return jax.vmap(lambda i: jax.random.fold_in(rs.key, i))(rs.episodes + jnp.arange(n))
+
+
+def explore_phase(robot: Robot, cfg: Config, rs: RunState):
+    """Initial exploration episodes (vmapped); returns (state, episodes)."""
+    eps = jax.vmap(lambda k: explore_episode(robot, cfg, k))(_episode_keys(rs, cfg.explore.episodes))
+    return _add(rs, eps), eps
+
+
+def train_phase(model, cfg: Config, rs: RunState):
+    """Retrain the model on everything in the buffer; returns (state, training metrics)."""
+    from mjx_mbrl import dynamics
+
+    key = jax.random.fold_in(jax.random.fold_in(rs.key, 1_000_003), rs.episodes)
+    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key)
+    return rs.replace(train=train), metrics
+
+
+def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
+    """One round of MPC episodes with the current best model (vmapped: the model is fixed within a
+    round); returns (state, episodes, planner results)."""
+    ctrl = mpc.model_controller(cfg, model, rs.train.best, robot.action_low, robot.action_high)
+    eps, res = jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k))(_episode_keys(rs, cfg.loop.episodes_per_round))
+    return _add(rs, eps), eps, res
+
+
+def episode_metrics(cfg: Config, ep: Episode) -> dict:
+    """Return, speeds and tracking error of one episode from its observations (true states)."""
+    from mjx_mbrl import buffer, tasks
+
+    T = ep.actions.shape[0]
+    dt = cfg.robot.control_dt
+    t = jnp.arange(1, T + 1)
+    valid = t <= ep.length
+    hist = jax.vmap(lambda k: buffer.history_at(ep.obs, k, cfg.robot.history))(t)
+    rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task)[0])(hist, ep.actions, t)
+    v = ep.obs[1:, 0]
+    v_des = tasks.desired_speed(t * dt, cfg.task)
+    const = valid & (t * dt >= cfg.task.ramp_time)
+    mean = lambda x, m: jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    # return: the reward integrated over the episode (sum of r dt, 7.5 s at the paper's sizes), the
+    # scale on which the paper's Table 1 values (about -0.4 for a good gait) read as a tracking error
+    return {"return": jnp.sum(jnp.where(valid, rewards, 0.0)) * dt, "mean_speed": mean(v, valid),
+            "mean_speed_const": mean(v, const), "tracking_error": mean(jnp.abs(v - v_des), valid),
+            "fell": ep.fell, "length": ep.length}

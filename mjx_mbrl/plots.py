@@ -49,3 +49,74 @@ def plot_open_loop(path, t, true, preds: dict, ylabel="forward velocity (m/s)",
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_learning_curve(path, rows: list[dict]) -> None:
+    """Return and mean forward speed per episode, mean and range over seeds (paper Fig. 4b, 6a)."""
+    plt = _plt()
+    episodes = sorted({r["episode"] for r in rows})
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for ax, key, label in [(axes[0], "return", "return (sum of r dt)"), (axes[1], "mean_speed_const",
+                                                                         "mean speed after the ramp (m/s)")]:
+        vals = [[r[key] for r in rows if r["episode"] == e] for e in episodes]
+        mean = np.array([np.mean(v) for v in vals])
+        ax.fill_between(episodes, [min(v) for v in vals], [max(v) for v in vals], alpha=0.25)
+        ax.plot(episodes, mean, "o-", ms=3)
+        explore = [e for e in episodes if any(r["kind"] == "explore" for r in rows if r["episode"] == e)]
+        if explore:
+            ax.axvspan(min(explore) - 0.5, max(explore) + 0.5, color="0.9", label="exploration")
+            ax.legend(fontsize=8)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(label)
+    n_seeds = len({r["seed"] for r in rows})
+    fig.suptitle(f"Learning curve ({n_seeds} seed{'s' if n_seeds > 1 else ''}: mean and range)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_speed_tracking(path, cfg, obs, title="Speed tracking, last episode") -> None:
+    """Forward speed vs the desired profile (paper Fig. 4b). obs: (T + 1, 18)."""
+    from mjx_mbrl import tasks
+
+    plt = _plt()
+    t = cfg.robot.control_dt * np.arange(obs.shape[0])
+    fig, ax = plt.subplots(figsize=(8, 3.4))
+    ax.plot(t, obs[:, 0], label="forward speed", lw=1)
+    ax.plot(t, np.asarray(tasks.desired_speed(t, cfg.task)), "k--", label="desired")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("speed (m/s)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_gait(path, cfg, obs, actions, seconds: float = 1.5, title="Gait, last episode") -> None:
+    """Swing angle of each leg with its stance phases shaded (paper Fig. 4c), over the last
+    `seconds` of an episode. obs: (T + 1, 18), actions: (T, 12)."""
+    import jax.numpy as jnp
+
+    from mjx_mbrl import legs, tg
+
+    del actions
+    plt = _plt()
+    dt = cfg.robot.control_dt
+    n = min(obs.shape[0] - 1, int(round(seconds / dt)))
+    o = obs[-n:]
+    t = dt * np.arange(obs.shape[0] - n, obs.shape[0])
+    swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, 6:14]))[0]) * np.pi / 4  # radians
+    stance = np.asarray(tg.in_stance(jnp.asarray(o[:, 14:18]), cfg.tg))
+    fig, axes = plt.subplots(4, 1, figsize=(8, 6), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.fill_between(t, 0, 1, where=stance[:, i], color="navy", alpha=0.25, step="mid",
+                        transform=ax.get_xaxis_transform(), label="stance" if i == 0 else None)
+        ax.plot(t, swing[:, i], color="k", lw=1)
+        ax.set_ylabel(f"{LEG_NAMES[i]}\nswing (rad)")
+    axes[0].set_title(title)
+    axes[0].legend(fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
