@@ -40,9 +40,9 @@ class CEMResult:
     elite_returns: jax.Array  # (iterations,) mean elite return per iteration
 
 
-def sequence_return(step: Callable, reward: Callable, state, actions):
+def sequence_return(step: Callable, reward: Callable, state, actions, unroll: int = 1):
     """Sum of reward(next state, action) along a rollout of `actions` (H, A) from `state`."""
-    _, r = rollout(step, state, actions, reward)
+    _, r = rollout(step, state, actions, reward, unroll)
     return jnp.sum(r)
 
 
@@ -55,7 +55,7 @@ def plan(cfg: CEMConfig, step: Callable, reward: Callable, state, mean, key, low
     half = 0.5 * (high - low)
     std0 = jnp.broadcast_to(cfg.init_std * half, mean.shape)
     floor = cfg.min_std * half
-    evaluate = jax.vmap(lambda a: sequence_return(step, reward, state, a))
+    evaluate = jax.vmap(lambda a: sequence_return(step, reward, state, a, cfg.unroll))
 
     def iteration(carry, k):
         mu, sigma, best, best_r = carry

@@ -62,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     t.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a config field, e.g. --set cem.horizon=50 (repeatable)")
 
     b = sub.add_parser("bench", help="speed measurements", description="Speed measurements.")
     bsub = b.add_subparsers(dest="what", required=True, metavar="WHAT")
@@ -91,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--seeds", type=_int_list, default=[1, 128], help="vmapped plans (default: 1,128)")
     bp.add_argument("--repeats", type=int, default=30, help="timed runs (default: 30)")
     bp.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    bp.add_argument("--unroll", type=_int_list, default=[1], help="scan unroll values to try (default: 1)")
     bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
     return p
 
@@ -141,7 +144,7 @@ def _train(args) -> int:
     if args.seeds < 1:
         print("mjx-mbrl: --seeds must be positive", file=sys.stderr)
         return 2
-    cfg = preset(args.preset)
+    cfg = preset(args.preset).override(args.set).validate()
     rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
                video=not args.no_video, seed0=args.seed)
     last = max(r["episode"] for r in rows)
@@ -162,8 +165,10 @@ def _bench(args) -> int:
             return 2
         from mjx_mbrl.bench import bench_plan
 
-        for n in args.seeds:
-            row = bench_plan(cfg, n, args.repeats)
+        import dataclasses
+
+        for n, u in [(n, u) for u in args.unroll for n in args.seeds]:
+            row = bench_plan(cfg.replace(cem=dataclasses.replace(cfg.cem, unroll=u)).validate(), n, args.repeats)
             print(json.dumps(row) if args.json else
                   f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']}: median "
                   f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "

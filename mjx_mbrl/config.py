@@ -121,6 +121,7 @@ class CEMConfig:
     gamma: float = 0.5  # time correlation of the sampling noise (Eq. 3)
     init_std: float = 0.5  # initial std, as a fraction of each action's half range
     min_std: float = 0.02  # std floor, same units
+    unroll: int = 1  # scan unrolling of the planning rollouts (a speed knob; results unchanged)
 
 
 @dataclass(frozen=True)
@@ -231,7 +232,7 @@ class Config:
             _positive(f"model.{name}", getattr(md, name))
         _positive("buffer.capacity", self.buffer.capacity)
         c, mpc = self.cem, self.mpc
-        for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std"):
+        for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll"):
             _positive(f"cem.{name}", getattr(c, name))
         if c.elites > c.population:
             raise ConfigError(f"cem.elites ({c.elites}) exceeds cem.population ({c.population})")
@@ -264,6 +265,33 @@ class Config:
         if not 0.0 <= ex.gamma < 1.0:
             raise ConfigError(f"explore.gamma must lie in [0, 1), got {ex.gamma}")
         return self
+
+    def override(self, assignments: list[str]) -> "Config":
+        """Apply "section.field=value" strings (e.g. "cem.horizon=50", "model.hidden=128,128")."""
+        cfg = self
+        for text in assignments:
+            if "=" not in text:
+                raise ConfigError(f"--set expects section.field=value, got {text!r}")
+            path, value = text.split("=", 1)
+            section, _, name = path.partition(".")
+            sub = getattr(cfg, section, None) if section else None
+            if not dataclasses.is_dataclass(sub) or not name or not hasattr(sub, name):
+                known = ", ".join(f.name for f in dataclasses.fields(Config))
+                raise ConfigError(f"--set: unknown field {path!r} (sections: {known})")
+            current = getattr(sub, name)
+            try:
+                if isinstance(current, bool):
+                    if value.lower() not in ("true", "false", "1", "0"):
+                        raise ValueError
+                    new = value.lower() in ("true", "1")
+                elif isinstance(current, tuple):
+                    new = tuple(type(current[0] if current else 0.0)(v) for v in value.split(",") if v)
+                else:
+                    new = type(current)(value)
+            except ValueError:
+                raise ConfigError(f"{path}: cannot read {value!r} as {type(current).__name__}") from None
+            cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sub, **{name: new})})
+        return cfg
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -11,11 +11,11 @@ from typing import Callable
 import jax
 
 
-def rollout(step: Callable, state, inputs, record: Callable = lambda s, x: s):
+def rollout(step: Callable, state, inputs, record: Callable = lambda s, x: s, unroll: int = 1):
     """step(state, input) -> state, scanned over inputs (T, ...).
 
     Returns (final state, record(new state, input) stacked over the T steps)."""
     def body(s, x):
         s = step(s, x)
         return s, record(s, x)
-    return jax.lax.scan(body, state, inputs)
+    return jax.lax.scan(body, state, inputs, unroll=unroll)
