@@ -250,10 +250,6 @@ def init_train_state(model: Dynamics, mcfg: ModelConfig, key) -> TrainState:
     return TrainState(mp, mp, make_optimizer(mcfg).init(mp.net), jnp.zeros((), jnp.int32))
 
 
-def window_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid):
-    return multi_step_loss(model, mp, hist0, actions, obs, valid)
-
-
 def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key):
     """One training phase on everything in the buffer: refit the normaliser, then `epochs` epochs
     of `steps_per_epoch` Adam updates on uniformly drawn n-step windows; keep the epoch with the
@@ -271,13 +267,13 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask)
 
     def val_loss(mp):
-        return window_loss(model, mp, *val_batch)
+        return multi_step_loss(model, mp, *val_batch)
 
     def update(carry, k):
         net, opt_state = carry
         batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask)
         loss, grads = jax.value_and_grad(
-            lambda w: window_loss(model, ModelParams(w, norm), *batch))(net)
+            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
         return (optax.apply_updates(net, upd), opt_state), loss
 

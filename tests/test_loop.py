@@ -87,6 +87,15 @@ def test_config_errors_name_the_field(change, field):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("assignment, field", [
+    ("cem.horizon=abc", "cem.horizon"), ("cem.nope=1", "cem.nope"), ("mpc.mode=fast", "mpc.mode"),
+    ("cem.horizon=0", "cem.horizon")])
+def test_overrides_fail_naming_the_field(assignment, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        Config().override([assignment]).validate()
+    assert Config().override(["cem.horizon=50", "model.hidden=64,64"]).validate().model.hidden == (64, 64)
+
+
 def test_unknown_preset_is_one_line_before_any_compile():
     r = _cli("train", "--preset", "huge")
     assert r.returncode == 2 and "Traceback" not in r.stderr and "huge" in r.stderr
