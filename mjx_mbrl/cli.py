@@ -65,6 +65,32 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a config field, e.g. --set cem.horizon=50 (repeatable)")
 
+    z = sub.add_parser(
+        "zero-shot", help="plan for a new reward through a trained model (no new data, no training)",
+        description="Load the model and normaliser from a `train` checkpoint and run the MPC "
+                    "controller with a new task's reward in MJX. Collects no data and trains nothing. "
+                    "Writes metrics.jsonl, summary.json, speed_tracking.png, xy.png, zero_shot.mp4 and "
+                    "rollout_latest.npz to --out. Tasks: forward, backward, turn_left, turn_right, "
+                    "speed:<v> (e.g. speed:0.4), and any registered with mjx_mbrl.tasks.register.")
+    z.add_argument("--checkpoint", type=Path, required=True, help="a train --out folder or its checkpoints/")
+    z.add_argument("--task", required=True, help="task name (see above)")
+    z.add_argument("--episodes", type=int, default=1, help="episodes per seed (default: 1)")
+    z.add_argument("--seeds", type=int, default=1,
+                   help="evaluation seeds; seed k plans through training seed k mod N's model (default: 1)")
+    z.add_argument("--out", type=Path, default=Path("runs/zero_shot"), help="output folder (default: runs/zero_shot)")
+    z.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
+    z.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
+
+    r = sub.add_parser(
+        "render", help="render a saved rollout to MP4 (optionally two side by side)",
+        description="Render one episode of a saved rollout (rollout_latest.npz from train or "
+                    "zero-shot) offscreen at real-time speed with a camera that follows the robot.")
+    r.add_argument("rollout", type=Path, help="a rollout_latest.npz")
+    r.add_argument("--compare", type=Path, default=None, help="a second rollout, rendered beside the first")
+    r.add_argument("--seed", type=int, default=0, help="seed index (default: 0)")
+    r.add_argument("--episode", type=int, default=-1, help="episode index within the file (default: last)")
+    r.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path (default: rollout.mp4)")
+
     b = sub.add_parser("bench", help="speed measurements", description="Speed measurements.")
     bsub = b.add_subparsers(dest="what", required=True, metavar="WHAT")
     bs = bsub.add_parser(
@@ -126,6 +152,10 @@ def main(argv: list[str] | None = None) -> int:
             return _demo(args)
         if args.verb == "train":
             return _train(args)
+        if args.verb == "zero-shot":
+            return _zero_shot(args)
+        if args.verb == "render":
+            return _render(args)
         if args.verb == "bench":
             return _bench(args)
     except ConfigError as e:
@@ -135,6 +165,33 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2
     return 1
+
+
+def _zero_shot(args) -> int:
+    from mjx_mbrl.runner import zero_shot
+
+    if args.seeds < 1 or args.episodes < 1:
+        print("mjx-mbrl: --seeds and --episodes must be positive", file=sys.stderr)
+        return 2
+    print(json.dumps(zero_shot(args.checkpoint, args.task, args.episodes, args.seeds, args.out,
+                               video=not args.no_video, seed0=args.seed), indent=1))
+    return 0
+
+
+def _render(args) -> int:
+    from mjx_mbrl.render import RenderError, render_saved
+
+    for p in [args.rollout] + ([args.compare] if args.compare else []):
+        if not p.is_file():
+            print(f"mjx-mbrl: no such rollout file: {p}", file=sys.stderr)
+            return 2
+    try:
+        n = render_saved(args.rollout, args.out, args.seed, args.episode, args.compare)
+    except (RenderError, ValueError, KeyError) as e:
+        print(f"mjx-mbrl: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps({"out": str(args.out), "frames": n}))
+    return 0
 
 
 def _train(args) -> int:

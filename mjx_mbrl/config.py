@@ -77,10 +77,13 @@ class RobotConfig:
 class TaskConfig:
     """Speed-profile task (paper Sec. 5.1)."""
 
-    name: str = "forward"
+    name: str = "forward"  # see tasks.py: forward, backward, turn_left, turn_right, speed:<v>
     top_speed: float = 0.66  # m/s
     ramp_time: float = 3.0  # s
     episode_time: float = 7.5  # s
+    backward_speed: float = -0.3  # m/s, the backward task's target
+    yaw_rate: float = 15.0  # deg/s, the turning tasks' target magnitude
+    yaw_rate_weight: float = 0.001  # per deg/s of yaw-rate error (paper Sec. 5.3)
 
 
 @dataclass(frozen=True)
@@ -210,10 +213,9 @@ class Config:
         if not 0.0 <= tg.nominal_rate <= r.max_phase_rate:
             raise ConfigError(
                 f"tg.frequency ({tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
-        from mjx_mbrl.tasks import TASKS  # tasks imports this module
+        from mjx_mbrl import tasks  # tasks imports this module
 
-        if task.name not in TASKS:
-            raise ConfigError(f"task.name: unknown task {task.name!r}; known: {', '.join(TASKS)}")
+        tasks.get(task.name)  # raises ConfigError naming task.name
         _positive("task.episode_time", task.episode_time)
         _positive("task.ramp_time", task.ramp_time)
         if task.episode_time < r.control_dt:

@@ -125,11 +125,16 @@ def train_phase(model, cfg: Config, rs: RunState):
     return rs.replace(train=train), metrics
 
 
+def model_episodes(robot: Robot, model, cfg: Config, params, keys):
+    """MPC episodes (vmapped over keys) planned through the learned model with `params`."""
+    ctrl = mpc.model_controller(cfg, model, params, robot.action_low, robot.action_high)
+    return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k))(keys)
+
+
 def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
     """One round of MPC episodes with the current best model (vmapped: the model is fixed within a
     round); returns (state, episodes, planner results)."""
-    ctrl = mpc.model_controller(cfg, model, rs.train.best, robot.action_low, robot.action_high)
-    eps, res = jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k))(_episode_keys(rs, cfg.loop.episodes_per_round))
+    eps, res = model_episodes(robot, model, cfg, rs.train.best, _episode_keys(rs, cfg.loop.episodes_per_round))
     return _add(rs, eps), eps, res
 
 
@@ -142,13 +147,14 @@ def episode_metrics(cfg: Config, ep: Episode) -> dict:
     t = jnp.arange(1, T + 1)
     valid = t <= ep.length
     hist = jax.vmap(lambda k: buffer.history_at(ep.obs, k, cfg.robot.history))(t)
-    rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task)[0])(hist, ep.actions, t)
+    rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task, dt)[0])(hist, ep.actions, t)
     v = ep.obs[1:, 0]
     v_des = tasks.desired_speed(t * dt, cfg.task)
     const = valid & (t * dt >= cfg.task.ramp_time)
     mean = lambda x, m: jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    yaw_rate = jax.vmap(lambda h: tasks.yaw_rate_deg(h, dt))(hist)
     # return: the reward integrated over the episode (sum of r dt, 7.5 s at the paper's sizes), the
     # scale on which the paper's Table 1 values (about -0.4 for a good gait) read as a tracking error
     return {"return": jnp.sum(jnp.where(valid, rewards, 0.0)) * dt, "mean_speed": mean(v, valid),
             "mean_speed_const": mean(v, const), "tracking_error": mean(jnp.abs(v - v_des), valid),
-            "fell": ep.fell, "length": ep.length}
+            "mean_yaw_rate_const": mean(yaw_rate, const), "fell": ep.fell, "length": ep.length}

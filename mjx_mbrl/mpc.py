@@ -99,7 +99,7 @@ class ModelState:
 def task_reward(cfg: Config) -> Callable:
     """reward(state with .history and .t, action): the configured task on the newest observation."""
     dt = cfg.robot.control_dt
-    return lambda s, a: tasks.reward(s.history, a, s.t * dt, cfg.task)[0]
+    return lambda s, a: tasks.reward(s.history, a, s.t * dt, cfg.task, dt)[0]
 
 
 def model_controller(cfg: Config, model, params, low, high) -> Controller:

@@ -120,3 +120,22 @@ def plot_gait(path, cfg, obs, actions, seconds: float = 1.5, title="Gait, last e
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_xy(path, xy, lengths, title="Base trajectory") -> None:
+    """x-y path of the base (paper Fig. 5b). xy: (seeds, T + 1, 2); lengths: (seeds,) valid steps."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    for s in range(xy.shape[0]):
+        p = xy[s, : int(lengths[s]) + 1]
+        ax.plot(p[:, 0], p[:, 1], lw=1.2, label=f"seed {s}")
+        ax.plot(p[:1, 0], p[:1, 1], "ko", ms=3)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title, fontsize=10)
+    if xy.shape[0] <= 8:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -46,3 +46,27 @@ def render_rollout(path, mj_model, qpos, control_dt: float, fps: int = 30, **kw)
     frames = render_frames(mj_model, qpos, every=every, **kw)
     write_video(path, frames, fps=1.0 / (every * control_dt))
     return len(frames)
+
+
+def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps: int = 30) -> int:
+    """Render one episode of a saved rollout (`rollout_latest.npz` of train or zero-shot) to MP4 at
+    real-time speed; with `compare`, the same episode of a second rollout side by side."""
+    import mujoco
+
+    from mjx_mbrl.config import ASSET, Config
+
+    model = mujoco.MjModel.from_xml_path(str(ASSET))
+    dt = Config().robot.control_dt
+    every = max(1, int(round(1.0 / (fps * dt))))
+    videos = []
+    for p in [path] + ([compare] if compare else []):
+        data = np.load(p)
+        qpos, length = data["qpos"], data["length"]
+        if not (-qpos.shape[0] <= seed < qpos.shape[0] and -qpos.shape[1] <= episode < qpos.shape[1]):
+            raise ValueError(f"{p} holds {qpos.shape[0]} seed(s) x {qpos.shape[1]} episode(s); "
+                             f"no seed {seed} episode {episode}")
+        videos.append(render_frames(model, qpos[seed, episode, : int(length[seed, episode]) + 1], every=every))
+    n = max(len(v) for v in videos)
+    frames = [np.concatenate([v[min(i, len(v) - 1)] for v in videos], axis=1) for i in range(n)]
+    write_video(out, frames, fps=1.0 / (every * dt))
+    return len(frames)

@@ -34,7 +34,7 @@ class Runner:
         self.explore = jax.jit(jax.vmap(lambda rs: loop.explore_phase(r, cfg, rs)))
         self.train = jax.jit(jax.vmap(lambda rs: loop.train_phase(m, cfg, rs)))
         self.collect = jax.jit(jax.vmap(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2]))
-        self.metrics = jax.jit(jax.vmap(jax.vmap(lambda ep: loop.episode_metrics(cfg, ep))))
+        self.metrics = episode_metrics_fn(cfg)
 
     def init(self, seed0: int = 0):
         keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed0), s))(jnp.arange(self.seeds))
@@ -81,7 +81,8 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
         else:
             first = int(rs.episodes[0])
             rs, eps = (runner.explore(rs) if kind == "explore" else runner.collect(rs))
-            new_rows = _rows(runner, eps, first, rs, kind)
+            before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
+            new_rows = _rows(runner.metrics(eps), eps.length, first, before, kind)
             rows += new_rows
             last_eps = eps
             info = {"returns": [r["return"] for r in new_rows if r["episode"] == new_rows[-1]["episode"]]}
@@ -108,20 +109,27 @@ def _bar(total, start, enabled):
                 dynamic_ncols=True)
 
 
-def _rows(runner: Runner, eps, first: int, rs, kind: str) -> list[dict]:
-    m = jax.tree.map(np.asarray, runner.metrics(eps))
-    n = m["return"].shape[1]
-    lengths = np.asarray(eps.length)
+def episode_metrics_fn(cfg: Config):
+    """Jitted metrics of a (seeds, episodes) batch of episodes."""
+    return jax.jit(jax.vmap(jax.vmap(lambda ep: loop.episode_metrics(cfg, ep))))
+
+
+def _rows(metrics: dict, lengths, first: int, steps_before, kind: str) -> list[dict]:
+    """One row per seed and episode. metrics: arrays (seeds, episodes); lengths likewise;
+    steps_before (seeds,): valid transitions collected before these episodes."""
+    m = jax.tree.map(np.asarray, metrics)
+    lengths = np.asarray(lengths)
     rows = []
-    for s in range(runner.seeds):
-        steps_before = int(np.asarray(rs.env_steps)[s]) - int(lengths[s].sum())
-        for j in range(n):
-            steps_before += int(lengths[s, j])
+    for s in range(lengths.shape[0]):
+        steps = int(steps_before[s])
+        for j in range(lengths.shape[1]):
+            steps += int(lengths[s, j])
             rows.append({
-                "seed": s, "episode": first + j, "kind": kind, "env_steps": steps_before,
+                "seed": s, "episode": first + j, "kind": kind, "env_steps": steps,
                 "return": round(float(m["return"][s, j]), 5), "mean_speed": round(float(m["mean_speed"][s, j]), 5),
                 "mean_speed_const": round(float(m["mean_speed_const"][s, j]), 5),
-                "tracking_error": round(float(m["tracking_error"][s, j]), 5), "fell": bool(m["fell"][s, j]),
+                "tracking_error": round(float(m["tracking_error"][s, j]), 5),
+                "mean_yaw_rate_const": round(float(m["mean_yaw_rate_const"][s, j]), 4), "fell": bool(m["fell"][s, j]),
                 "length": int(m["length"][s, j])})
     return rows
 
@@ -153,3 +161,79 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
             render_rollout(out / "last_episode.mp4", runner.robot.mj_model, qpos, cfg.robot.control_dt)
         except RenderError as e:
             print(f"mjx-mbrl: {e}", file=sys.stderr)
+
+
+# -- reusing a trained model: zero-shot tasks ------------------------------------------------------------
+
+
+def checkpoint_dir(path) -> Path:
+    """A run folder (holding checkpoints/) or the checkpoints folder itself."""
+    path = Path(path)
+    return path / "checkpoints" if (path / "checkpoints").is_dir() else path
+
+
+def load_run(path):
+    """(config, RunState of all training seeds, meta) from a `train` checkpoint alone."""
+    ckpt = checkpoint_dir(path)
+    step, cfg, meta = checkpoint.load_meta(ckpt)
+    seeds = meta.get("seeds")
+    if not seeds:
+        raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
+    model = dynamics.build(cfg)
+    template = jax.eval_shape(jax.vmap(lambda k: loop.init_run(cfg, model, k)), jax.random.split(jax.random.PRNGKey(0), seeds))
+    return cfg, checkpoint.restore(ckpt, template, step, cfg), meta
+
+
+def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0) -> dict:
+    """Plan for a new task through a trained model: no data is added and nothing is trained.
+    Evaluation seed k uses training seed k mod (training seeds)'s model."""
+    import dataclasses
+
+    from mjx_mbrl import plots, tasks
+
+    cfg, rs, meta = load_run(path)
+    cfg = cfg.replace(task=dataclasses.replace(cfg.task, name=task)).validate()
+    spec = tasks.get(task)
+    n_train = meta["seeds"]
+    robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
+    params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
+    base = jax.random.fold_in(jax.random.PRNGKey(seed0), 77_777)  # streams unlike training's
+    keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
+        jnp.arange(episodes)))(jnp.arange(seeds))
+    print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through the trained model "
+          f"(compiling first)...", file=sys.stderr)
+    t0 = time.perf_counter()
+    eps, _ = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k)))(params, keys)
+    jax.block_until_ready(eps)
+    wall = time.perf_counter() - t0
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = _rows(episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
+    for r in rows:
+        r["task"] = task
+        r["model_seed"] = r["seed"] % n_train
+    _write_metrics(out, rows)
+    _save_rollout(out, eps, 0)
+    obs0 = np.asarray(eps.obs[0, 0])
+    plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
+    plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
+                  title=f"{task}: base trajectory, episode 0 of each seed")
+    files = ["metrics.jsonl", "summary.json", "rollout_latest.npz", "speed_tracking.png", "xy.png"]
+    if video:
+        from mjx_mbrl.render import RenderError, render_rollout
+
+        try:
+            render_rollout(out / "zero_shot.mp4", robot.mj_model, np.asarray(eps.qpos[0, 0]), cfg.robot.control_dt)
+            files.append("zero_shot.mp4")
+        except RenderError as e:
+            print(f"mjx-mbrl: {e}", file=sys.stderr)
+    keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
+    summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
+               "falls": sum(r["fell"] for r in rows),
+               **{k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys_},
+               "desired_speed_const": round(float(spec.speed(jnp.float32(cfg.task.episode_time), cfg.task)), 4),
+               "files": files}
+    if spec.yaw_rate is not None:
+        summary["desired_yaw_rate"] = float(spec.yaw_rate(jnp.float32(0.0), cfg.task))
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary

@@ -1,42 +1,118 @@
-"""Tasks: rewards as named terms on the observation, and their desired-signal profiles.
+"""Tasks: rewards as named terms on the observation, their desired-signal profiles, a registry.
 
 The robot computes no reward; a task maps (observation history, action, time) to reward terms, so
-a planner can swap the task without touching the robot or the learned model.
+a planner can swap the task without touching the robot or the learned model (paper Sec. 5.3).
 
-forward (paper Sec. 5.1): r = -|v - v_des| - 0.001 |yaw| - 0.01 (roll^2 + pitch^2), with v the
-forward speed and v_des ramping linearly from 0 to 0.66 m/s over 3 s, then holding.
+Registered tasks (v = forward speed in the heading frame, (r, p, y) = roll, pitch, yaw):
+  forward     r = -|v - v_des| - 0.001 |y| - 0.01 (r^2 + p^2), v_des ramping 0 -> top_speed over
+              ramp_time, then holding (paper Sec. 5.1: 0.66 m/s over 3 s)
+  backward    the same with v_des ramping to backward_speed (default -0.3 m/s)
+  turn_left   r = -|v - v_des| - w |y' - y'_des| - 0.01 (r^2 + p^2) (paper Sec. 5.3), forward
+  turn_right  v_des as above, y'_des = +-yaw_rate deg/s, y' by finite difference of the last two
+              observations; the yaw rate enters in deg/s with weight w = yaw_rate_weight (0.001)
+  speed:<v>   forward's reward with a constant v_des = <v> m/s, e.g. speed:0.4
+
+Add your own with `register(name, terms, speed, yaw_rate=None)`; see README.md.
 """
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from typing import Callable, Optional
+
 import jax.numpy as jnp
 
-from mjx_mbrl.config import TaskConfig
+from mjx_mbrl.config import ConfigError, TaskConfig
 from mjx_mbrl.robot import RPY, VEL
 
 
+@dataclass(frozen=True)
+class Task:
+    name: str
+    terms: Callable  # (history (..., H, 18), action, t (s), TaskConfig, dt) -> {term: reward}
+    speed: Callable  # (t, TaskConfig) -> desired forward speed (m/s)
+    yaw_rate: Optional[Callable] = None  # (t, TaskConfig) -> desired yaw rate (deg/s), if tracked
+
+
+_REGISTRY: dict[str, Task] = {}
+
+
+def register(name: str, terms: Callable, speed: Callable, yaw_rate: Optional[Callable] = None) -> Task:
+    """Make a task available by name (to --task, TaskConfig.name and the planner)."""
+    if ":" in name:
+        raise ValueError(f"task names may not contain ':' (reserved for speed:<v>): {name!r}")
+    _REGISTRY[name] = Task(name, terms, speed, yaw_rate)
+    return _REGISTRY[name]
+
+
+def names() -> list[str]:
+    return sorted(_REGISTRY) + ["speed:<v>"]
+
+
+def get(name: str) -> Task:
+    if name.startswith("speed:"):
+        try:
+            v = float(name.split(":", 1)[1])
+        except ValueError:
+            raise ConfigError(f"task.name: cannot read a speed from {name!r}; use e.g. speed:0.4") from None
+        return Task(name, lambda h, a, t, c, dt: tracking_terms(h, v + 0.0 * t), lambda t, c: v + 0.0 * t)
+    if name not in _REGISTRY:
+        raise ConfigError(f"task.name: unknown task {name!r}; known: {', '.join(names())}")
+    return _REGISTRY[name]
+
+
+def ramp(t, top: float, ramp_time: float):
+    return top * jnp.clip(t / ramp_time, 0.0, 1.0)
+
+
 def desired_speed(t, task: TaskConfig):
-    """Desired forward speed (m/s) at time t (s)."""
-    return task.top_speed * jnp.clip(t / task.ramp_time, 0.0, 1.0)
+    """Desired forward speed (m/s) of the configured task at time t (s)."""
+    return get(task.name).speed(t, task)
 
 
-def forward_terms(history, action, t, task: TaskConfig) -> dict:
-    """history: (..., H, 18), the newest observation last; t: time (s) of that observation."""
-    del action
-    obs = history[..., -1, :]
-    v = obs[..., VEL][..., 0]
+def yaw_rate_deg(history, dt: float):
+    """Yaw rate (deg/s) by finite difference of the last two observations (yaw wrapped)."""
+    d = history[..., -1, RPY][..., 2] - history[..., -2, RPY][..., 2]
+    return jnp.degrees(jnp.mod(d + math.pi, 2 * math.pi) - math.pi) / dt
+
+
+def _tilt(obs):
     rpy = obs[..., RPY]
-    return {
-        "speed": -jnp.abs(v - desired_speed(t, task)),
-        "yaw": -0.001 * jnp.abs(rpy[..., 2]),
-        "tilt": -0.01 * (rpy[..., 0] ** 2 + rpy[..., 1] ** 2),
-    }
+    return -0.01 * (rpy[..., 0] ** 2 + rpy[..., 1] ** 2)
 
 
-TASKS = {"forward": forward_terms}
+def tracking_terms(history, v_des) -> dict:
+    """Speed tracking with the heading held: the forward task's three terms."""
+    obs = history[..., -1, :]
+    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des),
+            "yaw": -0.001 * jnp.abs(obs[..., RPY][..., 2]), "tilt": _tilt(obs)}
 
 
-def reward(history, action, t, task: TaskConfig):
-    """Total reward and its named terms."""
-    terms = TASKS[task.name](history, action, t, task)
+def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float) -> dict:
+    obs = history[..., -1, :]
+    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des),
+            "yaw_rate": -weight * jnp.abs(yaw_rate_deg(history, dt) - yaw_rate_des), "tilt": _tilt(obs)}
+
+
+def _forward_speed(t, c: TaskConfig):
+    return ramp(t, c.top_speed, c.ramp_time)
+
+
+def _backward_speed(t, c: TaskConfig):
+    return ramp(t, c.backward_speed, c.ramp_time)
+
+
+register("forward", lambda h, a, t, c, dt: tracking_terms(h, _forward_speed(t, c)), _forward_speed)
+register("backward", lambda h, a, t, c, dt: tracking_terms(h, _backward_speed(t, c)), _backward_speed)
+for _name, _sign in (("turn_left", 1.0), ("turn_right", -1.0)):
+    register(_name,
+             lambda h, a, t, c, dt, s=_sign: turning_terms(h, _forward_speed(t, c), s * c.yaw_rate,
+                                                          c.yaw_rate_weight, dt),
+             _forward_speed, lambda t, c, s=_sign: s * c.yaw_rate + 0.0 * t)
+
+
+def reward(history, action, t, task: TaskConfig, dt: float):
+    """Total reward and its named terms. history: (..., H, 18), newest last; t: its time (s)."""
+    terms = get(task.name).terms(history, action, t, task, dt)
     return sum(terms.values()), terms

@@ -1,26 +1,65 @@
-"""The forward task's reward against the paper's formula in NumPy."""
+"""Every registered reward against an independent NumPy implementation of its formula."""
+
+import math
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from mjx_mbrl import tasks
-from mjx_mbrl.config import TaskConfig
+from mjx_mbrl.config import ConfigError, TaskConfig
+
+DT = 0.006
 
 
-def test_forward_reward_matches_formula():
+def np_ramp(t, top, ramp=3.0):
+    return np.where(t < ramp, top * t / ramp, top)
+
+
+def np_reward(name, hist, t):
+    obs, prev = hist[:, -1], hist[:, -2]
+    v, roll, pitch, yaw = obs[:, 0], obs[:, 3], obs[:, 4], obs[:, 5]
+    tilt = -0.01 * (roll**2 + pitch**2)
+    if name in ("forward", "backward") or name.startswith("speed:"):
+        v_des = {"forward": np_ramp(t, 0.66), "backward": np_ramp(t, -0.3)}.get(name)
+        if v_des is None:
+            v_des = float(name.split(":")[1]) * np.ones_like(t)
+        return -np.abs(v - v_des) - 0.001 * np.abs(yaw) + tilt
+    dyaw = (yaw - prev[:, 5] + math.pi) % (2 * math.pi) - math.pi
+    rate = np.degrees(dyaw) / DT
+    rate_des = 15.0 if name == "turn_left" else -15.0
+    return -np.abs(v - np_ramp(t, 0.66)) - 0.001 * np.abs(rate - rate_des) + tilt
+
+
+@pytest.mark.parametrize("name", ["forward", "backward", "turn_left", "turn_right", "speed:0.4", "speed:-0.2"])
+def test_reward_matches_formula(name):
     rng = np.random.default_rng(0)
-    task = TaskConfig()
-    hist = rng.normal(size=(64, 4, 18)).astype(np.float32)
-    t = rng.uniform(0, 7.5, 64).astype(np.float32)
-    total, terms = tasks.reward(jnp.asarray(hist), jnp.zeros((64, 12)), jnp.asarray(t), task)
-    obs = hist[:, -1]
-    v_des = np.where(t < 3.0, 0.66 * t / 3.0, 0.66)
-    want = -np.abs(obs[:, 0] - v_des) - 0.001 * np.abs(obs[:, 5]) - 0.01 * (obs[:, 3] ** 2 + obs[:, 4] ** 2)
-    np.testing.assert_allclose(np.asarray(total), want, rtol=1e-5, atol=1e-6)
-    assert set(terms) == {"speed", "yaw", "tilt"}
+    hist = rng.normal(size=(256, 4, 18)).astype(np.float32) * 0.3
+    hist[:, :, 5] = rng.uniform(-math.pi, math.pi, (256, 4))  # yaw, wrapping included
+    hist[:, -1, 5] = hist[:, -2, 5] + rng.normal(size=256) * 0.01
+    hist[:, -1, 5] = (hist[:, -1, 5] + math.pi) % (2 * math.pi) - math.pi
+    t = rng.uniform(0, 7.5, 256).astype(np.float32)
+    total, terms = tasks.reward(jnp.asarray(hist), jnp.zeros((256, 12)), jnp.asarray(t), TaskConfig(name=name), DT)
+    np.testing.assert_allclose(np.asarray(total), np_reward(name, hist.astype(np.float64), t), rtol=1e-4, atol=1e-4)
+    np.testing.assert_allclose(np.asarray(sum(terms.values())), np.asarray(total), rtol=1e-6)
 
 
-def test_speed_profile():
-    task = TaskConfig()
-    v = np.asarray(tasks.desired_speed(jnp.array([0.0, 1.5, 3.0, 5.0, 7.5]), task))
+def test_speed_profiles():
+    v = np.asarray(tasks.desired_speed(jnp.array([0.0, 1.5, 3.0, 5.0, 7.5]), TaskConfig()))
     np.testing.assert_allclose(v, [0.0, 0.33, 0.66, 0.66, 0.66], atol=1e-6)
+    v = np.asarray(tasks.desired_speed(jnp.array([0.0, 1.5, 6.0]), TaskConfig(name="backward")))
+    np.testing.assert_allclose(v, [0.0, -0.15, -0.3], atol=1e-6)
+    assert float(tasks.get("turn_right").yaw_rate(jnp.float32(2.0), TaskConfig())) == -15.0
+
+
+def test_registering_a_task_and_unknown_names():
+    def hop(history, action, t, cfg, dt):
+        return {"height": -jnp.abs(history[..., -1, 2] - 0.3)}
+
+    tasks.register("hop_test", hop, lambda t, c: 0.0 * t)
+    total, _ = tasks.reward(jnp.zeros((4, 18)).at[-1, 2].set(0.1), jnp.zeros(12), 0.0, TaskConfig(name="hop_test"), DT)
+    assert np.isclose(float(total), -0.2)
+    with pytest.raises(ConfigError, match="known: .*forward.*turn_left.*speed:<v>"):
+        tasks.get("moonwalk")
+    with pytest.raises(ConfigError, match="speed:0.4"):
+        tasks.get("speed:fast")
