@@ -10,6 +10,7 @@ timeout 200 python3 -m mjx_mbrl.cli train --preset paper --seeds 5 --out /tmp/pa
 echo "train wall $(( $(date +%s) - s )) s"; cp /tmp/paper/metrics.jsonl $out/train_metrics.jsonl
 for task in backward turn_left turn_right; do
   timeout 50 python3 -m mjx_mbrl.cli zero-shot --checkpoint /tmp/paper --task $task --seeds 5 --out /tmp/zs_$task --no-video 2>&1 | grep -v warp | tr -d '\n'; echo
-  cp /tmp/zs_$task/summary.json $out/summary_$task.json; cp /tmp/zs_$task/metrics.jsonl $out/metrics_$task.jsonl
+  cp /tmp/zs_$task/summary.json $out/summary_$task.json
 done
+cat /tmp/zs_*/metrics.jsonl > $out/zero_shot_metrics.jsonl
 cp /tmp/zs_backward/speed_tracking.png $out/speed_backward.png; cp /tmp/zs_turn_left/rollout_latest.npz $out/rollout_turn_left.npz 2>/dev/null
