@@ -34,3 +34,13 @@ def run_robot(robot):
     record = lambda s, a: (s.data.qpos, s.obs, s.done, s.nan, robot.loop_residual(s.data),
                         robot.toe_positions(s.data)[:, 2])
     return jax.jit(lambda s, a: rollout(robot.step, s, a, record)[1])
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory):
+    """A whole smoke-preset learning run for 2 seeds: (out folder, metrics rows)."""
+    from mjx_mbrl import runner
+
+    out = tmp_path_factory.mktemp("run") / "smoke"
+    rows = runner.run(Config.smoke().validate(), 2, out, progress=False)
+    return out, rows

@@ -16,13 +16,6 @@ ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"seed", "episode", "env_steps", "return", "mean_speed", "tracking_error", "fell"}
 
 
-@pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("run") / "smoke"
-    rows = runner.run(Config.smoke().validate(), 2, out, progress=False)
-    return out, rows
-
-
 def _cli(*args, stop_after=None):
     env = dict(os.environ, PYTHONPATH=str(ROOT),
                JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"))
