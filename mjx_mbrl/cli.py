@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     z.add_argument("--out", type=Path, default=Path("runs/zero_shot"), help="output folder (default: runs/zero_shot)")
     z.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     z.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
+    z.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a field of the checkpoint's config that leaves the model's shape "
+                        "alone, e.g. --set task.yaw_rate=10 or --set cem.population=200 (repeatable)")
 
     r = sub.add_parser(
         "render", help="render a saved rollout to MP4 (optionally two side by side)",
@@ -174,7 +177,7 @@ def _zero_shot(args) -> int:
         print("mjx-mbrl: --seeds and --episodes must be positive", file=sys.stderr)
         return 2
     print(json.dumps(zero_shot(args.checkpoint, args.task, args.episodes, args.seeds, args.out,
-                               video=not args.no_video, seed0=args.seed), indent=1))
+                               video=not args.no_video, seed0=args.seed, overrides=args.set), indent=1))
     return 0
 
 

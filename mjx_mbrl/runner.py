@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl import checkpoint, dynamics, loop
-from mjx_mbrl.config import Config
+from mjx_mbrl.config import Config, ConfigError
 from mjx_mbrl.robot import Robot
 
 STOP_AFTER_ENV = "MJX_MBRL_STOP_AFTER_PHASE"  # tests: exit abruptly after this many phases
@@ -184,7 +184,8 @@ def load_run(path):
     return cfg, checkpoint.restore(ckpt, template, step, cfg), meta
 
 
-def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0) -> dict:
+def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,
+              overrides: list[str] = ()) -> dict:
     """Plan for a new task through a trained model: no data is added and nothing is trained.
     Evaluation seed k uses training seed k mod (training seeds)'s model."""
     import dataclasses
@@ -192,7 +193,11 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
     from mjx_mbrl import plots, tasks
 
     cfg, rs, meta = load_run(path)
+    trained = cfg
+    cfg = cfg.override(list(overrides))
     cfg = cfg.replace(task=dataclasses.replace(cfg.task, name=task)).validate()
+    if dynamics.build(cfg) != dynamics.build(trained):
+        raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
     spec = tasks.get(task)
     n_train = meta["seeds"]
     robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
