@@ -32,15 +32,22 @@ def exploration_actions(key, cfg: Config, steps: int):
     return tg.nominal_action(cfg.tg) + std * noise
 
 
+def _episode(state0, actions, obs, qpos, done) -> Episode:
+    """Assemble an Episode from per-step records; frozen steps after a fall are kept but
+    excluded from `length`."""
+    length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, actions.shape[0])
+    return Episode(obs=jnp.concatenate([state0.obs[None], obs]), actions=actions, length=length,
+                   fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]))
+
+
+def _record(s, a):
+    return s.obs, s.data.qpos, s.done
+
+
 def run_episode(robot: Robot, state0, actions) -> Episode:
-    """Execute recorded actions (T, 12) from a reset state; frozen steps after a fall are kept
-    but excluded from `length`."""
-    final, (obs, qpos, done) = rollout(robot.step, state0, actions, lambda s, a: (s.obs, s.data.qpos, s.done))
-    first_done = jnp.argmax(done)
-    length = jnp.where(jnp.any(done), first_done + 1, actions.shape[0])
-    return Episode(
-        obs=jnp.concatenate([state0.obs[None], obs]), actions=actions, length=length, fell=jnp.any(done),
-        qpos=jnp.concatenate([state0.data.qpos[None], qpos]))
+    """Execute recorded actions (T, 12) from a reset state."""
+    _, rec = rollout(robot.step, state0, actions, _record)
+    return _episode(state0, actions, *rec)
 
 
 def explore_episode(robot: Robot, cfg: Config, key) -> Episode:
@@ -58,12 +65,8 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None
         mean0 = jnp.tile(nominal, (cfg.cem.horizon, 1))
     initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
     res = mpc.episode(cfg.mpc, cfg.cem, ctrl, robot.step, state0, k_plan, cfg.episode_steps, initial, mean0,
-                      record=lambda s, a: (s.obs, s.data.qpos, s.done), predict=lambda s: s.history[-1])
-    obs, qpos, done = res.record
-    length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, cfg.episode_steps)
-    ep = Episode(obs=jnp.concatenate([state0.obs[None], obs]), actions=res.actions, length=length,
-                 fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]))
-    return ep, res
+                      record=_record, predict=lambda s: s.history[-1])
+    return _episode(state0, res.actions, *res.record), res
 
 
 # -- the learning loop: pure per-phase functions of a per-seed RunState --------------------------------

@@ -56,7 +56,8 @@ def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps:
     from mjx_mbrl.config import ASSET, Config
 
     model = mujoco.MjModel.from_xml_path(str(ASSET))
-    dt = Config().robot.control_dt
+    data = np.load(path)
+    dt = float(data["control_dt"]) if "control_dt" in data else Config().robot.control_dt
     every = max(1, int(round(1.0 / (fps * dt))))
     videos = []
     for p in [path] + ([compare] if compare else []):

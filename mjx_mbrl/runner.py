@@ -86,7 +86,7 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
             rows += new_rows
             last_eps = eps
             info = {"returns": [r["return"] for r in new_rows if r["episode"] == new_rows[-1]["episode"]]}
-            _save_rollout(out, eps, first)
+            _save_rollout(out, eps, first, cfg.robot.control_dt)
         jax.block_until_ready(rs)
         checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": seeds,
                                                   "phases": plan})
@@ -134,10 +134,11 @@ def _rows(metrics: dict, lengths, first: int, steps_before, kind: str) -> list[d
     return rows
 
 
-def _save_rollout(out: Path, eps, first: int) -> None:
+def _save_rollout(out: Path, eps, first: int, control_dt: float) -> None:
     """The latest phase's episodes, all seeds: what plots, videos and `render` read."""
     np.savez_compressed(out / "rollout_latest.npz", obs=np.asarray(eps.obs), actions=np.asarray(eps.actions),
-                        qpos=np.asarray(eps.qpos), length=np.asarray(eps.length), first_episode=first)
+                        qpos=np.asarray(eps.qpos), length=np.asarray(eps.length), first_episode=first,
+                        control_dt=control_dt)
 
 
 def _write_metrics(out: Path, rows: list[dict]) -> None:
@@ -218,7 +219,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
         r["task"] = task
         r["model_seed"] = r["seed"] % n_train
     _write_metrics(out, rows)
-    _save_rollout(out, eps, 0)
+    _save_rollout(out, eps, 0, cfg.robot.control_dt)
     obs0 = np.asarray(eps.obs[0, 0])
     plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
     plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
