@@ -55,12 +55,13 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     start = 0
     if resume and checkpoint.latest_step(ckpt_dir) is not None:
         step, saved_cfg, meta = checkpoint.load_meta(ckpt_dir)
-        if saved_cfg.to_dict() != cfg.to_dict() or meta.get("seeds") != seeds:
+        if _portable(saved_cfg) != _portable(cfg) or meta.get("seeds") != seeds:
             raise checkpoint.CheckpointError(
                 f"{ckpt_dir} was written by another config or seed count; rerun without --resume or "
                 f"with the same --preset and --seeds")
         rs = checkpoint.restore(ckpt_dir, runner.template(), step, cfg)
         rows, start = meta["rows"], meta["next_phase"]
+        _write_metrics(out, rows)  # the kill may have come between checkpoint and metrics
         print(f"resuming after phase {start}/{len(plan)} ({plan[start - 1]})", file=sys.stderr)
     elif ckpt_dir.exists() and checkpoint.latest_step(ckpt_dir) is not None:
         raise checkpoint.CheckpointError(f"{ckpt_dir} already holds a run: pass --resume to continue it, "
@@ -69,7 +70,6 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
         rs = runner.init(seed0)
     out.mkdir(parents=True, exist_ok=True)
     bar = _bar(len(plan), start, progress)
-    last_eps = None
     stop_after = int(os.environ.get(STOP_AFTER_ENV, "0"))
     for i in range(start, len(plan)):
         kind = plan[i]
@@ -84,7 +84,6 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
             before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
             new_rows = _rows(runner.metrics(eps), eps.length, first, before, kind)
             rows += new_rows
-            last_eps = eps
             info = {"returns": [r["return"] for r in new_rows if r["episode"] == new_rows[-1]["episode"]]}
             _save_rollout(out, eps, first, cfg.robot.control_dt)
         jax.block_until_ready(rs)
@@ -100,6 +99,13 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     bar.close()
     _results(cfg, runner, out, rows, video)
     return rows
+
+
+def _portable(cfg: Config) -> dict:
+    """The config without machine-specific paths, for comparing a checkpoint's with this run's."""
+    d = cfg.to_dict()
+    d["robot"].pop("xml_path")
+    return d
 
 
 def _bar(total, start, enabled):
