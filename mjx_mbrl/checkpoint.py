@@ -141,7 +141,7 @@ def _check_shapes(directory, step, saved, template, cfg: Config | None) -> None:
             _, saved_cfg, _ = load_meta(directory, step)
             # fields that set array shapes first
             shape_fields = ("hidden", "history", "capacity", "episode_time", "control_dt")
-            fields = sorted(_diff(saved_cfg.to_dict(), cfg.to_dict()),
+            fields = sorted(_diff(saved_cfg.portable_dict(), cfg.portable_dict()),
                             key=lambda f: not any(s in f.split(" ")[0] for s in shape_fields))
             if fields:
                 differs = "; config fields that differ: " + ", ".join(fields[:4])
@@ -156,7 +156,7 @@ def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
         va, vb = a.get(k), b.get(k)
         if isinstance(va, dict) and isinstance(vb, dict):
             out += _diff(va, vb, f"{prefix}{k}.")
-        elif va != vb and not (k == "xml_path"):
+        elif va != vb:
             out.append(f"{prefix}{k} (checkpoint {va}, config {vb})")
     return out
 

@@ -298,6 +298,12 @@ class Config:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def portable_dict(self) -> dict:
+        """to_dict without machine-specific paths: for comparing configs across machines."""
+        d = self.to_dict()
+        d["robot"].pop("xml_path")
+        return d
+
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
         """Inverse of to_dict (JSON round trip: lists become tuples again)."""

@@ -164,10 +164,14 @@ class Dynamics:
     def delta(self, mp: ModelParams, history, action):
         return mp.norm.y_mean + mp.norm.y_std * self.delta_normalized(mp, history, action)
 
+    def advance(self, history, action, delta):
+        """Shift the history (H, D) by the next observation that `delta` implies."""
+        nxt = self.spec.next_obs(history[-1], action, delta)
+        return jnp.concatenate([history[1:], nxt[None]], 0)
+
     def step(self, mp: ModelParams, history, action):
         """history (H, D), action (A,) -> the history shifted by the predicted next observation."""
-        nxt = self.spec.next_obs(history[-1], action, self.delta(mp, history, action))
-        return jnp.concatenate([history[1:], nxt[None]], 0)
+        return self.advance(history, action, self.delta(mp, history, action))
 
     def target_normalized(self, mp: ModelParams, obs, next_obs):
         return (self.spec.delta(obs, next_obs) - mp.norm.y_mean) / mp.norm.y_std
@@ -195,8 +199,7 @@ def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid
         def body(h, k):
             pred = model.delta_normalized(mp, h, acts[k])
             err = model.target_normalized(mp, ob[k], ob[k + 1]) - pred
-            nxt = model.spec.next_obs(h[-1], acts[k], mp.norm.y_mean + mp.norm.y_std * pred)
-            return jnp.concatenate([h[1:], nxt[None]], 0), jnp.sum(err**2)
+            return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
         _, errs = jax.lax.scan(body, h0, jnp.arange(acts.shape[0]))
         return jnp.mean(errs)
     return _masked_mean(jax.vmap(one)(hist0, actions, obs), valid)

@@ -55,7 +55,7 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     start = 0
     if resume and checkpoint.latest_step(ckpt_dir) is not None:
         step, saved_cfg, meta = checkpoint.load_meta(ckpt_dir)
-        if _portable(saved_cfg) != _portable(cfg) or meta.get("seeds") != seeds:
+        if saved_cfg.portable_dict() != cfg.portable_dict() or meta.get("seeds") != seeds:
             raise checkpoint.CheckpointError(
                 f"{ckpt_dir} was written by another config or seed count; rerun without --resume or "
                 f"with the same --preset and --seeds")
@@ -99,13 +99,6 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     bar.close()
     _results(cfg, runner, out, rows, video)
     return rows
-
-
-def _portable(cfg: Config) -> dict:
-    """The config without machine-specific paths, for comparing a checkpoint's with this run's."""
-    d = cfg.to_dict()
-    d["robot"].pop("xml_path")
-    return d
 
 
 def _bar(total, start, enabled):
