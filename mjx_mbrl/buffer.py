@@ -69,17 +69,21 @@ def history_at(obs, t, history: int):
     return obs[idx]
 
 
-def window_counts(buf: Buffer, n: int, mask):
-    """Number of valid n-step windows per slot."""
+def window_counts(buf: Buffer, n, mask):
+    """Number of valid n-step windows per slot (n may be traced)."""
     return jnp.where(mask, jnp.maximum(buf.length - n + 1, 0), 0)
 
 
-def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask):
-    """Uniform over all valid n-step windows of the masked slots.
+def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask, active=None):
+    """Uniform over all valid `active`-step windows of the masked slots (active: traced, <= n,
+    default n), returned padded to n steps.
 
     Returns (hist0 (B, history, D), actions (B, n, A), obs (B, n + 1, D)), obs[:, 0] == hist0[:, -1],
-    and valid (B,) bool, all False when the masked slots hold no window."""
-    counts = window_counts(buf, n, mask)
+    and valid (B,) bool, all False when the masked slots hold no window. Steps past `active` are
+    padding (indices clamped to the episode's storage) for the caller to mask; the draw itself
+    depends on `active` only, so it equals the unpadded draw of an `active`-step window."""
+    active = n if active is None else active
+    counts = window_counts(buf, active, mask)
     total = jnp.sum(counts)
     k_ep, k_t = jax.random.split(key)
     logits = jnp.where(counts > 0, jnp.log(jnp.maximum(counts, 1).astype(jnp.float32)), -jnp.inf)
@@ -87,12 +91,13 @@ def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask):
     ep = jax.random.categorical(k_ep, logits, shape=(batch,))
     t = jnp.floor(jax.random.uniform(k_t, (batch,)) * counts[ep]).astype(jnp.int32)
     t = jnp.clip(t, 0, jnp.maximum(counts[ep] - 1, 0))
+    T = buf.max_steps
 
     def one(e, t0):
         ob = buf.obs[e]
         hist = history_at(ob, t0, history)
-        acts = jax.lax.dynamic_slice_in_dim(buf.actions[e], t0, n, axis=0)
-        obs = jax.lax.dynamic_slice_in_dim(ob, t0, n + 1, axis=0)
+        acts = buf.actions[e][jnp.minimum(t0 + jnp.arange(n), T - 1)]
+        obs = ob[jnp.minimum(t0 + jnp.arange(n + 1), T)]
         return hist, acts, obs
 
     hist, acts, obs = jax.vmap(one)(ep, t)

@@ -2,6 +2,13 @@
 
 The planner knows nothing of the robot: it takes a step function, a reward function and an
 initial state.
+
+Sweeps vary gamma, the horizon and the iteration count inside one compiled graph: `Knobs` carries
+them as traced values, while CEMConfig.horizon and CEMConfig.iterations fix the array sizes. A
+horizon H below the size pads the plan (steps >= H earn no reward and are overwritten by the warm
+start); iterations beyond the knob leave the distribution unchanged. Noise is drawn time-major, so
+the first H steps of a padded draw equal an unpadded H-step draw: a padded plan equals the plan
+made at its own size.
 """
 
 from __future__ import annotations
@@ -16,11 +23,25 @@ from mjx_mbrl.config import CEMConfig
 from mjx_mbrl.rollout import rollout
 
 
+@struct.dataclass
+class Knobs:
+    """Traced planner settings (vmappable): each at most its CEMConfig size."""
+
+    gamma: jax.Array  # () float32, Eq. 3
+    horizon: jax.Array  # () int32 planned steps that earn reward, <= CEMConfig.horizon
+    iterations: jax.Array  # () int32 <= CEMConfig.iterations
+
+
+def knobs(cfg: CEMConfig) -> Knobs:
+    return Knobs(jnp.float32(cfg.gamma), jnp.int32(cfg.horizon), jnp.int32(cfg.iterations))
+
+
 def correlated_noise(key, shape, gamma):
     """Samples (..., H, A) with n_1 = u_1, n_t = gamma n_{t-1} + sqrt(1 - gamma^2) u_t, u ~ N(0, 1):
-    each marginal is N(0, 1) and the lag-1 autocorrelation is gamma (Eq. 3)."""
-    u = jax.random.normal(key, shape)
-    u = jnp.moveaxis(u, -2, 0)  # time first for the scan
+    each marginal is N(0, 1) and the lag-1 autocorrelation is gamma (Eq. 3). The draw is made time
+    first, so its first h steps do not depend on H."""
+    shape = tuple(shape)
+    u = jax.random.normal(key, (shape[-2],) + shape[:-2] + shape[-1:])  # time first for the scan
     scale = jnp.sqrt(1.0 - gamma**2)
 
     def body(prev, u_t):
@@ -37,43 +58,55 @@ class CEMResult:
     std: jax.Array  # (H, A)
     best: jax.Array  # (H, A) the best sample seen
     best_return: jax.Array  # ()
-    elite_returns: jax.Array  # (iterations,) mean elite return per iteration
+    elite_returns: jax.Array  # (iterations,) mean elite return per iteration; NaN past the knob's
 
 
-def sequence_return(step: Callable, reward: Callable, state, actions, unroll: int = 1):
-    """Sum of reward(next state, action) along a rollout of `actions` (H, A) from `state`."""
+def sequence_return(step: Callable, reward: Callable, state, actions, unroll: int = 1, horizon=None):
+    """Sum of reward(next state, action) along a rollout of `actions` (H, A) from `state`, over
+    the first `horizon` steps (all if None)."""
     _, r = rollout(step, state, actions, reward, unroll)
-    return jnp.sum(r)
+    if horizon is None:
+        return jnp.sum(r)
+    return jnp.sum(jnp.where(jnp.arange(r.shape[0]) < horizon, r, 0.0))
 
 
-def plan(cfg: CEMConfig, step: Callable, reward: Callable, state, mean, key, low, high) -> CEMResult:
+def plan(cfg: CEMConfig, step: Callable, reward: Callable, state, mean, key, low, high,
+         kn: Knobs | None = None) -> CEMResult:
     """Maximise the return of an H-step action sequence from `state` by CEM.
 
     step(state, action) -> state and reward(state, action) -> () define the problem; `mean` (H, A)
     is the warm start; samples a_t = mu_t + sigma_t n_t with time-correlated n (Eq. 3-4), clipped
-    to [low, high]."""
+    to [low, high]. `kn` (default: cfg's values) sets gamma, the rewarded horizon and the
+    iterations run; iteration i draws its key as split(key, cfg.iterations)[i]."""
+    kn = knobs(cfg) if kn is None else kn
     half = 0.5 * (high - low)
     std0 = jnp.broadcast_to(cfg.init_std * half, mean.shape)
     floor = cfg.min_std * half
-    evaluate = jax.vmap(lambda a: sequence_return(step, reward, state, a, cfg.unroll))
+    evaluate = jax.vmap(lambda a: sequence_return(step, reward, state, a, cfg.unroll, kn.horizon))
 
-    def iteration(carry, k):
+    def iteration(carry, x):
+        i, k = x
         mu, sigma, best, best_r = carry
-        noise = correlated_noise(k, (cfg.population,) + mu.shape, cfg.gamma)
+        noise = correlated_noise(k, (cfg.population,) + mu.shape, kn.gamma)
         samples = jnp.clip(mu + sigma * noise, low, high)
         returns = evaluate(samples)
         top, idx = jax.lax.top_k(returns, cfg.elites)
         elite = samples[idx]
         better = top[0] > best_r
-        best = jnp.where(better, elite[0], best)
-        best_r = jnp.where(better, top[0], best_r)
-        return (elite.mean(0), jnp.maximum(elite.std(0), floor), best, best_r), jnp.mean(top)
+        new = (elite.mean(0), jnp.maximum(elite.std(0), floor), jnp.where(better, elite[0], best),
+               jnp.where(better, top[0], best_r))
+        active = i < kn.iterations
+        carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
+        return carry, jnp.where(active, jnp.mean(top), jnp.nan)
 
     (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
-        iteration, (mean, std0, mean, -jnp.inf), jax.random.split(key, cfg.iterations))
+        iteration, (mean, std0, mean, -jnp.inf),
+        (jnp.arange(cfg.iterations), jax.random.split(key, cfg.iterations)))
     return CEMResult(mu, sigma, best, best_r, elite_returns)
 
 
-def shift(mean, k: int):
-    """Warm start: drop the first k steps of a plan and repeat its last action."""
-    return jnp.concatenate([mean[k:], jnp.repeat(mean[-1:], k, axis=0)], 0)
+def shift(mean, k: int, horizon=None):
+    """Warm start: drop the first k steps of a plan (H, A) and repeat its last action, the one at
+    horizon - 1 (default H - 1); steps from `horizon` on are padding and repeat it too."""
+    last = mean.shape[0] - 1 if horizon is None else horizon - 1
+    return mean[jnp.minimum(jnp.arange(mean.shape[0]) + k, last)]

@@ -1,4 +1,4 @@
-"""Command line: `mjx-mbrl demo`, `mjx-mbrl bench step`."""
+"""Command line: `mjx-mbrl demo | train | zero-shot | sweep | render | bench`."""
 
 from __future__ import annotations
 
@@ -84,6 +84,44 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a field of the checkpoint's config that leaves the model's shape "
                         "alone, e.g. --set task.yaw_rate=10 or --set cem.population=200 (repeatable)")
 
+    w = sub.add_parser(
+        "sweep", help="ablation sweeps: settings x seeds in one vmapped graph (paper Table 1, Fig. 6)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run a grid of settings x K seeds as one vmapped, jitted computation per phase, "
+                    "sharded over all local devices.\n"
+                    "  --kind planner   one trained model (--checkpoint from `train`), --episodes evaluation\n"
+                    "                   episodes per setting and seed (Table 1)\n"
+                    "  --kind learning  the whole learning run per setting and seed (Fig. 6a; from --preset)\n"
+                    "Sweepable fields (alias or config name):\n"
+                    "  n = model.multi_step    loss steps (1: single-step loss)  [learning only]\n"
+                    "  gamma = cem.gamma       CEM noise smoothing in [0, 1)\n"
+                    "  horizon = cem.horizon   CEM horizon in control steps (6 ms each: 75 = 450 ms)\n"
+                    "  iterations = cem.iterations\n"
+                    "  mode = mpc.mode         ideal | sync | async\n"
+                    "  tg = tg.enabled         true | false (false: plan leg poses directly) [learning only]\n"
+                    "Writes results.csv (one row per setting and seed), summary.csv (mean, std over seeds),\n"
+                    "table.md (Table 1 layout), summary.json and PNGs (learning_curves.png, and where the\n"
+                    "grid varies them fig6b_open_loop.png, fig6c_speed_tracking.png, fig6d_swing.png).\n"
+                    "Example: mjx-mbrl sweep --kind planner --checkpoint runs/train --each \\\n"
+                    "  --grid iterations=1,3,5,10 --grid gamma=0,0.3,0.5,0.9 --grid horizon=25,50,75,100 --seeds 5")
+    w.add_argument("--kind", choices=["planner", "learning"], required=True, help="planner or learning sweep")
+    w.add_argument("--grid", action="append", default=[], metavar="FIELD=V1,V2,...",
+                   help="values of one field (repeatable; the grid is their product unless --each)")
+    w.add_argument("--each", action="store_true",
+                   help="vary one field at a time around the base setting instead of the product")
+    w.add_argument("--checkpoint", type=Path, default=None, help="planner: a train --out folder or its checkpoints/")
+    w.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="learning: config preset (default: paper)")
+    w.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a base-config field (repeatable); planner: fields that leave the model's shape alone")
+    w.add_argument("--seeds", type=int, default=5, help="seeds per setting (default: 5)")
+    w.add_argument("--episodes", type=int, default=5, help="planner: evaluation episodes per setting and seed (default: 5)")
+    w.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder (default: runs/sweep)")
+    w.add_argument("--resume", action="store_true", help="continue the sweep in --out from its last saved phase")
+    w.add_argument("--no-pad", action="store_true",
+                   help="compile one graph per distinct (horizon, iterations, n) instead of padding to the largest")
+    w.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+
     r = sub.add_parser(
         "render", help="render a saved rollout to MP4 (optionally two side by side)",
         description="Render one episode of a saved rollout (rollout_latest.npz from train or "
@@ -159,6 +197,8 @@ def main(argv: list[str] | None = None) -> int:
             return _zero_shot(args)
         if args.verb == "render":
             return _render(args)
+        if args.verb == "sweep":
+            return _sweep(args)
         if args.verb == "bench":
             return _bench(args)
     except ConfigError as e:
@@ -178,6 +218,41 @@ def _zero_shot(args) -> int:
         return 2
     print(json.dumps(zero_shot(args.checkpoint, args.task, args.episodes, args.seeds, args.out,
                                video=not args.no_video, seed0=args.seed, overrides=args.set), indent=1))
+    return 0
+
+
+def _sweep(args) -> int:
+    from mjx_mbrl import sweep
+
+    if args.seeds < 1 or args.episodes < 1:
+        print("mjx-mbrl: --seeds and --episodes must be positive", file=sys.stderr)
+        return 2
+    if args.kind == "planner":
+        from mjx_mbrl.runner import load_run
+        from mjx_mbrl import dynamics
+
+        if args.checkpoint is None:
+            print("mjx-mbrl: --kind planner needs --checkpoint (a train --out folder)", file=sys.stderr)
+            return 2
+        trained = load_run(args.checkpoint)[0]
+        base = trained.override(args.set).validate()
+        if dynamics.build(base) != dynamics.build(trained):
+            raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
+        grid = sweep.parse_grid(base, args.grid, "planner", args.each)
+        result = sweep.planner(grid, args.checkpoint, args.seeds, args.episodes, args.out, args.resume,
+                               not args.no_progress, not args.no_pad, args.seed)
+    else:
+        from mjx_mbrl.config import preset
+
+        if args.checkpoint is not None:
+            print("mjx-mbrl: --kind learning trains from scratch; --checkpoint is for --kind planner", file=sys.stderr)
+            return 2
+        grid = sweep.parse_grid(preset(args.preset).override(args.set).validate(), args.grid, "learning", args.each)
+        result = sweep.learning(grid, args.seeds, args.out, args.resume, not args.no_progress, not args.no_pad,
+                                args.seed)
+    result = {k: v for k, v in result.items() if k != "summary"}
+    print(json.dumps({"out": str(args.out), **result}))
+    print((args.out / "table.md").read_text(), file=sys.stderr)
     return 0
 
 

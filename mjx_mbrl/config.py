@@ -41,6 +41,8 @@ class TGConfig:
     # starts a walk (0, 0.25, 0.5, 0.75); the trot puts every leg at c_e when the rates are zero,
     # so the TG's rest pose is a four-legged stand. The planner sets the rates, hence the gait.
     phase_offsets: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
+    # False: the planner commands the leg pose directly (the paper's "without TG"; see tg.py)
+    enabled: bool = True
 
     @property
     def nominal_rate(self) -> float:

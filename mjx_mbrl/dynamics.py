@@ -54,7 +54,7 @@ class MinitaurSpec:
     def from_config(cls, cfg) -> "MinitaurSpec":
         from mjx_mbrl import tg
 
-        low, high = tg.action_bounds(cfg.robot)
+        low, high = tg.any_bounds(cfg.robot, cfg.tg)
         return cls(cfg.robot.control_dt, tuple(float(v) for v in low), tuple(float(v) for v in high),
                    cfg.robot.history)
 
@@ -190,18 +190,21 @@ def single_step_loss(model: Dynamics, mp: ModelParams, history, action, next_obs
     return _masked_mean(jax.vmap(one)(history, action, next_obs), valid)
 
 
-def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None):
+def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None):
     """Eq. 2. hist0 (B, H, D) true history at t, actions (B, n, A), obs (B, n + 1, D) true
     observations t .. t + n. Each term compares the true difference s_{t+tau} - s_{t+tau-1} with
     the model's prediction from its own recursively predicted history; gradients flow through the
-    whole recursion."""
+    whole recursion. `steps` (traced, <= n; default n) averages over the first `steps` terms only:
+    the rest is padding."""
     def one(h0, acts, ob):
         def body(h, k):
             pred = model.delta_normalized(mp, h, acts[k])
             err = model.target_normalized(mp, ob[k], ob[k + 1]) - pred
             return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
         _, errs = jax.lax.scan(body, h0, jnp.arange(acts.shape[0]))
-        return jnp.mean(errs)
+        if steps is None:
+            return jnp.mean(errs)
+        return jnp.sum(jnp.where(jnp.arange(errs.shape[0]) < steps, errs, 0.0)) / steps
     return _masked_mean(jax.vmap(one)(hist0, actions, obs), valid)
 
 
@@ -253,30 +256,35 @@ def init_train_state(model: Dynamics, mcfg: ModelConfig, key) -> TrainState:
     return TrainState(mp, mp, make_optimizer(mcfg).init(mp.net), jnp.zeros((), jnp.int32))
 
 
-def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key):
+def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step=None):
     """One training phase on everything in the buffer: refit the normaliser, then `epochs` epochs
     of `steps_per_epoch` Adam updates on uniformly drawn n-step windows; keep the epoch with the
     lowest loss on the held-out episodes (the training loss if none is held out yet).
+    `multi_step` (traced, <= mcfg.multi_step; default mcfg.multi_step) is the loss's n, computed
+    inside windows padded to mcfg.multi_step so that one compile serves several n.
     Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
     opt = make_optimizer(mcfg)
-    n, hist_len = mcfg.multi_step, model.spec.history
+    hist_len = model.spec.history
+    n = mcfg.multi_step
+    m = n if multi_step is None else multi_step
     train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
     val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
-    has_val = jnp.sum(buf_lib.window_counts(buf, n, val_mask)) > 0
+    has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0
     val_mask = jnp.where(has_val, val_mask, train_mask)
     norm = fit_normalizer(model, buf, train_mask)
     params = state.params.replace(norm=norm)
     k_val, k_train = jax.random.split(key)
-    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask)
+    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m)
+    steps = None if multi_step is None else m
 
     def val_loss(mp):
-        return multi_step_loss(model, mp, *val_batch)
+        return multi_step_loss(model, mp, *val_batch, steps=steps)
 
     def update(carry, k):
         net, opt_state = carry
-        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask)
+        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m)
         loss, grads = jax.value_and_grad(
-            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch))(net)
+            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch, steps=steps))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
         return (optax.apply_updates(net, upd), opt_state), loss
 

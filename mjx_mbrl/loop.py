@@ -1,6 +1,9 @@
-"""Data collection around the robot (paper Sec. 2): initial exploration episodes.
+"""The learning loop (paper Sec. 2): exploration, MPC episodes, and the collect/train alternation as
+pure per-phase functions of a per-seed RunState.
 
-(The collect/train alternation of the learning loop builds on these.)
+`Knobs` holds what a sweep varies inside one compiled graph (CEM gamma, horizon and iterations,
+the MPC mode, the loss's n, TG on or off) as traced values; a RunState carries its own, so a batch
+of RunStates with different knobs is one vmapped learning run per setting and seed.
 """
 
 from __future__ import annotations
@@ -16,32 +19,48 @@ from mjx_mbrl.rollout import rollout
 
 
 @struct.dataclass
+class Knobs:
+    plan: cem.Knobs
+    mode: jax.Array  # () int32 index into config.MPC_MODES
+    multi_step: jax.Array  # () int32 the loss's n, <= model.multi_step
+    tg: jax.Array  # () bool
+
+
+def knobs(cfg: Config) -> Knobs:
+    """The config's own values."""
+    return Knobs(cem.knobs(cfg.cem), mpc.mode_index(cfg.mpc.mode), jnp.int32(cfg.model.multi_step),
+                 jnp.asarray(cfg.tg.enabled))
+
+
+@struct.dataclass
 class Episode:
     obs: jax.Array  # (T + 1, 18): the reset observation, then one per step
-    actions: jax.Array  # (T, 12) as commanded (before the robot's clipping)
+    actions: jax.Array  # (T, 12) as executed (inside the action bounds)
     length: jax.Array  # () valid transitions: T, or the step of the fall
     fell: jax.Array  # () bool
     qpos: jax.Array  # (T + 1, nq) for rendering
+    command: jax.Array  # (T, 8) the motor angles commanded at each step
 
 
-def exploration_actions(key, cfg: Config, steps: int):
-    """(steps, 12): the nominal TG action plus smooth noise on residuals and phase rates."""
+def exploration_actions(key, cfg: Config, steps: int, use_tg=True):
+    """(steps, 12): the nominal TG action plus smooth noise on residuals and phase rates, clipped
+    to the action bounds (without the TG: noise around the standing pose, rates fixed)."""
     ex = cfg.explore
     std = jnp.array([ex.swing_std] * 4 + [ex.extension_std] * 4 + [ex.rate_std] * 4)
     noise = cem.correlated_noise(key, (steps, 12), ex.gamma)
-    return tg.nominal_action(cfg.tg) + std * noise
+    return jnp.clip(tg.nominal_action(cfg.tg) + std * noise, *tg.bounds(cfg.robot, cfg.tg, use_tg))
 
 
-def _episode(state0, actions, obs, qpos, done) -> Episode:
+def _episode(state0, actions, obs, qpos, done, command) -> Episode:
     """Assemble an Episode from per-step records; frozen steps after a fall are kept but
     excluded from `length`."""
     length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, actions.shape[0])
     return Episode(obs=jnp.concatenate([state0.obs[None], obs]), actions=actions, length=length,
-                   fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]))
+                   fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]), command=command)
 
 
 def _record(s, a):
-    return s.obs, s.data.qpos, s.done
+    return s.obs, s.data.qpos, s.done, s.data.ctrl
 
 
 def run_episode(robot: Robot, state0, actions) -> Episode:
@@ -50,22 +69,25 @@ def run_episode(robot: Robot, state0, actions) -> Episode:
     return _episode(state0, actions, *rec)
 
 
-def explore_episode(robot: Robot, cfg: Config, key) -> Episode:
+def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs | None = None) -> Episode:
+    kn = knobs(cfg) if kn is None else kn
     k_reset, k_act = jax.random.split(key)
-    return run_episode(robot, robot.reset(k_reset), exploration_actions(k_act, cfg, cfg.episode_steps))
+    return run_episode(robot, robot.reset(k_reset, kn.tg),
+                       exploration_actions(k_act, cfg, cfg.episode_steps, kn.tg))
 
 
-def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None):
+def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None, kn: Knobs | None = None):
     """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
     is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
+    kn = knobs(cfg) if kn is None else kn
     k_reset, k_plan = jax.random.split(key)
-    state0 = robot.reset(k_reset)
+    state0 = robot.reset(k_reset, kn.tg)
     nominal = tg.nominal_action(cfg.tg)
     if mean0 is None:
         mean0 = jnp.tile(nominal, (cfg.cem.horizon, 1))
     initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
     res = mpc.episode(cfg.mpc, cfg.cem, ctrl, robot.step, state0, k_plan, cfg.episode_steps, initial, mean0,
-                      record=_record, predict=lambda s: s.history[-1])
+                      record=_record, predict=lambda s: s.history[-1], mode=kn.mode, plan_knobs=kn.plan)
     return _episode(state0, res.actions, *res.record), res
 
 
@@ -79,6 +101,7 @@ class RunState:
     key: jax.Array
     episodes: jax.Array  # () int32 episodes collected
     env_steps: jax.Array  # () int32 valid transitions collected
+    knobs: Knobs  # this run's setting
 
 
 def phases(cfg: Config) -> list[str]:
@@ -87,15 +110,16 @@ def phases(cfg: Config) -> list[str]:
     return ["explore"] + ["train", "collect"] * rounds + ["train"]
 
 
-def init_run(cfg: Config, model, key) -> RunState:
+def init_run(cfg: Config, model, key, kn: Knobs | None = None) -> RunState:
     from mjx_mbrl import buffer, dynamics
 
+    kn = knobs(cfg) if kn is None else kn
     k_model, k_run = jax.random.split(key)
     spec = model.spec
     return RunState(
         buffer=buffer.empty(cfg.buffer.capacity, cfg.episode_steps, spec.obs_dim, spec.act_dim),
         train=dynamics.init_train_state(model, cfg.model, k_model), key=k_run,
-        episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32))
+        episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=kn)
 
 
 def _add(rs: RunState, eps: Episode) -> RunState:
@@ -115,7 +139,7 @@ def _episode_keys(rs: RunState, n: int):
 
 def explore_phase(robot: Robot, cfg: Config, rs: RunState):
     """Initial exploration episodes (vmapped); returns (state, episodes)."""
-    eps = jax.vmap(lambda k: explore_episode(robot, cfg, k))(_episode_keys(rs, cfg.explore.episodes))
+    eps = jax.vmap(lambda k: explore_episode(robot, cfg, k, rs.knobs))(_episode_keys(rs, cfg.explore.episodes))
     return _add(rs, eps), eps
 
 
@@ -124,20 +148,22 @@ def train_phase(model, cfg: Config, rs: RunState):
     from mjx_mbrl import dynamics
 
     key = jax.random.fold_in(jax.random.fold_in(rs.key, 1_000_003), rs.episodes)
-    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key)
+    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step)
     return rs.replace(train=train), metrics
 
 
-def model_episodes(robot: Robot, model, cfg: Config, params, keys):
+def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs | None = None):
     """MPC episodes (vmapped over keys) planned through the learned model with `params`."""
-    ctrl = mpc.model_controller(cfg, model, params, robot.action_low, robot.action_high)
-    return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k))(keys)
+    kn = knobs(cfg) if kn is None else kn
+    ctrl = mpc.model_controller(cfg, model, params, *robot.bounds(kn.tg))
+    return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k, kn=kn))(keys)
 
 
 def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
     """One round of MPC episodes with the current best model (vmapped: the model is fixed within a
     round); returns (state, episodes, planner results)."""
-    eps, res = model_episodes(robot, model, cfg, rs.train.best, _episode_keys(rs, cfg.loop.episodes_per_round))
+    eps, res = model_episodes(robot, model, cfg, rs.train.best, _episode_keys(rs, cfg.loop.episodes_per_round),
+                              rs.knobs)
     return _add(rs, eps), eps, res
 
 
@@ -156,8 +182,11 @@ def episode_metrics(cfg: Config, ep: Episode) -> dict:
     const = valid & (t * dt >= cfg.task.ramp_time)
     mean = lambda x, m: jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
     yaw_rate = jax.vmap(lambda h: tasks.yaw_rate_deg(h, dt))(hist)
+    # smoothness (Fig. 6d): mean squared change of the commanded motor angles per control step, rad^2
+    dcmd = jnp.mean(jnp.diff(ep.command, axis=0) ** 2, axis=1)
     # return: the reward integrated over the episode (sum of r dt, 7.5 s at the paper's sizes), the
     # scale on which the paper's Table 1 values (about -0.4 for a good gait) read as a tracking error
     return {"return": jnp.sum(jnp.where(valid, rewards, 0.0)) * dt, "mean_speed": mean(v, valid),
             "mean_speed_const": mean(v, const), "tracking_error": mean(jnp.abs(v - v_des), valid),
-            "mean_yaw_rate_const": mean(yaw_rate, const), "fell": ep.fell, "length": ep.length}
+            "mean_yaw_rate_const": mean(yaw_rate, const), "smoothness": mean(dcmd, valid[1:]),
+            "fell": ep.fell, "length": ep.length}

@@ -8,6 +8,10 @@ later, and until then the previous plan keeps executing. Modes:
          that will execute during the latency, apply from t + L (Fig. 2b).
 The controller is generic: the environment (true robot, or a toy system) and the planner's model
 (learned dynamics, or the true simulator as an oracle) are passed in as functions.
+
+The mode is a traced value (an index into MPC_MODES), so that a sweep compares modes inside one
+compiled graph: every cycle keeps a queue of L = mpc.latency actions, and the mode selects which
+start state the plan is made from and which actions execute.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl import cem, tasks
-from mjx_mbrl.config import CEMConfig, Config, MPCConfig
+from mjx_mbrl.config import MPC_MODES, CEMConfig, Config, MPCConfig
 from mjx_mbrl.rollout import rollout
 
 
@@ -46,28 +50,34 @@ class EpisodeResult:
     final_mean: jax.Array  # (H, A) warm start for whatever follows
 
 
-def latency_steps(mpc: MPCConfig) -> int:
-    return 0 if mpc.mode == "ideal" else mpc.latency
+def mode_index(name: str) -> jax.Array:
+    return jnp.int32(MPC_MODES.index(name))
+
+
+IDEAL, SYNC, ASYNC = (MPC_MODES.index(m) for m in ("ideal", "sync", "async"))
 
 
 def episode(mpc: MPCConfig, cfg: CEMConfig, ctrl: Controller, env_step: Callable, env0, key,
             steps: int, initial_actions, mean0, record: Callable = lambda s, a: None,
-            predict: Callable = lambda s: None) -> EpisodeResult:
+            predict: Callable = lambda s: None, mode=None, plan_knobs: cem.Knobs | None = None) -> EpisodeResult:
     """Run `steps` control steps of MPC on the environment.
 
-    initial_actions (L, A) execute while the first plan is computed; mean0 (H, A) is the first
-    warm start. Cycle c draws its CEM key as fold_in(key, c)."""
-    K, L = mpc.replan_every, latency_steps(mpc)
+    initial_actions (L, A) execute while the first plan is computed (ideal mode: never); mean0
+    (H, A) is the first warm start. mode (default mpc.mode) is an index into MPC_MODES, plan_knobs
+    (default cfg's) the CEM knobs. Cycle c draws its CEM key as fold_in(key, c)."""
+    K, L = mpc.replan_every, mpc.latency
     cycles = math.ceil(steps / K)
+    mode = mode_index(mpc.mode) if mode is None else mode
+    kn = cem.knobs(cfg) if plan_knobs is None else plan_knobs
 
     def cycle(carry, c):
         env, queue, mean = carry
-        start = ctrl.observe(env)
-        if mpc.mode == "async":
-            start = rollout(ctrl.step, start, queue)[0]
-        res = cem.plan(cfg, ctrl.step, ctrl.reward, start, mean, jax.random.fold_in(key, c), ctrl.low, ctrl.high)
+        observed = ctrl.observe(env)
+        predicted = rollout(ctrl.step, observed, queue)[0]
+        start = jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
+        res = cem.plan(cfg, ctrl.step, ctrl.reward, start, mean, jax.random.fold_in(key, c), ctrl.low, ctrl.high, kn)
         plan = res.mean
-        executed = jnp.concatenate([queue, plan[: K - L]], 0)
+        executed = jnp.where(mode == IDEAL, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
 
         def env_record(s, a):
             return record(s, a), ctrl.reward(ctrl.observe(s), a)
@@ -75,7 +85,7 @@ def episode(mpc: MPCConfig, cfg: CEMConfig, ctrl: Controller, env_step: Callable
         env, (rec, rew) = rollout(env_step, env, executed, env_record)
         _, pred = rollout(ctrl.step, start, plan, lambda s, a: predict(s))
         out = (rec, executed, rew, plan, pred, predict(start))
-        return (env, plan[K - L: K], cem.shift(plan, K)), out
+        return (env, plan[K - L: K], cem.shift(plan, K, kn.horizon)), out
 
     init = (env0, jnp.asarray(initial_actions)[:L], mean0)
     (_, _, mean), (rec, acts, rew, plans, pred, starts) = jax.lax.scan(cycle, init, jnp.arange(cycles))

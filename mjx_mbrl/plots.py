@@ -139,3 +139,67 @@ def plot_xy(path, xy, lengths, title="Base trajectory") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_sweep_curves(path, rows: list[dict], names: list[str]) -> None:
+    """Return per episode for each setting of a learning sweep, mean and std over seeds (Fig. 6a)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for i, name in enumerate(names):
+        sel = [r for r in rows if r["setting"] == i]
+        episodes = sorted({r["episode"] for r in sel})
+        vals = [[r["return"] for r in sel if r["episode"] == e] for e in episodes]
+        mean, std = np.array([np.mean(v) for v in vals]), np.array([np.std(v) for v in vals])
+        ax.plot(episodes, mean, "o-", ms=3, label=name)
+        ax.fill_between(episodes, mean - std, mean + std, alpha=0.2)
+    ax.set_xlabel("episode")
+    ax.set_ylabel("return (sum of r dt)")
+    ax.set_title("Learning curves per setting (mean and std over seeds)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_speed_profiles(path, cfg, obs_by_label: dict, title="Speed tracking by MPC mode (seed 0)") -> None:
+    """Forward speed of several rollouts against the desired profile (Fig. 6c). obs: (T + 1, 18)."""
+    from mjx_mbrl import tasks
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    t = None
+    for label, obs in obs_by_label.items():
+        t = cfg.robot.control_dt * np.arange(obs.shape[0])
+        ax.plot(t, obs[:, 0], lw=1, label=label)
+    ax.plot(t, np.asarray(tasks.desired_speed(t, cfg.task)), "k--", label="desired")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("forward speed (m/s)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_swing(path, cfg, obs_by_label: dict, seconds: float = 1.5,
+               title="Front-left swing angle during MPC (seed 0, last episode)") -> None:
+    """Front-left leg's swing angle over the last `seconds` of several rollouts (Fig. 6d)."""
+    import jax.numpy as jnp
+
+    from mjx_mbrl import legs
+
+    plt = _plt()
+    dt = cfg.robot.control_dt
+    fig, ax = plt.subplots(figsize=(8, 3.4))
+    for label, obs in obs_by_label.items():
+        n = min(obs.shape[0] - 1, int(round(seconds / dt)))
+        o = obs[-n:]
+        swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, 6:14]))[0])[:, 0] * np.pi / 4
+        ax.plot(dt * np.arange(obs.shape[0] - n, obs.shape[0]), swing, lw=1, label=label)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("front-left swing (rad)")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

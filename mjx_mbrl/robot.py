@@ -40,6 +40,7 @@ class RobotState:
     fallen: jax.Array  # () bool
     nan: jax.Array  # () bool: the physics or the action produced a non-finite value
     done: jax.Array  # () bool: fallen or nan; a done state no longer changes
+    tg: jax.Array  # () bool: the TG shapes the leg commands (False: the "without TG" ablation)
 
 
 def quat_to_rpy(q):
@@ -89,13 +90,15 @@ class Robot:
         qpos = qpos.at[self.motor_qpos].set(motors)
         return qpos.at[self.knee_qpos].set(jnp.stack([qa, qb], -1).reshape(8))
 
-    def reset(self, key) -> RobotState:
-        """A standing robot at the TG's initial phases, with small random perturbations."""
+    def reset(self, key, use_tg=None) -> RobotState:
+        """A standing robot at the TG's initial phases, with small random perturbations. use_tg
+        (default tg.enabled; may be traced) selects the action space for the whole episode."""
         c = self.cfg
+        use_tg = jnp.asarray(self.tg.enabled if use_tg is None else use_tg, bool)
         k_yaw, k_mot, k_ph, k_drop = jax.random.split(key, 4)
         u = lambda k, n, w: jax.random.uniform(k, n, minval=-w, maxval=w)
         phase = jnp.mod(tg.initial_phase(self.tg) + u(k_ph, (4,), c.init_phase), tg.TWO_PI)
-        swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg)
+        swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg, use_tg)
         motors = legs.leg_to_motor(swing, ext) + u(k_mot, (8,), c.init_motor)
         qpos = self.pose_qpos(motors, (0.0, 0.0, u(k_yaw, (), c.init_yaw)))
         qpos = qpos.at[2].add(jax.random.uniform(k_drop, (), maxval=c.init_drop))
@@ -105,21 +108,25 @@ class Robot:
         false = jnp.zeros((), bool)
         return RobotState(
             data=data, phase=phase, obs=obs, history=jnp.tile(obs, (c.history, 1)),
-            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false)
+            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, tg=use_tg)
 
-    def clip_action(self, action):
-        return jnp.clip(action, self.action_low, self.action_high)
+    def bounds(self, use_tg=True):
+        """Action bounds (low (12,), high (12,)) with or without the TG."""
+        return tg.bounds(self.cfg, self.tg, use_tg)
 
-    def motor_targets(self, phase, action):
+    def clip_action(self, action, use_tg=True):
+        return jnp.clip(action, *self.bounds(use_tg))
+
+    def motor_targets(self, phase, action, use_tg=True):
         """Desired motor angles (8,) for the TG phases (4,) and a clipped action (12,)."""
-        swing, ext = tg.leg_command(phase, action, self.cfg, self.tg)
+        swing, ext = tg.leg_command(phase, action, self.cfg, self.tg, use_tg)
         return legs.leg_to_motor(swing, ext)
 
     def step(self, state: RobotState, action) -> RobotState:
         """Advance one control step. Done states are returned unchanged."""
         bad_action = ~jnp.all(jnp.isfinite(action))
-        action = self.clip_action(jnp.nan_to_num(action))
-        ctrl = self.motor_targets(state.phase, action)
+        action = self.clip_action(jnp.nan_to_num(action), state.tg)
+        ctrl = self.motor_targets(state.phase, action, state.tg)
         data = state.data.replace(ctrl=ctrl)
         data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.model, d), data)
         phase = tg.advance(state.phase, action[8:12], self.cfg.control_dt)
@@ -132,7 +139,7 @@ class Robot:
         new = RobotState(
             data=data, phase=phase, obs=obs,
             history=jnp.concatenate([state.history[1:], obs[None]], 0),
-            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan)
+            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, tg=state.tg)
         return jax.tree.map(lambda n, o: jnp.where(state.done, o, n), new, state)
 
     def observe(self, data: mjx.Data, phase) -> jax.Array:

@@ -25,40 +25,97 @@ from mjx_mbrl.robot import Robot
 STOP_AFTER_ENV = "MJX_MBRL_STOP_AFTER_PHASE"  # tests: exit abruptly after this many phases
 
 
+def mesh():
+    """A 1-D mesh over all local devices: the batch axis (seeds, or settings x seeds) is split."""
+    from jax.sharding import Mesh
+
+    return Mesh(np.array(jax.local_devices()), ("batch",))
+
+
+class Batch:
+    """Runs a vmapped function over a batch axis sharded across the local devices: the batch is
+    padded to a multiple of the device count (with copies of its last element) on the way in and
+    cut back on the way out, so results do not depend on the device count."""
+
+    def __init__(self, size: int):
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        self.size = size
+        self.mesh = mesh()
+        self.sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
+        self.padded = -(-size // self.mesh.size) * self.mesh.size
+
+    def jit(self, fn):
+        """fn(*args) on one element -> a function of batched args returning batched results."""
+        f = jax.jit(jax.vmap(fn), in_shardings=self.sharding, out_shardings=self.sharding)
+        return lambda *args: jax.tree.map(lambda x: x[: self.size], f(*self.place(args)))
+
+    def place(self, tree):
+        """Pad the batch axis to the device multiple and shard it."""
+        extra = self.padded - self.size
+
+        def pad(x):
+            x = jnp.asarray(x)
+            return jnp.concatenate([x, jnp.repeat(x[-1:], extra, 0)]) if extra else x
+        return jax.device_put(jax.tree.map(pad, tree), self.sharding)
+
+
 class Runner:
-    def __init__(self, cfg: Config, seeds: int):
-        self.cfg, self.seeds = cfg, seeds
+    """The learning loop's phases, jitted and vmapped over a batch of RunStates (seeds, or a sweep's
+    settings x seeds), sharded over the local devices (see Batch)."""
+
+    def __init__(self, cfg: Config, size: int):
+        self.cfg, self.size = cfg, size
         self.robot = Robot(cfg.robot, cfg.tg)
         self.model = dynamics.build(cfg)
+        self.batch = Batch(size)
         r, m = self.robot, self.model
-        self.explore = jax.jit(jax.vmap(lambda rs: loop.explore_phase(r, cfg, rs)))
-        self.train = jax.jit(jax.vmap(lambda rs: loop.train_phase(m, cfg, rs)))
-        self.collect = jax.jit(jax.vmap(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2]))
+        self.explore = self.batch.jit(lambda rs: loop.explore_phase(r, cfg, rs))
+        self.train = self.batch.jit(lambda rs: loop.train_phase(m, cfg, rs))
+        self.collect = self.batch.jit(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2])
         self.metrics = episode_metrics_fn(cfg)
 
-    def init(self, seed0: int = 0):
-        keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed0), s))(jnp.arange(self.seeds))
-        return jax.vmap(lambda k: loop.init_run(self.cfg, self.model, k))(keys)
+    def init(self, keys, kn: loop.Knobs):
+        """RunStates for a batch of keys (size,) and knobs (size, ...)."""
+        return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, kn)
 
     def template(self):
-        return jax.eval_shape(self.init)
+        keys = jax.ShapeDtypeStruct((self.size, 2), jnp.uint32)
+        kn = jax.tree.map(lambda x: jax.ShapeDtypeStruct((self.size,) + x.shape, x.dtype), loop.knobs(self.cfg))
+        return jax.eval_shape(self.init, keys, kn)
+
+
+def seed_keys(seed0: int, seeds: int):
+    """Run keys of seeds 0..seeds-1: the same for every setting of a sweep (common random numbers)."""
+    return jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed0), s))(jnp.arange(seeds))
 
 
 def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool = True, video: bool = True,
         seed0: int = 0) -> list[dict]:
     """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl)."""
-    out = Path(out)
-    ckpt_dir = out / "checkpoints"
+    kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
+    labels = [{"seed": s} for s in range(seeds)]
+    runner, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress)
+    _results(cfg, runner, Path(out), rows, video)
+    return rows
+
+
+def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resume: bool = False,
+          progress: bool = True, ckpt_dir: Path | None = None, desc: str = "") -> tuple[Runner, list[dict]]:
+    """Every phase of the learning loop for a batch of runs (keys (B,), knobs (B, ...)); labels[b]
+    names run b in the metrics rows. Checkpoints after every phase into ckpt_dir (default
+    out/checkpoints); resume=True continues from the last one. Returns (runner, rows)."""
+    ckpt_dir = out / "checkpoints" if ckpt_dir is None else ckpt_dir
     plan = loop.phases(cfg)
-    runner = Runner(cfg, seeds)
+    runner = Runner(cfg, len(labels))
     rows: list[dict] = []
     start = 0
     if resume and checkpoint.latest_step(ckpt_dir) is not None:
         step, saved_cfg, meta = checkpoint.load_meta(ckpt_dir)
-        if saved_cfg.portable_dict() != cfg.portable_dict() or meta.get("seeds") != seeds:
+        if saved_cfg.portable_dict() != cfg.portable_dict() or meta.get("labels") != labels:
             raise checkpoint.CheckpointError(
-                f"{ckpt_dir} was written by another config or seed count; rerun without --resume or "
-                f"with the same --preset and --seeds")
+                f"{ckpt_dir} was written by another config, grid or seed count; rerun without --resume "
+                f"or with the same arguments")
         rs = checkpoint.restore(ckpt_dir, runner.template(), step, cfg)
         rows, start = meta["rows"], meta["next_phase"]
         _write_metrics(out, rows)  # the kill may have come between checkpoint and metrics
@@ -67,13 +124,13 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
         raise checkpoint.CheckpointError(f"{ckpt_dir} already holds a run: pass --resume to continue it, "
                                          f"or choose another --out")
     else:
-        rs = runner.init(seed0)
+        rs = runner.init(keys, kn)
     out.mkdir(parents=True, exist_ok=True)
     bar = _bar(len(plan), start, progress)
     stop_after = int(os.environ.get(STOP_AFTER_ENV, "0"))
     for i in range(start, len(plan)):
         kind = plan[i]
-        bar.set_description(f"{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
+        bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
         t0 = time.perf_counter()
         if kind == "train":
             rs, tm = runner.train(rs)
@@ -82,13 +139,13 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
             first = int(rs.episodes[0])
             rs, eps = (runner.explore(rs) if kind == "explore" else runner.collect(rs))
             before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
-            new_rows = _rows(runner.metrics(eps), eps.length, first, before, kind)
+            new_rows = _rows(runner.metrics(eps), eps.length, first, before, kind, labels)
             rows += new_rows
             info = {"returns": [r["return"] for r in new_rows if r["episode"] == new_rows[-1]["episode"]]}
             _save_rollout(out, eps, first, cfg.robot.control_dt)
         jax.block_until_ready(rs)
-        checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": seeds,
-                                                  "phases": plan})
+        checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": len(labels),
+                                                  "labels": labels, "phases": plan})
         _write_metrics(out, rows)
         bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
             f"{k}={v}" for k, v in info.items()))
@@ -97,8 +154,8 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
             bar.close()
             os._exit(3)  # simulate a kill right after a checkpoint
     bar.close()
-    _results(cfg, runner, out, rows, video)
-    return rows
+    runner.state = rs
+    return runner, rows
 
 
 def _bar(total, start, enabled):
@@ -113,9 +170,10 @@ def episode_metrics_fn(cfg: Config):
     return jax.jit(jax.vmap(jax.vmap(lambda ep: loop.episode_metrics(cfg, ep))))
 
 
-def _rows(metrics: dict, lengths, first: int, steps_before, kind: str) -> list[dict]:
-    """One row per seed and episode. metrics: arrays (seeds, episodes); lengths likewise;
-    steps_before (seeds,): valid transitions collected before these episodes."""
+def _rows(metrics: dict, lengths, first: int, steps_before, kind: str, labels=None) -> list[dict]:
+    """One row per run and episode. metrics: arrays (runs, episodes); lengths likewise;
+    steps_before (runs,): valid transitions collected before these episodes; labels[b] (default
+    {"seed": b}) heads run b's rows."""
     m = jax.tree.map(np.asarray, metrics)
     lengths = np.asarray(lengths)
     rows = []
@@ -124,11 +182,12 @@ def _rows(metrics: dict, lengths, first: int, steps_before, kind: str) -> list[d
         for j in range(lengths.shape[1]):
             steps += int(lengths[s, j])
             rows.append({
-                "seed": s, "episode": first + j, "kind": kind, "env_steps": steps,
+                **(labels[s] if labels else {"seed": s}), "episode": first + j, "kind": kind, "env_steps": steps,
                 "return": round(float(m["return"][s, j]), 5), "mean_speed": round(float(m["mean_speed"][s, j]), 5),
                 "mean_speed_const": round(float(m["mean_speed_const"][s, j]), 5),
                 "tracking_error": round(float(m["tracking_error"][s, j]), 5),
-                "mean_yaw_rate_const": round(float(m["mean_yaw_rate_const"][s, j]), 4), "fell": bool(m["fell"][s, j]),
+                "mean_yaw_rate_const": round(float(m["mean_yaw_rate_const"][s, j]), 4),
+                "smoothness": round(float(m["smoothness"][s, j]), 6), "fell": bool(m["fell"][s, j]),
                 "length": int(m["length"][s, j])})
     return rows
 
@@ -179,9 +238,7 @@ def load_run(path):
     seeds = meta.get("seeds")
     if not seeds:
         raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
-    model = dynamics.build(cfg)
-    template = jax.eval_shape(jax.vmap(lambda k: loop.init_run(cfg, model, k)), jax.random.split(jax.random.PRNGKey(0), seeds))
-    return cfg, checkpoint.restore(ckpt, template, step, cfg), meta
+    return cfg, checkpoint.restore(ckpt, Runner(cfg, seeds).template(), step, cfg), meta
 
 
 def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,

@@ -8,6 +8,10 @@ The TG drives extension only; swing comes from the planner's residuals. Phases a
 planner's rates: phi <- phi + omega dt (mod 2 pi).
 
 Action (12,): [swing residual x4, extension residual x4, phase rate x4], leg order fl, bl, fr, br.
+
+Without the TG (the paper's "without TG" ablation; `enabled` False) the planner commands the leg
+pose directly, a linear map of the 8 motor positions: swing = a_swing, e = c_e + a_ext, each over
+the whole safe leg range, and the phase rates are held at the nominal rate (they drive nothing).
 """
 
 from __future__ import annotations
@@ -51,13 +55,35 @@ def action_bounds(robot: RobotConfig):
     return low, high
 
 
+def direct_bounds(robot: RobotConfig, tg: TGConfig):
+    """Bounds without the TG: the whole safe leg range around c_e; rates fixed at the nominal rate."""
+    s, c = robot.swing_limit, tg.center_extension
+    low = jnp.array([-s] * 4 + [robot.extension_min - c] * 4 + [tg.nominal_rate] * 4, jnp.float32)
+    high = jnp.array([s] * 4 + [robot.extension_max - c] * 4 + [tg.nominal_rate] * 4, jnp.float32)
+    return low, high
+
+
+def bounds(robot: RobotConfig, tg: TGConfig, enabled=True):
+    """The action bounds with the TG (enabled, may be traced) or without it."""
+    (lt, ht), (ld, hd) = action_bounds(robot), direct_bounds(robot, tg)
+    return jnp.where(enabled, lt, ld), jnp.where(enabled, ht, hd)
+
+
+def any_bounds(robot: RobotConfig, tg: TGConfig):
+    """The union of both: what the learned model clips its inputs to, whichever variant ran."""
+    (lt, ht), (ld, hd) = action_bounds(robot), direct_bounds(robot, tg)
+    return jnp.minimum(lt, ld), jnp.maximum(ht, hd)
+
+
 def nominal_action(tg: TGConfig):
     """Zero residuals at the nominal phase rate: the TG's in-place stepping gait."""
     return jnp.concatenate([jnp.zeros(8, jnp.float32), jnp.full(4, tg.nominal_rate, jnp.float32)])
 
 
-def leg_command(phase, action, robot: RobotConfig, tg: TGConfig):
-    """Leg-space command for the current phases: (swing (..., 4), extension (..., 4)), clipped."""
+def leg_command(phase, action, robot: RobotConfig, tg: TGConfig, enabled=True):
+    """Leg-space command for the current phases: (swing (..., 4), extension (..., 4)), clipped.
+    Without the TG (enabled False, may be traced) the extension is c_e + residual."""
     swing = jnp.clip(action[..., 0:4], -robot.swing_limit, robot.swing_limit)
-    ext = jnp.clip(extension(phase, tg) + action[..., 4:8], robot.extension_min, robot.extension_max)
+    base = jnp.where(enabled, extension(phase, tg), tg.center_extension)
+    ext = jnp.clip(base + action[..., 4:8], robot.extension_min, robot.extension_max)
     return swing, ext

@@ -1,0 +1,203 @@
+"""Sweeps: padded shapes equal unpadded ones, a grid equals its runs done one at a time, sharding
+over 4 forced host devices (and a kill-and-resume across device counts) changes nothing."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_mbrl import buffer as B
+from mjx_mbrl import cem, cli, dynamics as D, loop, runner, sweep
+from mjx_mbrl.config import CEMConfig, Config, ConfigError, ModelConfig
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+# -- padding and masking --------------------------------------------------------------------------
+
+
+def _toy_problem():
+    A = jnp.array([[1.0, 0.1], [0.0, 1.0]])
+    Bm = jnp.array([[0.005], [0.1]])
+    step = lambda x, a: A @ x + Bm @ a
+    reward = lambda x, a: -jnp.sum((x - jnp.array([1.0, 0.0])) ** 2) - 0.01 * jnp.sum(a**2)
+    return step, reward, jnp.zeros(2), jnp.full(1, -3.0), jnp.full(1, 3.0)
+
+
+@pytest.mark.parametrize("gamma", [0.0, 0.5])
+def test_padded_horizon_and_iterations_plan_equals_unpadded(gamma):
+    step, reward, x0, low, high = _toy_problem()
+    small = CEMConfig(iterations=3, population=64, elites=8, horizon=50, gamma=gamma)
+    big = CEMConfig(iterations=5, population=64, elites=8, horizon=75, gamma=0.9)
+    key = jax.random.PRNGKey(4)
+    warm = jnp.linspace(-1, 1, 75)[:, None]
+    ref = jax.jit(lambda k: cem.plan(small, step, reward, x0, warm[:50], k, low, high))(key)
+    kn = cem.Knobs(jnp.float32(gamma), jnp.int32(50), jnp.int32(3))
+    pad = jax.jit(lambda k, n: cem.plan(big, step, reward, x0, warm, k, low, high, n))(key, kn)
+    np.testing.assert_allclose(np.asarray(pad.mean[:50]), np.asarray(ref.mean), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(pad.std[:50]), np.asarray(ref.std), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(float(pad.best_return), float(ref.best_return), rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(pad.elite_returns[:3]), np.asarray(ref.elite_returns), rtol=1e-6)
+    assert np.all(np.isnan(np.asarray(pad.elite_returns[3:])))
+    # the warm start of a padded plan repeats the last planned step (49), as the unpadded one does
+    np.testing.assert_array_equal(np.asarray(cem.shift(pad.mean, 12, 50)[:50]), np.asarray(cem.shift(ref.mean, 12)))
+
+
+def _linear_buffer():
+    rng = np.random.default_rng(0)
+    buf = B.empty(6, 60, 3, 1)
+    for e in range(6):
+        acts = rng.normal(size=(60, 1))
+        obs = np.cumsum(rng.normal(size=(61, 3)), 0) * 0.1
+        buf = B.add_episode(buf, jnp.asarray(obs, jnp.float32), jnp.asarray(acts, jnp.float32), 60 - 7 * (e % 2))
+    return buf
+
+
+def test_padded_multi_step_training_equals_unpadded():
+    """n = 3 trained inside windows padded to 8 steps equals training with n = 3 (same draws, the
+    padding masked out of the loss and its gradients)."""
+    buf = _linear_buffer()
+    model = D.Dynamics(D.PlainSpec(obs_dim=3, act_dim=1, history=2), hidden=(16,))
+    kw = dict(hidden=(16,), batch_size=32, epochs=3, steps_per_epoch=10, val_every=3, val_windows=32)
+    m3, m8 = ModelConfig(multi_step=3, **kw), ModelConfig(multi_step=8, **kw)
+    state = D.init_train_state(model, m3, jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(1)
+    ref, mref = jax.jit(lambda s: D.train(model, m3, s, buf, key))(state)
+    pad, mpad = jax.jit(lambda s, n: D.train(model, m8, s, buf, key, n))(state, jnp.int32(3))
+    np.testing.assert_allclose(np.asarray(mpad["val_loss"]), np.asarray(mref["val_loss"]), rtol=1e-5)
+    for a, b in zip(jax.tree.leaves(pad.best), jax.tree.leaves(ref.best)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+
+
+# -- grids --------------------------------------------------------------------------------------
+
+
+def _read_csv(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def _eval_keys(seed0, s, e):
+    base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)
+    return jax.random.fold_in(jax.random.fold_in(base, s), e)
+
+
+def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
+    """A 2 x 2 grid (gamma x iterations) x 2 seeds, padded to 2 iterations, equals each setting's
+    episodes run alone with its own (unpadded) config and the same keys. The reference keeps the
+    grid's batch width (8: each setting's 2 seeds repeated): kernels of other widths round
+    differently, and the closed loop (contacts, elite selection) amplifies last-bit differences."""
+    out_run, _ = smoke_run
+    trained, rs, _ = runner.load_run(out_run)
+    grid = sweep.parse_grid(trained, ["gamma=0.2,0.8", "iterations=1,2"], "planner")
+    assert len(grid.settings) == 4
+    res = sweep.planner(grid, out_run, seeds=2, episodes=1, out=tmp_path / "sw", progress=False)
+    rows = [json.loads(l) for l in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
+    robot = runner.Runner(trained, 1).robot
+    model = D.build(trained)
+    seeds = jnp.array([0, 1] * 4)
+    params = jax.tree.map(lambda x: x[seeds], rs.train.best)
+    keys = jax.vmap(lambda s: _eval_keys(0, s, 0))(seeds)
+    for i, setting in enumerate(grid.settings):
+        eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None])[0]))(params, keys)
+        for s in range(2):
+            m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
+            row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
+            assert row["cem.gamma"] == setting.cem.gamma and row["cem.iterations"] == setting.cem.iterations
+            np.testing.assert_allclose(row["return"], m["return"], rtol=1e-4, atol=1e-5)
+            np.testing.assert_allclose(row["tracking_error"], m["tracking_error"], rtol=1e-4, atol=1e-5)
+    assert {"results.csv", "summary.csv", "table.md"} <= set(res["files"])
+    assert len(_read_csv(tmp_path / "sw" / "results.csv")) == 8
+    summary = _read_csv(tmp_path / "sw" / "summary.csv")
+    for srow in summary:
+        mine = [r for r in rows if r["setting"] == int(srow["setting"])]
+        np.testing.assert_allclose(float(srow["return_mean"]), np.mean([r["return"] for r in mine]), atol=2e-5)
+
+
+def test_learning_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
+    """One-at-a-time grid around the smoke config (n = 3): n = 1 (padded to 3 steps) and no TG, x 2
+    seeds, in one graph; each setting's metrics equal its own `train` run with the same seeds."""
+    _, rows_base = smoke_run
+    base = Config.smoke().validate()
+    grid = sweep.parse_grid(base, ["n=1", "tg=false"], "learning", each=True)
+    assert [grid.name(i) for i in range(3)] == ["base", "n=1", "tg=False"]
+    res = sweep.learning(grid, seeds=2, out=tmp_path / "sw", progress=False)
+    rows = [json.loads(l) for l in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
+    refs = {0: rows_base,
+            1: runner.run(base.override(["model.multi_step=1"]).validate(), 2, tmp_path / "n1", progress=False, video=False),
+            2: runner.run(base.override(["tg.enabled=false"]).validate(), 2, tmp_path / "notg", progress=False, video=False)}
+    for i, ref in refs.items():
+        mine = [r for r in rows if r["setting"] == i]
+        assert len(mine) == len(ref) == 2 * base.loop.total_episodes
+        for a, b in zip(mine, ref):
+            assert (a["seed"], a["episode"]) == (b["seed"], b["episode"])
+            for k in ("return", "tracking_error", "smoothness", "env_steps"):
+                np.testing.assert_allclose(a[k], b[k], rtol=1e-3, atol=1e-4, err_msg=f"setting {i} {k}")
+    # without the TG the extension does not follow the TG's lift: it differs from the TG run's
+    assert rows[-1]["smoothness"] != rows_base[-1]["smoothness"]
+    for name in ("learning_curves.png", "fig6b_open_loop.png", "fig6d_swing.png"):
+        assert (tmp_path / "sw" / name).read_bytes()[:4] == b"\x89PNG"
+    assert set(res["fig6b"]) == {"1", "3"}
+    assert "| loss steps n |" in (tmp_path / "sw" / "table.md").read_text()
+
+
+def _cli(args, devices=None, stop_after=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"))
+    if devices:
+        env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    if stop_after:
+        env[runner.STOP_AFTER_ENV] = str(stop_after)
+    return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *args], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=900)
+
+
+def test_sharded_and_resumed_sweep_equals_unsharded(smoke_run, tmp_path):
+    """3 settings x 2 seeds (6 runs, padded to 8 on 4 devices): killed after its first episode
+    batch while sharded over 4 forced host devices, resumed on 1 device; equals an uninterrupted
+    1-device sweep."""
+    out_run, _ = smoke_run
+    args = ["sweep", "--kind", "planner", "--checkpoint", str(out_run), "--each", "--grid", "gamma=0.2",
+            "--grid", "horizon=16", "--seeds", "2", "--episodes", "2", "--no-progress"]
+    r = _cli(args + ["--out", str(tmp_path / "a")], devices=4, stop_after=1)
+    assert r.returncode == 3, r.stderr[-2000:]
+    state = json.loads((tmp_path / "a" / "sweep_state.json").read_text())
+    assert state["done"] == [[0, 0]] and len(state["rows"]) == 6
+    r = _cli(args + ["--out", str(tmp_path / "a")])
+    assert r.returncode == 2 and "--resume" in r.stderr
+    r = _cli(args + ["--out", str(tmp_path / "a"), "--resume"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    trained = runner.load_run(out_run)[0]
+    grid = sweep.parse_grid(trained, ["gamma=0.2", "horizon=16"], "planner", each=True)
+    sweep.planner(grid, out_run, seeds=2, episodes=2, out=tmp_path / "b", progress=False)
+    a, b = _read_csv(tmp_path / "a" / "results.csv"), _read_csv(tmp_path / "b" / "results.csv")
+    assert len(a) == len(b) == 6
+    for ra, rb in zip(a, b):
+        assert (ra["setting"], ra["seed"]) == (rb["setting"], rb["seed"])
+        for k in sweep.METRICS:
+            np.testing.assert_allclose(float(ra[k]), float(rb[k]), rtol=1e-4, atol=1e-5)
+
+
+def test_grid_errors_are_one_line(capsys):
+    base = Config.smoke().validate()
+    cases = [(["speed=1,2"], "planner", "not sweepable"), (["n=1,3"], "planner", "--kind learning"),
+             (["gamma=1.5"], "learning", "cem.gamma must lie in [0, 1)"), (["horizon=x"], "learning", "cannot read"),
+             (["gamma"], "learning", "FIELD=V1,V2"), (["gamma=0.1", "gamma=0.2"], "learning", "given twice"),
+             (["mode=fast"], "learning", "unknown 'fast'")]
+    for specs, kind, msg in cases:
+        with pytest.raises(ConfigError, match=msg.replace("[", r"\[").replace("(", r"\(").replace(")", r"\)")):
+            sweep.parse_grid(base, specs, kind)
+    assert cli.main(["sweep", "--kind", "learning", "--preset", "smoke", "--grid", "wobble=1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "sweepable" in err
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    text = capsys.readouterr().out
+    for alias, field in sweep.ALIASES.items():
+        assert f"{alias} = {field}" in text
