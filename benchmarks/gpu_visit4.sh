@@ -21,10 +21,17 @@ if [ "$1" = A ]; then
     mkdir -p $out/zs_$task; cp /tmp/zs_$task/{summary.json,metrics.jsonl,*.png} $out/zs_$task/
   done
 else
-  t timeout 420 $cli sweep --kind learning --preset paper --each --grid n=1,5 --grid mode=sync --grid tg=false --seeds 5 --out /tmp/f6 --no-progress 2>&1 | grep -v warp | tail -30
+  t timeout 380 $cli sweep --kind learning --preset paper --each --grid n=1,5 --grid mode=sync --grid tg=false --seeds 5 --out /tmp/f6 --no-progress 2>&1 | grep -v warp | tail -30
   keep /tmp/f6 fig6
-  if [ -d /tmp/paper ]; then
-    t timeout 150 $cli sweep --kind planner --checkpoint /tmp/paper $T1 --seeds 5 --episodes 5 --out /tmp/t1np --no-pad --no-progress 2>&1 | grep -v warp | tail -3
-    keep /tmp/t1np table1_nopad
-  fi
+  # padding cost: the Table 1 grid, 1 episode, padded vs one compile per shape, from the sweep's base models
+  ck=/tmp/f6/runs/group0
+  t timeout 60 $cli sweep --kind planner --checkpoint $ck $T1 --seeds 5 --episodes 1 --out /tmp/t1p --no-progress 2>&1 | grep -v warp | head -1
+  t timeout 90 $cli sweep --kind planner --checkpoint $ck $T1 --seeds 5 --episodes 1 --out /tmp/t1np --no-pad --no-progress 2>&1 | grep -v warp | head -1
+  keep /tmp/t1p table1_padded_1ep; keep /tmp/t1np table1_nopad_1ep
+  t timeout 40 $cli zero-shot --checkpoint $ck --task turn_left --seeds 5 --out /tmp/zs_left_w01 --no-video --set task.yaw_rate_weight=0.01 2>&1 | grep -v warp | tr -d '\n'; echo
+  keep /tmp/zs_left_w01 zs_turn_left_w0.01
 fi
+# few files come back: pack them
+tar -C $out -czf /tmp/results_$1.tgz . && rm -rf $out/* && cp /tmp/results_$1.tgz $out/
+[ -d /tmp/zs_backward ] && tar -C /tmp -czf $out/zs_$1.tgz zs_backward zs_turn_left zs_turn_right --exclude='*.npz' 2>/dev/null
+true

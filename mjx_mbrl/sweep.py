@@ -221,8 +221,10 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
     eps, _ = jax.jit(lambda p, k: loop.model_episodes(run0.robot, run0.model, run0.cfg, p, k[None],
                                                       loop.knobs(grid.settings[0])))(params0, key)
     obs, acts = np.asarray(eps.obs[0]), np.asarray(eps.actions[0])
-    t0 = int(round(cfg.task.ramp_time / cfg.robot.control_dt))
-    steps = min(steps, int(eps.length[0]) - t0)
+    length = int(eps.length[0])
+    t0 = min(int(round(cfg.task.ramp_time / cfg.robot.control_dt)), length // 2)
+    t0 = max(t0, cfg.robot.history - 1)
+    steps = min(steps, length - t0)
     H = cfg.robot.history
     hist0 = jnp.asarray(obs[t0 - H + 1: t0 + 1])
     true = obs[t0 + 1: t0 + 1 + steps, 0]
