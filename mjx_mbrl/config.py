@@ -86,6 +86,7 @@ class TaskConfig:
     backward_speed: float = -0.3  # m/s, the backward task's target
     yaw_rate: float = 15.0  # deg/s, the turning tasks' target magnitude
     yaw_rate_weight: float = 0.001  # per deg/s of yaw-rate error (paper Sec. 5.3)
+    heading_weight: float = 0.005  # per deg of heading error (the *_heading turning tasks)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,12 @@ Registered tasks (v = forward speed in the heading frame, (r, p, y) = roll, pitc
   turn_left   r = -|v - v_des| - w |y' - y'_des| - 0.01 (r^2 + p^2) (paper Sec. 5.3), forward
   turn_right  v_des as above, y'_des = +-yaw_rate deg/s, y' by finite difference of the last two
               observations; the yaw rate enters in deg/s with weight w = yaw_rate_weight (0.001)
+  turn_left_heading, turn_right_heading
+              r = -|v - v_des| - w_h |wrap(y - y_des(t))| - 0.01 (r^2 + p^2), y_des = +-yaw_rate t:
+              track the heading the yaw rate integrates to, in deg with weight w_h = heading_weight.
+              (Not the paper's reward: during the trot the per-step yaw rate oscillates with a std
+              of ~28 deg/s, so the mean of |y' - y'_des| hardly depends on the mean yaw rate; the
+              heading integrates the oscillation away. See docs/RESULTS.md.)
   speed:<v>   forward's reward with a constant v_des = <v> m/s, e.g. speed:0.4
 
 Add your own with `register(name, terms, speed, yaw_rate=None)`; see README.md.
@@ -95,6 +101,13 @@ def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float) -> dic
             "yaw_rate": -weight * jnp.abs(yaw_rate_deg(history, dt) - yaw_rate_des), "tilt": _tilt(obs)}
 
 
+def heading_terms(history, v_des, yaw_des_deg, weight: float) -> dict:
+    obs = history[..., -1, :]
+    err = jnp.mod(obs[..., RPY][..., 2] - jnp.radians(yaw_des_deg) + math.pi, 2 * math.pi) - math.pi
+    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des), "heading": -weight * jnp.abs(jnp.degrees(err)),
+            "tilt": _tilt(obs)}
+
+
 def _forward_speed(t, c: TaskConfig):
     return ramp(t, c.top_speed, c.ramp_time)
 
@@ -109,6 +122,10 @@ for _name, _sign in (("turn_left", 1.0), ("turn_right", -1.0)):
     register(_name,
              lambda h, a, t, c, dt, s=_sign: turning_terms(h, _forward_speed(t, c), s * c.yaw_rate,
                                                           c.yaw_rate_weight, dt),
+             _forward_speed, lambda t, c, s=_sign: s * c.yaw_rate + 0.0 * t)
+    register(_name + "_heading",
+             lambda h, a, t, c, dt, s=_sign: heading_terms(h, _forward_speed(t, c), s * c.yaw_rate * t,
+                                                          c.heading_weight),
              _forward_speed, lambda t, c, s=_sign: s * c.yaw_rate + 0.0 * t)
 
 

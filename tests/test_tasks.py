@@ -25,13 +25,18 @@ def np_reward(name, hist, t):
         if v_des is None:
             v_des = float(name.split(":")[1]) * np.ones_like(t)
         return -np.abs(v - v_des) - 0.001 * np.abs(yaw) + tilt
+    if name.endswith("_heading"):
+        sign = 1.0 if name.startswith("turn_left") else -1.0
+        err = (np.degrees(yaw) - sign * 15.0 * t + 180.0) % 360.0 - 180.0
+        return -np.abs(v - np_ramp(t, 0.66)) - 0.005 * np.abs(err) + tilt
     dyaw = (yaw - prev[:, 5] + math.pi) % (2 * math.pi) - math.pi
     rate = np.degrees(dyaw) / DT
     rate_des = 15.0 if name == "turn_left" else -15.0
     return -np.abs(v - np_ramp(t, 0.66)) - 0.001 * np.abs(rate - rate_des) + tilt
 
 
-@pytest.mark.parametrize("name", ["forward", "backward", "turn_left", "turn_right", "speed:0.4", "speed:-0.2"])
+@pytest.mark.parametrize("name", ["forward", "backward", "turn_left", "turn_right", "turn_left_heading",
+                                  "turn_right_heading", "speed:0.4", "speed:-0.2"])
 def test_reward_matches_formula(name):
     rng = np.random.default_rng(0)
     hist = rng.normal(size=(256, 4, 18)).astype(np.float32) * 0.3
