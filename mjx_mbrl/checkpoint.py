@@ -84,7 +84,10 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
         except Exception as e:
             raise CheckpointError(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
         _check_shapes(directory, step, saved, template, cfg)
-        abstract = jax.tree.map(ocp.utils.to_shape_dtype_struct, template)
+        # onto this process's first device, whatever the topology it was saved from (a sweep sharded
+        # over 8 GPUs resumes or serves zero-shot on 1); the runner re-shards what it restores
+        one = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+        abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=one), template)
         try:
             return mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))["state"]
         except Exception as e:

@@ -77,20 +77,7 @@ def plot_learning_curve(path, rows: list[dict]) -> None:
 
 def plot_speed_tracking(path, cfg, obs, title="Speed tracking, last episode") -> None:
     """Forward speed vs the desired profile (paper Fig. 4b). obs: (T + 1, 18)."""
-    from mjx_mbrl import tasks
-
-    plt = _plt()
-    t = cfg.robot.control_dt * np.arange(obs.shape[0])
-    fig, ax = plt.subplots(figsize=(8, 3.4))
-    ax.plot(t, obs[:, 0], label="forward speed", lw=1)
-    ax.plot(t, np.asarray(tasks.desired_speed(t, cfg.task)), "k--", label="desired")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("speed (m/s)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    plot_speed_profiles(path, cfg, {"forward speed": obs}, title)
 
 
 def plot_gait(path, cfg, obs, actions, seconds: float = 1.5, title="Gait, last episode") -> None:
@@ -141,6 +128,16 @@ def plot_xy(path, xy, lengths, title="Base trajectory") -> None:
     plt.close(fig)
 
 
+def _finish(fig, ax, path, xlabel, ylabel, title) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+
+
 def plot_sweep_curves(path, rows: list[dict], names: list[str]) -> None:
     """Return per episode for each setting of a learning sweep, mean and std over seeds (Fig. 6a)."""
     plt = _plt()
@@ -152,17 +149,11 @@ def plot_sweep_curves(path, rows: list[dict], names: list[str]) -> None:
         mean, std = np.array([np.mean(v) for v in vals]), np.array([np.std(v) for v in vals])
         ax.plot(episodes, mean, "o-", ms=3, label=name)
         ax.fill_between(episodes, mean - std, mean + std, alpha=0.2)
-    ax.set_xlabel("episode")
-    ax.set_ylabel("return (sum of r dt)")
-    ax.set_title("Learning curves per setting (mean and std over seeds)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, "episode", "return (sum of r dt)", "Learning curves per setting (mean and std over seeds)")
 
 
 def plot_speed_profiles(path, cfg, obs_by_label: dict, title="Speed tracking by MPC mode (seed 0)") -> None:
-    """Forward speed of several rollouts against the desired profile (Fig. 6c). obs: (T + 1, 18)."""
+    """Forward speed of rollouts against the desired profile (Fig. 4b, 6c). obs: (T + 1, 18) each."""
     from mjx_mbrl import tasks
 
     plt = _plt()
@@ -172,13 +163,7 @@ def plot_speed_profiles(path, cfg, obs_by_label: dict, title="Speed tracking by 
         t = cfg.robot.control_dt * np.arange(obs.shape[0])
         ax.plot(t, obs[:, 0], lw=1, label=label)
     ax.plot(t, np.asarray(tasks.desired_speed(t, cfg.task)), "k--", label="desired")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("forward speed (m/s)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, "time (s)", "forward speed (m/s)", title)
 
 
 def plot_swing(path, cfg, obs_by_label: dict, seconds: float = 1.5,
@@ -196,10 +181,4 @@ def plot_swing(path, cfg, obs_by_label: dict, seconds: float = 1.5,
         o = obs[-n:]
         swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, 6:14]))[0])[:, 0] * np.pi / 4
         ax.plot(dt * np.arange(obs.shape[0] - n, obs.shape[0]), swing, lw=1, label=label)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("front-left swing (rad)")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(fig, ax, path, "time (s)", "front-left swing (rad)", title)

@@ -95,17 +95,17 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl)."""
     kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
     labels = [{"seed": s} for s in range(seeds)]
-    runner, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress)
+    runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress)
     _results(cfg, runner, Path(out), rows, video)
     return rows
 
 
 def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resume: bool = False,
-          progress: bool = True, ckpt_dir: Path | None = None, desc: str = "") -> tuple[Runner, list[dict]]:
+          progress: bool = True, desc: str = ""):
     """Every phase of the learning loop for a batch of runs (keys (B,), knobs (B, ...)); labels[b]
-    names run b in the metrics rows. Checkpoints after every phase into ckpt_dir (default
-    out/checkpoints); resume=True continues from the last one. Returns (runner, rows)."""
-    ckpt_dir = out / "checkpoints" if ckpt_dir is None else ckpt_dir
+    names run b in the metrics rows. Checkpoints after every phase into out/checkpoints;
+    resume=True continues from the last one. Returns (runner, final RunStates, rows)."""
+    ckpt_dir = out / "checkpoints"
     plan = loop.phases(cfg)
     runner = Runner(cfg, len(labels))
     rows: list[dict] = []
@@ -154,8 +154,7 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
             bar.close()
             os._exit(3)  # simulate a kill right after a checkpoint
     bar.close()
-    runner.state = rs
-    return runner, rows
+    return runner, rs, rows
 
 
 def _bar(total, start, enabled):
@@ -192,9 +191,9 @@ def _rows(metrics: dict, lengths, first: int, steps_before, kind: str, labels=No
     return rows
 
 
-def _save_rollout(out: Path, eps, first: int, control_dt: float) -> None:
-    """The latest phase's episodes, all seeds: what plots, videos and `render` read."""
-    np.savez_compressed(out / "rollout_latest.npz", obs=np.asarray(eps.obs), actions=np.asarray(eps.actions),
+def _save_rollout(out: Path, eps, first: int, control_dt: float, name: str = "rollout_latest.npz") -> None:
+    """Episodes (runs, episodes, ...), e.g. the latest phase's: what plots, videos and `render` read."""
+    np.savez_compressed(out / name, obs=np.asarray(eps.obs), actions=np.asarray(eps.actions),
                         qpos=np.asarray(eps.qpos), length=np.asarray(eps.length), first_episode=first,
                         control_dt=control_dt)
 

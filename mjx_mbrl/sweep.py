@@ -17,7 +17,10 @@ Kinds:
             seed, seed k planning through training seed k mod N's model (Table 1)
   learning  the whole learning run per setting and seed (Fig. 6a)
 Every setting uses the same keys per seed (common random numbers), so a setting's runs equal the
-same runs done one at a time.
+same runs done one at a time, and on any number of devices, to float rounding. The closed loop
+amplifies rounding (contacts, elite selection), and XLA's kernels round differently at other batch
+widths and thread counts, so bit-for-bit equal episodes need equal widths per device (tests/
+test_sweep.py shows how); seed-to-seed spread dwarfs the difference.
 """
 
 from __future__ import annotations
@@ -157,10 +160,10 @@ def learning(grid: Grid, seeds: int, out: Path, resume: bool = False, progress: 
     for g, (static, idx) in enumerate(groups(grid, pad)):
         kn, keys, labels = _batch(grid, idx, seeds, seed0)
         gdir = out / "runs" / f"group{g}"
-        run, grows = runner.learn(static, keys, kn, labels, gdir, resume, progress, desc=f"group {g}: ")
+        run, rs, grows = runner.learn(static, keys, kn, labels, gdir, resume, progress, desc=f"group {g}: ")
         rows += grows
         for b, lab in enumerate(labels):
-            finals[(lab["setting"], lab["seed"])] = (run, b, g)
+            finals[(lab["setting"], lab["seed"])] = (run, jax.tree.map(lambda x: x[b], rs.train.best), b, g)
     wall = time.perf_counter() - t0
     _write_rows(out / "metrics.jsonl", rows)
     last = grid.base.loop.episodes_per_round
@@ -174,7 +177,7 @@ def _learning_figures(grid: Grid, seeds: int, out: Path, rows, finals, seed0) ->
 
     plots.plot_sweep_curves(out / "learning_curves.png", rows, [grid.name(i) for i in range(len(grid.settings))])
     rollouts = {}
-    for (i, s), (_, b, g) in finals.items():
+    for (i, s), (_, _, b, g) in finals.items():
         if s == 0:
             rollouts[i] = np.load(out / "runs" / f"group{g}" / "rollout_latest.npz")["obs"][b, -1]
     extra = {}
@@ -188,7 +191,7 @@ def _one_factor(grid: Grid, field: str) -> list[int]:
     """Settings that differ from the base in `field` only (the base included), by value."""
     idx = [i for i, s in enumerate(grid.settings)
            if all(field_value(s, f) == field_value(grid.base, f) for f in grid.fields if f != field)]
-    return sorted(idx, key=lambda i: str(field_value(grid.settings[i], field)))
+    return sorted(idx, key=lambda i: _sort_key(field_value(grid.settings[i], field)))
 
 
 def _mode_and_tg_figures(grid: Grid, out: Path, rollouts: dict) -> None:
@@ -210,13 +213,12 @@ def _mode_and_tg_figures(grid: Grid, out: Path, rollouts: dict) -> None:
 
 def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, steps: int = 150) -> dict:
     """Fig. 6b: each n's final models predict forward velocity open loop along a trajectory none of
-    them trained on (a fresh MPC episode planned through the base setting's seed-0 model), from the
-    end of the speed ramp. Returns {n: [velocity MAE per seed]}."""
+    them trained on (a fresh MPC episode planned through the grid's first setting's seed-0 model:
+    the base with --each), from the end of the speed ramp. Returns {n: velocity MAE over seeds}."""
     from mjx_mbrl import dynamics, plots
 
     cfg = grid.base
-    run0, b0, _ = finals[(0, 0)]
-    params0 = jax.tree.map(lambda x: x[b0], run0.state.train.best)
+    run0, params0, _, _ = finals[(0, 0)]
     key = jax.random.fold_in(jax.random.PRNGKey(seed0), 555_555)
     eps, _ = jax.jit(lambda p, k: loop.model_episodes(run0.robot, run0.model, run0.cfg, p, k[None],
                                                       loop.knobs(grid.settings[0])))(params0, key)
@@ -233,8 +235,7 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
         n = field_value(grid.settings[i], "model.multi_step")
         errors[n] = []
         for s in range(seeds):
-            run, b, _ = finals[(i, s)]
-            mp = jax.tree.map(lambda x: x[b], run.state.train.best)
+            run, mp, _, _ = finals[(i, s)]
             pred = np.asarray(dynamics.open_loop(run.model, mp, hist0, jnp.asarray(acts[t0: t0 + steps])))[:, 0]
             errors[n].append(float(np.mean(np.abs(pred - true))))
             if s == 0:
@@ -255,6 +256,7 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
     after every episode batch; resumable."""
     from tqdm import tqdm
 
+    from mjx_mbrl import dynamics
     from mjx_mbrl.robot import Robot
 
     out = Path(out)
@@ -265,6 +267,7 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
     ident = {"kind": "planner", "checkpoint": str(Path(checkpoint_path).resolve()), "seeds": seeds,
              "episodes": episodes, "settings": [grid.label(i) for i in range(len(grid.settings))],
              "base": grid.base.portable_dict(), "seed0": seed0, "pad": pad}
+    ident = json.loads(json.dumps(ident))  # as it reads back from the state file
     state = {"ident": ident, "done": [], "rows": [], "wall_s": 0.0}
     if state_file.exists():
         saved = json.loads(state_file.read_text())
@@ -273,23 +276,21 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
         if saved["ident"] != ident:
             raise ConfigError(f"{out} holds a sweep with other arguments; rerun without --resume or with the same ones")
         state = saved
-    todo = [(g, e) for g in range(len(groups(grid, pad))) for e in range(episodes) if [g, e] not in state["done"]]
-    bar = tqdm(total=len(groups(grid, pad)) * episodes, initial=len(state["done"]), disable=not progress,
+    gs = groups(grid, pad)
+    todo = [(g, e) for g in range(len(gs)) for e in range(episodes) if [g, e] not in state["done"]]
+    bar = tqdm(total=len(gs) * episodes, initial=len(state["done"]), disable=not progress,
                unit="episode batch", file=sys.stderr, dynamic_ncols=True)
     stop_after = int(os.environ.get(runner.STOP_AFTER_ENV, "0"))
     base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # evaluation streams unlike training's
     compiled = {}
     for g, e in todo:
-        static, idx = groups(grid, pad)[g]
+        static, idx = gs[g]
         kn, _, labels = _batch(grid, idx, seeds, seed0)
         seed_of = jnp.array([lab["seed"] for lab in labels])
         params = jax.tree.map(lambda x: x[seed_of % n_train], rs.train.best)
         keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(base, s), e))(seed_of)
         if g not in compiled:
-            robot = Robot(static.robot, static.tg)
-            from mjx_mbrl import dynamics
-
-            model = dynamics.build(static)
+            robot, model = Robot(static.robot, static.tg), dynamics.build(static)
             batch = runner.Batch(len(labels))
             compiled[g] = batch.jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
@@ -302,10 +303,9 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
         rows = runner._rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner", labels)
         state["rows"] += rows
         state["done"].append([g, e])
-        if e == 0:
-            np.savez_compressed(out / f"rollout_group{g}.npz", obs=np.asarray(eps.obs), qpos=np.asarray(eps.qpos),
-                                actions=np.asarray(eps.actions), length=np.asarray(eps.length),
-                                settings=np.array(idx), seeds=seeds, control_dt=static.robot.control_dt)
+        if e == 0:  # runs in order (setting, seed) of the group's settings
+            runner._save_rollout(out, jax.tree.map(lambda x: x[:, None], eps), 0, static.robot.control_dt,
+                                 f"rollout_group{g}.npz")
         tmp = state_file.with_suffix(".tmp")
         tmp.write_text(json.dumps(state))
         tmp.replace(state_file)
@@ -318,10 +318,10 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
     _write_rows(out / "metrics.jsonl", rows)
     final = _final_rows(grid, rows, lambda r: True)
     rollouts = {}
-    for g, (_, idx) in enumerate(groups(grid, pad)):
+    for g, (_, idx) in enumerate(gs):
         data = np.load(out / f"rollout_group{g}.npz")
         for j, i in enumerate(idx):
-            rollouts[i] = data["obs"][j * seeds]
+            rollouts[i] = data["obs"][j * seeds, 0]
     _mode_and_tg_figures(grid, out, rollouts)
     return _write_outputs(grid, "planner", final, out, state["wall_s"], {})
 
@@ -375,16 +375,17 @@ def table_markdown(grid: Grid, summary: list[dict], kind: str) -> str:
     cell = lambda r: f"{r['return_mean']:.2f} ± {r['return_std']:.2f}" + (f" ({r['falls']} falls)" if r["falls"] else "")
     what = "evaluation episodes" if kind == "planner" else "last-round episodes"
     lines = [f"Return (sum of r dt per episode), mean ± std over {summary[0]['seeds']} seeds of the "
-             f"mean over each seed's {what}; bold: the base setting.", ""]
+             f"mean over each seed's {what}; falls among those episodes; smoothness: mean squared change "
+             f"of the commanded motor angles per control step; bold: the base setting.", ""]
     if grid.each or len(grid.fields) == 1:
         for f in grid.fields:
             idx = _one_factor(grid, f)
-            idx.sort(key=lambda i: _sort_key(field_value(grid.settings[i], f)))
             vals = [field_value(grid.settings[i], f) for i in idx]
             head = [f"**{fmt(f, v)}**" if v == field_value(grid.base, f) else fmt(f, v) for v in vals]
             lines += [f"| {_title(f)} | " + " | ".join(head) + " |", "|---|" + "---:|" * len(vals),
                       "| return | " + " | ".join(cell(by[i]) for i in idx) + " |",
-                      "| mean speed after the ramp (m/s) | " + " | ".join(f"{by[i]['mean_speed_const_mean']:.3f}" for i in idx) + " |"]
+                      "| mean speed after the ramp (m/s) | " + " | ".join(f"{by[i]['mean_speed_const_mean']:.3f}" for i in idx) + " |",
+                      "| smoothness (rad^2 per step) | " + " | ".join(f"{by[i]['smoothness_mean']:.4f}" for i in idx) + " |"]
             if f in PAPER_TABLE1:
                 lines.append("| paper | " + " | ".join(
                     f"{PAPER_TABLE1[f][v]:.2f}" if v in PAPER_TABLE1[f] else "" for v in vals) + " |")
@@ -399,7 +400,7 @@ def table_markdown(grid: Grid, summary: list[dict], kind: str) -> str:
 
 
 def _sort_key(v):
-    return (0, float(v)) if isinstance(v, (int, float)) else (1, str(v))
+    return (1, str(v)) if isinstance(v, (str, bool)) else (0, float(v))
 
 
 def _title(field: str) -> str:

@@ -121,67 +121,113 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
         np.testing.assert_allclose(float(srow["return_mean"]), np.mean([r["return"] for r in mine]), atol=2e-5)
 
 
-def test_learning_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
-    """One-at-a-time grid around the smoke config (n = 3): n = 1 (padded to 3 steps) and no TG, x 2
-    seeds, in one graph; each setting's metrics equal its own `train` run with the same seeds."""
-    _, rows_base = smoke_run
+LEARNING_GRID = ["--each", "--grid", "n=1", "--grid", "tg=false"]
+
+
+@pytest.fixture(scope="module")
+def learning_sweep(tmp_path_factory):
+    """The smoke config (n = 3) with n = 1 (padded to 3 steps) and without the TG, x 2 seeds."""
     base = Config.smoke().validate()
     grid = sweep.parse_grid(base, ["n=1", "tg=false"], "learning", each=True)
+    out = tmp_path_factory.mktemp("learning") / "sw"
+    return grid, out, sweep.learning(grid, seeds=2, out=out, progress=False)
+
+
+def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
+    """The three settings x 2 seeds in one graph; each setting's metrics equal a learning run of
+    that setting alone, with its own (unpadded) config and the same keys, at the grid's batch width
+    (see the planner test)."""
+    grid, out, res = learning_sweep
+    base = grid.base
     assert [grid.name(i) for i in range(3)] == ["base", "n=1", "tg=False"]
-    res = sweep.learning(grid, seeds=2, out=tmp_path / "sw", progress=False)
-    rows = [json.loads(l) for l in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
-    refs = {0: rows_base,
-            1: runner.run(base.override(["model.multi_step=1"]).validate(), 2, tmp_path / "n1", progress=False, video=False),
-            2: runner.run(base.override(["tg.enabled=false"]).validate(), 2, tmp_path / "notg", progress=False, video=False)}
-    for i, ref in refs.items():
+    rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    keys = jnp.tile(runner.seed_keys(0, 2), (3, 1))
+    labels = [{"seed": b % 2, "copy": b // 2} for b in range(6)]
+    for i, setting in enumerate(grid.settings):
+        kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (6,) + x.shape), loop.knobs(setting))
+        _, _, ref = runner.learn(setting, keys, kn, labels, tmp_path / f"one{i}", progress=False)
+        ref = [r for r in ref if r["copy"] == 0]
         mine = [r for r in rows if r["setting"] == i]
         assert len(mine) == len(ref) == 2 * base.loop.total_episodes
         for a, b in zip(mine, ref):
             assert (a["seed"], a["episode"]) == (b["seed"], b["episode"])
             for k in ("return", "tracking_error", "smoothness", "env_steps"):
-                np.testing.assert_allclose(a[k], b[k], rtol=1e-3, atol=1e-4, err_msg=f"setting {i} {k}")
-    # without the TG the extension does not follow the TG's lift: it differs from the TG run's
-    assert rows[-1]["smoothness"] != rows_base[-1]["smoothness"]
+                np.testing.assert_allclose(a[k], b[k], rtol=1e-4, atol=1e-5, err_msg=f"setting {i} {k}")
     for name in ("learning_curves.png", "fig6b_open_loop.png", "fig6d_swing.png"):
-        assert (tmp_path / "sw" / name).read_bytes()[:4] == b"\x89PNG"
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
     assert set(res["fig6b"]) == {"1", "3"}
-    assert "| loss steps n |" in (tmp_path / "sw" / "table.md").read_text()
+    assert "| loss steps n |" in (out / "table.md").read_text()
 
 
-def _cli(args, devices=None, stop_after=None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"))
-    if devices:
-        env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+def _run(argv, devices=1, stop_after=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"),
+               XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
     if stop_after:
         env[runner.STOP_AFTER_ENV] = str(stop_after)
-    return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *argv], capture_output=True, text=True,
                           env=env, cwd=ROOT, timeout=900)
 
 
-def test_sharded_and_resumed_sweep_equals_unsharded(smoke_run, tmp_path):
-    """3 settings x 2 seeds (6 runs, padded to 8 on 4 devices): killed after its first episode
-    batch while sharded over 4 forced host devices, resumed on 1 device; equals an uninterrupted
-    1-device sweep."""
+def test_sharded_learning_phases_equal_unsharded(learning_sweep, tmp_path):
+    """The learning sweep's 6 runs padded to 8 on 4 forced host devices: its exploration episodes
+    and first trained models equal the 1-device sweep's. (Later phases are closed-loop MPC, which
+    amplifies the kernels' last-bit differences between batch widths: see sweep.py.)"""
+    grid, out1, _ = learning_sweep
+    out4 = tmp_path / "sw4"
+    r = _run(["sweep", "--kind", "learning", "--preset", "smoke", *LEARNING_GRID, "--seeds", "2",
+              "--no-progress", "--out", str(out4)], devices=4, stop_after=2)
+    assert r.returncode == 3, r.stderr[-2000:]  # stopped after explore + train
+    rows4 = [json.loads(l) for l in (out4 / "runs" / "group0" / "metrics.jsonl").read_text().splitlines()]
+    rows1 = [json.loads(l) for l in (out1 / "runs" / "group0" / "metrics.jsonl").read_text().splitlines()]
+    rows1 = rows1[: len(rows4)]
+    assert len(rows4) == 6 and [r["kind"] for r in rows4] == ["explore"] * 6
+    for a, b in zip(rows4, rows1):
+        assert (a["setting"], a["seed"]) == (b["setting"], b["seed"])
+        for k in ("return", "tracking_error", "smoothness"):
+            np.testing.assert_allclose(a[k], b[k], rtol=1e-4, atol=1e-6)
+    from mjx_mbrl import checkpoint
+
+    template = runner.Runner(grid.base, 6).template()
+    s4 = checkpoint.restore(out4 / "runs" / "group0" / "checkpoints", template, 2)
+    s1 = checkpoint.restore(out1 / "runs" / "group0" / "checkpoints", template, 2)
+    np.testing.assert_array_equal(np.asarray(s4.knobs.multi_step), [3, 3, 1, 1, 3, 3])
+    np.testing.assert_array_equal(np.asarray(s4.buffer.obs), np.asarray(s1.buffer.obs))
+    for a, b in zip(jax.tree.leaves(s4.train.best.norm), jax.tree.leaves(s1.train.best.norm)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+    # Adam turns last-bit gradient differences of near-zero components into update differences of
+    # up to the learning rate, so compare what the models predict: each run's model on its own
+    # data, in units of the targets' std, against the spread between two seeds' models
+    model = D.build(grid.base)
+
+    def predictions(state, b):
+        h, a, _, valid = B.transitions(jax.tree.map(lambda x: x[b], state.buffer), 4, jnp.ones(4, bool))
+        mp = jax.tree.map(lambda x: x[b], state.train.best)
+        return np.asarray(jax.vmap(lambda hh, aa: model.delta_normalized(mp, hh, aa))(h, a))[np.asarray(valid)]
+    for b in range(6):
+        diff = np.abs(predictions(s4, b) - predictions(s1, b)).mean()
+        assert diff < 0.01, (b, diff)
+    seeds_apart = np.abs(predictions(s1, 0) - predictions(s1.replace(train=jax.tree.map(
+        lambda x: x[np.array([1, 0, 3, 2, 5, 4])], s1.train)), 0)).mean()
+    assert seeds_apart > 0.1, seeds_apart
+
+
+def test_planner_sweep_resumes_on_4_devices(smoke_run, tmp_path):
+    """3 settings x 2 seeds (6 runs padded to 8) on 4 forced host devices, killed after its first
+    episode batch and resumed: equals the uninterrupted sweep."""
     out_run, _ = smoke_run
-    args = ["sweep", "--kind", "planner", "--checkpoint", str(out_run), "--each", "--grid", "gamma=0.2",
-            "--grid", "horizon=16", "--seeds", "2", "--episodes", "2", "--no-progress"]
-    r = _cli(args + ["--out", str(tmp_path / "a")], devices=4, stop_after=1)
+    args = ["sweep", "--kind", "planner", "--checkpoint", str(out_run), "--grid", "gamma=0.1,0.5,0.9",
+            "--seeds", "2", "--episodes", "2", "--no-progress"]
+    r = _run(args + ["--out", str(tmp_path / "a")], devices=4, stop_after=1)
     assert r.returncode == 3, r.stderr[-2000:]
     state = json.loads((tmp_path / "a" / "sweep_state.json").read_text())
     assert state["done"] == [[0, 0]] and len(state["rows"]) == 6
-    r = _cli(args + ["--out", str(tmp_path / "a")])
+    r = _run(args + ["--out", str(tmp_path / "a")], devices=4)
     assert r.returncode == 2 and "--resume" in r.stderr
-    r = _cli(args + ["--out", str(tmp_path / "a"), "--resume"])
+    r = _run(args + ["--out", str(tmp_path / "a"), "--resume"], devices=4)
     assert r.returncode == 0, r.stderr[-2000:]
-    trained = runner.load_run(out_run)[0]
-    grid = sweep.parse_grid(trained, ["gamma=0.2", "horizon=16"], "planner", each=True)
-    sweep.planner(grid, out_run, seeds=2, episodes=2, out=tmp_path / "b", progress=False)
-    a, b = _read_csv(tmp_path / "a" / "results.csv"), _read_csv(tmp_path / "b" / "results.csv")
-    assert len(a) == len(b) == 6
-    for ra, rb in zip(a, b):
-        assert (ra["setting"], ra["seed"]) == (rb["setting"], rb["seed"])
-        for k in sweep.METRICS:
-            np.testing.assert_allclose(float(ra[k]), float(rb[k]), rtol=1e-4, atol=1e-5)
+    r = _run(args + ["--out", str(tmp_path / "b")], devices=4)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert _read_csv(tmp_path / "a" / "results.csv") == _read_csv(tmp_path / "b" / "results.csv")
 
 
 def test_grid_errors_are_one_line(capsys):
