@@ -25,7 +25,7 @@ else
   tar -C /tmp -czf $out/fig6.tgz --exclude=checkpoints --exclude='*.npz' f6
   ck=/tmp/f6/runs/group0  # its first 5 runs are the base (paper) setting's seeds
   for task in turn_left_heading turn_right_heading; do
-    t timeout 40 $cli zero-shot --checkpoint $ck --task $task --seeds 5 --out /tmp/zs_$task --no-video 2>&1 | grep -v warp | tr -d '\n'; echo
+    t timeout 100 $cli zero-shot --checkpoint $ck --task $task --seeds 5 --out /tmp/zs_$task --no-video 2>&1 | grep -v warp | tr -d '\n'; echo
   done
   tar -C /tmp -czf $out/zs_heading.tgz --exclude='*.npz' zs_turn_left_heading zs_turn_right_heading
   # padding cost: the Table 1 grid, 1 episode, padded vs one compile per shape
