@@ -125,10 +125,14 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "render", help="render a saved rollout to MP4 (optionally two side by side)",
         description="Render one episode of a saved rollout (rollout_latest.npz from train or "
-                    "zero-shot) offscreen at real-time speed with a camera that follows the robot.")
+                    "zero-shot, rollout_group*.npz or runs/group*/rollout_latest.npz from sweep) offscreen "
+                    "at real-time speed with a camera that follows the robot.")
     r.add_argument("rollout", type=Path, help="a rollout_latest.npz")
     r.add_argument("--compare", type=Path, default=None, help="a second rollout, rendered beside the first")
-    r.add_argument("--seed", type=int, default=0, help="seed index (default: 0)")
+    r.add_argument("--seed", type=int, default=0, help="seed (run) index (default: 0)")
+    r.add_argument("--compare-seed", type=int, default=None,
+                   help="run index in --compare (default: --seed); a sweep's rollout files hold its runs in "
+                        "order (setting, seed), e.g. --compare the same file --compare-seed 1")
     r.add_argument("--episode", type=int, default=-1, help="episode index within the file (default: last)")
     r.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path (default: rollout.mp4)")
 
@@ -264,7 +268,8 @@ def _render(args) -> int:
             print(f"mjx-mbrl: no such rollout file: {p}", file=sys.stderr)
             return 2
     try:
-        n = render_saved(args.rollout, args.out, args.seed, args.episode, args.compare)
+        n = render_saved(args.rollout, args.out, args.seed, args.episode, args.compare,
+                         compare_seed=args.compare_seed)
     except (RenderError, ValueError, KeyError) as e:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2

@@ -48,9 +48,21 @@ def render_rollout(path, mj_model, qpos, control_dt: float, fps: int = 30, **kw)
     return len(frames)
 
 
-def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps: int = 30) -> int:
-    """Render one episode of a saved rollout (`rollout_latest.npz` of train or zero-shot) to MP4 at
-    real-time speed; with `compare`, the same episode of a second rollout side by side."""
+def saved_episode(path, seed: int = 0, episode: int = -1):
+    """qpos (T + 1, nq) of one run's episode in a saved rollout file, up to its last valid step."""
+    data = np.load(path)
+    qpos, length = data["qpos"], data["length"]
+    if not (-qpos.shape[0] <= seed < qpos.shape[0] and -qpos.shape[1] <= episode < qpos.shape[1]):
+        raise ValueError(f"{path} holds {qpos.shape[0]} seed(s) x {qpos.shape[1]} episode(s); "
+                         f"no seed {seed} episode {episode}")
+    return qpos[seed, episode, : int(length[seed, episode]) + 1]
+
+
+def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps: int = 30,
+                 compare_seed: int | None = None) -> int:
+    """Render one episode of a saved rollout (`rollout_latest.npz` of train or zero-shot, a sweep's
+    rollout files) to MP4 at real-time speed; with `compare`, the same episode of a second rollout
+    (run `compare_seed`, default `seed`; `compare` may be `path` itself) side by side."""
     import mujoco
 
     from mjx_mbrl.config import ASSET, Config
@@ -60,13 +72,9 @@ def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps:
     dt = float(data["control_dt"]) if "control_dt" in data else Config().robot.control_dt
     every = max(1, int(round(1.0 / (fps * dt))))
     videos = []
-    for p in [path] + ([compare] if compare else []):
-        data = np.load(p)
-        qpos, length = data["qpos"], data["length"]
-        if not (-qpos.shape[0] <= seed < qpos.shape[0] and -qpos.shape[1] <= episode < qpos.shape[1]):
-            raise ValueError(f"{p} holds {qpos.shape[0]} seed(s) x {qpos.shape[1]} episode(s); "
-                             f"no seed {seed} episode {episode}")
-        videos.append(render_frames(model, qpos[seed, episode, : int(length[seed, episode]) + 1], every=every))
+    picks = [(path, seed)] + ([(compare, seed if compare_seed is None else compare_seed)] if compare else [])
+    for p, s in picks:
+        videos.append(render_frames(model, saved_episode(p, s, episode), every=every))
     n = max(len(v) for v in videos)
     frames = [np.concatenate([v[min(i, len(v) - 1)] for v in videos], axis=1) for i in range(n)]
     write_video(out, frames, fps=1.0 / (every * dt))

@@ -62,6 +62,18 @@ def test_render_side_by_side_at_real_time(zero_shot_run, tmp_path):
     assert meta["size"][0] == 2 * 640  # two 640-wide views side by side
     frames, secs = imageio_ffmpeg.count_frames_and_secs(str(mp4))
     assert frames == n and abs(secs - 0.6) < 0.05  # the smoke episode's 0.6 s at real-time speed
+    # --compare-seed picks another run of the compared file
+    import numpy as np
+
+    from mjx_mbrl.render import saved_episode
+
+    data = np.load(out / "rollout_latest.npz")
+    np.testing.assert_array_equal(saved_episode(out / "rollout_latest.npz", 2, 0),
+                                  data["qpos"][2, 0, : int(data["length"][2, 0]) + 1])
+    assert render_saved(out / "rollout_latest.npz", tmp_path / "b.mp4", seed=1, episode=0,
+                        compare=out / "rollout_latest.npz", compare_seed=2) == n
+    with pytest.raises(ValueError, match="no seed 9"):
+        render_saved(out / "rollout_latest.npz", tmp_path / "x.mp4", compare=out / "rollout_latest.npz", compare_seed=9)
     with pytest.raises(ValueError, match="no seed 7"):
         render_saved(out / "rollout_latest.npz", tmp_path / "x.mp4", seed=7)
 
