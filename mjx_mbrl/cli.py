@@ -232,17 +232,12 @@ def _sweep(args) -> int:
         print("mjx-mbrl: --seeds and --episodes must be positive", file=sys.stderr)
         return 2
     if args.kind == "planner":
-        from mjx_mbrl.runner import load_run
-        from mjx_mbrl import dynamics
+        from mjx_mbrl.runner import trained_config
 
         if args.checkpoint is None:
             print("mjx-mbrl: --kind planner needs --checkpoint (a train --out folder)", file=sys.stderr)
             return 2
-        trained = load_run(args.checkpoint)[0]
-        base = trained.override(args.set).validate()
-        if dynamics.build(base) != dynamics.build(trained):
-            raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
-        grid = sweep.parse_grid(base, args.grid, "planner", args.each)
+        grid = sweep.parse_grid(trained_config(args.checkpoint, args.set), args.grid, "planner", args.each)
         result = sweep.planner(grid, args.checkpoint, args.seeds, args.episodes, args.out, args.resume,
                                not args.no_progress, not args.no_pad, args.seed)
     else:

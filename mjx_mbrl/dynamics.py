@@ -265,8 +265,8 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
     opt = make_optimizer(mcfg)
     hist_len = model.spec.history
-    n = mcfg.multi_step
-    m = n if multi_step is None else multi_step
+    n = mcfg.multi_step  # the windows' (padded) length
+    m = n if multi_step is None else multi_step  # the loss's n
     train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
     val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
     has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0
@@ -275,16 +275,15 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     params = state.params.replace(norm=norm)
     k_val, k_train = jax.random.split(key)
     val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m)
-    steps = None if multi_step is None else m
 
     def val_loss(mp):
-        return multi_step_loss(model, mp, *val_batch, steps=steps)
+        return multi_step_loss(model, mp, *val_batch, steps=m)
 
     def update(carry, k):
         net, opt_state = carry
         batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m)
         loss, grads = jax.value_and_grad(
-            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch, steps=steps))(net)
+            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch, steps=m))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
         return (optax.apply_updates(net, upd), opt_state), loss
 

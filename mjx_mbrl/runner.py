@@ -240,20 +240,24 @@ def load_run(path):
     return cfg, checkpoint.restore(ckpt, Runner(cfg, seeds).template(), step, cfg), meta
 
 
+def trained_config(path, overrides=()) -> Config:
+    """A `train` checkpoint's config with `overrides` ("section.field=value") applied, validated;
+    the model's shape must stay as trained."""
+    trained = checkpoint.load_meta(checkpoint_dir(path))[1]
+    cfg = trained.override(list(overrides)).validate()
+    if dynamics.build(cfg) != dynamics.build(trained):
+        raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
+    return cfg
+
+
 def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,
               overrides: list[str] = ()) -> dict:
     """Plan for a new task through a trained model: no data is added and nothing is trained.
     Evaluation seed k uses training seed k mod (training seeds)'s model."""
-    import dataclasses
-
     from mjx_mbrl import plots, tasks
 
-    cfg, rs, meta = load_run(path)
-    trained = cfg
-    cfg = cfg.override(list(overrides))
-    cfg = cfg.replace(task=dataclasses.replace(cfg.task, name=task)).validate()
-    if dynamics.build(cfg) != dynamics.build(trained):
-        raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
+    _, rs, meta = load_run(path)
+    cfg = trained_config(path, list(overrides) + [f"task.name={task}"])
     spec = tasks.get(task)
     n_train = meta["seeds"]
     robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)

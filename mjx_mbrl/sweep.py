@@ -282,22 +282,23 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
                unit="episode batch", file=sys.stderr, dynamic_ncols=True)
     stop_after = int(os.environ.get(runner.STOP_AFTER_ENV, "0"))
     base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # evaluation streams unlike training's
-    compiled = {}
+    prepared = {}  # per group, built once: its batch and compiled functions
     for g, e in todo:
         static, idx = gs[g]
-        kn, _, labels = _batch(grid, idx, seeds, seed0)
-        seed_of = jnp.array([lab["seed"] for lab in labels])
-        params = jax.tree.map(lambda x: x[seed_of % n_train], rs.train.best)
-        keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(base, s), e))(seed_of)
-        if g not in compiled:
+        if g not in prepared:
+            kn, _, labels = _batch(grid, idx, seeds, seed0)
+            seed_of = jnp.array([lab["seed"] for lab in labels])
+            params = jax.tree.map(lambda x: x[seed_of % n_train], rs.train.best)
             robot, model = Robot(static.robot, static.tg), dynamics.build(static)
-            batch = runner.Batch(len(labels))
-            compiled[g] = batch.jit(lambda p, n, k: jax.tree.map(
+            episodes_fn = runner.Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
+            prepared[g] = (kn, labels, seed_of, params, episodes_fn, runner.episode_metrics_fn(static))
+        kn, labels, seed_of, params, episodes_fn, metrics_fn = prepared[g]
+        keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(base, s), e))(seed_of)
         bar.set_description(f"group {g} episode {e}")
         t0 = time.perf_counter()
-        eps = compiled[g](params, kn, keys)
-        m = runner.episode_metrics_fn(static)(jax.tree.map(lambda x: x[:, None], eps))
+        eps = episodes_fn(params, kn, keys)
+        m = metrics_fn(jax.tree.map(lambda x: x[:, None], eps))
         jax.block_until_ready(m)
         state["wall_s"] += time.perf_counter() - t0
         rows = runner._rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner", labels)
