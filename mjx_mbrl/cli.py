@@ -84,6 +84,32 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a field of the checkpoint's config that leaves the model's shape "
                         "alone, e.g. --set task.yaw_rate=10 or --set cem.population=200 (repeatable)")
 
+    bl = sub.add_parser(
+        "baseline", help="model-free baselines on the same robot: Brax PPO or SAC (paper Fig. 7)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Train Brax's PPO or SAC (brax.training.agents) on the Minitaur as a Brax environment\n"
+                    "(mjx_mbrl.brax_env: the same robot, TG action space, observation history and task\n"
+                    "reward as `train`; a fall ends the episode and scores as standing still after it).\n"
+                    "Seeds run one after another; hyperparameters are the config's ppo.* / sac.* fields.\n"
+                    "Writes metrics.jsonl (one row per evaluation: env_steps, return, task_return,\n"
+                    "mean_speed_const, fall_rate), checkpoints/ (orbax, the policies), learning_curve.png,\n"
+                    "rollout_latest.npz, final_policy.mp4 and summary.json to --out.\n"
+                    "Example: mjx-mbrl baseline --algo ppo --steps 50000000 --seeds 3")
+    bl.add_argument("--algo", required=True, help="ppo or sac")
+    bl.add_argument("--steps", type=int, required=True, help="environment (control) steps per seed")
+    bl.add_argument("--seeds", type=int, default=1, help="seeds, trained one after another (default: 1)")
+    bl.add_argument("--preset", choices=sorted(PRESETS), default="paper",
+                    help="config preset: robot, task and ppo/sac sizes (default: paper)")
+    bl.add_argument("--task", default=None, help="task to learn (default: the preset's, forward)")
+    bl.add_argument("--out", type=Path, default=None, help="output folder (default: runs/baseline_ALGO)")
+    bl.add_argument("--resume", action="store_true", help="continue in --out after its last finished seed")
+    bl.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
+    bl.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
+    bl.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bl.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                    help="override a config field, e.g. --set ppo.num_envs=2048 or --set tg.enabled=false "
+                         "(the raw-motor variant: 8 leg-pose commands, no TG) (repeatable)")
+
     w = sub.add_parser(
         "sweep", help="ablation sweeps: settings x seeds in one vmapped graph (paper Table 1, Fig. 6)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -127,7 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Render one episode of a saved rollout (rollout_latest.npz from train or "
                     "zero-shot, rollout_group*.npz or runs/group*/rollout_latest.npz from sweep) offscreen "
                     "at real-time speed with a camera that follows the robot.")
-    r.add_argument("rollout", type=Path, help="a rollout_latest.npz")
+    r.add_argument("rollout", type=Path,
+                   help="a rollout_latest.npz, or a `baseline` run folder (its seed --seed's policy is "
+                        "rolled out for one episode of its task)")
     r.add_argument("--compare", type=Path, default=None, help="a second rollout, rendered beside the first")
     r.add_argument("--seed", type=int, default=0, help="seed (run) index (default: 0)")
     r.add_argument("--compare-seed", type=int, default=None,
@@ -203,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
             return _render(args)
         if args.verb == "sweep":
             return _sweep(args)
+        if args.verb == "baseline":
+            return _baseline(args)
         if args.verb == "bench":
             return _bench(args)
     except ConfigError as e:
@@ -255,16 +285,37 @@ def _sweep(args) -> int:
     return 0
 
 
+def _baseline(args) -> int:
+    from mjx_mbrl import baselines
+    from mjx_mbrl.config import preset
+
+    cfg = preset(args.preset).override(args.set + ([f"task.name={args.task}"] if args.task else [])).validate()
+    baselines.check_args(cfg, args.algo, args.steps, args.seeds)
+    out = args.out or Path(f"runs/baseline_{args.algo}")
+    summary = baselines.run(cfg, args.algo, args.steps, args.seeds, out, resume=args.resume,
+                            progress=not args.no_progress, video=not args.no_video, seed0=args.seed)
+    print(json.dumps({"out": str(out), **summary}))
+    return 0
+
+
 def _render(args) -> int:
     from mjx_mbrl.render import RenderError, render_saved
 
-    for p in [args.rollout] + ([args.compare] if args.compare else []):
+    if args.rollout.is_dir() and args.compare:
+        print("mjx-mbrl: --compare takes rollout files; render a baseline run folder alone", file=sys.stderr)
+        return 2
+    for p in [] if args.rollout.is_dir() else [args.rollout] + ([args.compare] if args.compare else []):
         if not p.is_file():
             print(f"mjx-mbrl: no such rollout file: {p}", file=sys.stderr)
             return 2
     try:
-        n = render_saved(args.rollout, args.out, args.seed, args.episode, args.compare,
-                         compare_seed=args.compare_seed)
+        if args.rollout.is_dir():
+            from mjx_mbrl import baselines
+
+            n = baselines.render_policy(args.rollout, args.out, args.seed)
+        else:
+            n = render_saved(args.rollout, args.out, args.seed, args.episode, args.compare,
+                             compare_seed=args.compare_seed)
     except (RenderError, ValueError, KeyError) as e:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2

@@ -155,6 +155,54 @@ class BufferConfig:
 
 
 @dataclass(frozen=True)
+class PPOConfig:
+    """Brax PPO (brax.training.agents.ppo), the paper's Fig. 7 baseline. Defaults: MuJoCo
+    Playground's locomotion settings, but discounting 0.99 so that the discount horizon
+    (~100 steps = 0.6 s at 6 ms) matches theirs (0.97 at 20 ms)."""
+
+    num_envs: int = 8192
+    batch_size: int = 256
+    num_minibatches: int = 32
+    unroll_length: int = 20
+    num_updates_per_batch: int = 4
+    discounting: float = 0.99
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-2
+    clipping_epsilon: float = 0.2
+    gae_lambda: float = 0.95
+    max_grad_norm: float = 1.0
+    reward_scaling: float = 1.0
+    policy_hidden: tuple[int, ...] = (128, 128, 128, 128)
+    value_hidden: tuple[int, ...] = (256, 256, 256, 256, 256)
+    num_evals: int = 20  # evaluations over the run (one metrics row each)
+    num_eval_envs: int = 128  # episodes per evaluation
+
+    @property
+    def steps_per_batch(self) -> int:
+        """Environment steps of one PPO training step."""
+        return self.batch_size * self.unroll_length * self.num_minibatches
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Brax SAC (brax.training.agents.sac), the paper's other Fig. 7 baseline. Defaults close to
+    MuJoCo Playground's DM Control settings, discounting as for PPO."""
+
+    num_envs: int = 128
+    batch_size: int = 512
+    grad_updates_per_step: int = 16  # per actor step of num_envs env steps (1/8 update per env step)
+    discounting: float = 0.99
+    learning_rate: float = 1e-3
+    tau: float = 0.005
+    reward_scaling: float = 1.0
+    min_replay_size: int = 8192
+    max_replay_size: int = 1_000_000
+    hidden: tuple[int, ...] = (256, 256)
+    num_evals: int = 20
+    num_eval_envs: int = 128
+
+
+@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     tg: TGConfig = field(default_factory=TGConfig)
@@ -165,6 +213,8 @@ class Config:
     cem: CEMConfig = field(default_factory=CEMConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
 
     @property
     def episode_steps(self) -> int:
@@ -191,7 +241,12 @@ class Config:
                    explore=ExploreConfig(episodes=1),
                    loop=LoopConfig(total_episodes=4, episodes_per_round=3),
                    cem=CEMConfig(iterations=2, population=16, elites=4, horizon=24),
-                   mpc=MPCConfig(replan_every=12, latency=4))
+                   mpc=MPCConfig(replan_every=12, latency=4),
+                   ppo=PPOConfig(num_envs=4, batch_size=4, num_minibatches=2, unroll_length=5,
+                                 num_updates_per_batch=1, policy_hidden=(16,), value_hidden=(16,),
+                                 num_evals=2, num_eval_envs=2),
+                   sac=SACConfig(num_envs=4, batch_size=8, grad_updates_per_step=1, min_replay_size=16,
+                                 max_replay_size=4096, hidden=(16,), num_evals=2, num_eval_envs=2))
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -269,6 +324,24 @@ class Config:
                 raise ConfigError(f"explore.{name} must be >= 0, got {getattr(ex, name)}")
         if not 0.0 <= ex.gamma < 1.0:
             raise ConfigError(f"explore.gamma must lie in [0, 1), got {ex.gamma}")
+        for section in ("ppo", "sac"):
+            sub = getattr(self, section)
+            for f in dataclasses.fields(sub):
+                value = getattr(sub, f.name)
+                if isinstance(value, tuple):
+                    if not value or not all(isinstance(h, int) and h > 0 for h in value):
+                        raise ConfigError(f"{section}.{f.name} must be positive integers, got {value}")
+                elif f.name != "min_replay_size" or value < 0:
+                    _positive(f"{section}.{f.name}", value)
+            if not sub.discounting < 1.0:
+                raise ConfigError(f"{section}.discounting must lie in (0, 1), got {sub.discounting}")
+        p = self.ppo
+        if (p.batch_size * p.num_minibatches) % p.num_envs:
+            raise ConfigError(f"ppo.batch_size x ppo.num_minibatches ({p.batch_size * p.num_minibatches}) must be "
+                              f"a multiple of ppo.num_envs ({p.num_envs})")
+        if self.sac.min_replay_size >= self.sac.max_replay_size:
+            raise ConfigError(f"sac.min_replay_size ({self.sac.min_replay_size}) must be below "
+                              f"sac.max_replay_size ({self.sac.max_replay_size})")
         return self
 
     def override(self, assignments: list[str]) -> "Config":

@@ -40,14 +40,10 @@ def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool
     plots.plot_tg_gait(png, t[window], commanded[window], measured[window], stance[window])
     files = [str(png)]
     if video:
-        from mjx_mbrl.render import RenderError, render_rollout
+        from mjx_mbrl.render import render_or_warn
 
-        try:
-            mp4 = out / "tg_gait.mp4"
-            render_rollout(mp4, robot.mj_model, qpos, dt)
-            files.append(str(mp4))
-        except RenderError as e:
-            print(f"mjx-mbrl: {e}", file=sys.stderr)
+        if render_or_warn(out / "tg_gait.mp4", robot.mj_model, qpos, dt):
+            files.append(str(out / "tg_gait.mp4"))
     return {
         "steps": steps, "fell": bool(ep.fell),
         "mean_forward_speed": float(obs[:, VEL][:, 0].mean()),

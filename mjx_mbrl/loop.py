@@ -51,7 +51,7 @@ def exploration_actions(key, cfg: Config, steps: int, use_tg=True):
     return jnp.clip(tg.nominal_action(cfg.tg) + std * noise, *tg.bounds(cfg.robot, cfg.tg, use_tg))
 
 
-def _episode(state0, actions, obs, qpos, done, command) -> Episode:
+def assemble_episode(state0, actions, obs, qpos, done, command) -> Episode:
     """Assemble an Episode from per-step records; frozen steps after a fall are kept but
     excluded from `length`."""
     length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, actions.shape[0])
@@ -66,7 +66,7 @@ def _record(s, a):
 def run_episode(robot: Robot, state0, actions) -> Episode:
     """Execute recorded actions (T, 12) from a reset state."""
     _, rec = rollout(robot.step, state0, actions, _record)
-    return _episode(state0, actions, *rec)
+    return assemble_episode(state0, actions, *rec)
 
 
 def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs | None = None) -> Episode:
@@ -88,7 +88,7 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None
     initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
     res = mpc.episode(cfg.mpc, cfg.cem, ctrl, robot.step, state0, k_plan, cfg.episode_steps, initial, mean0,
                       record=_record, predict=lambda s: s.history[-1], mode=kn.mode, plan_knobs=kn.plan)
-    return _episode(state0, res.actions, *res.record), res
+    return assemble_episode(state0, res.actions, *res.record), res
 
 
 # -- the learning loop: pure per-phase functions of a per-seed RunState --------------------------------

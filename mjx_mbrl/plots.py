@@ -182,3 +182,25 @@ def plot_swing(path, cfg, obs_by_label: dict, seconds: float = 1.5,
         swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, 6:14]))[0])[:, 0] * np.pi / 4
         ax.plot(dt * np.arange(obs.shape[0] - n, obs.shape[0]), swing, lw=1, label=label)
     _finish(fig, ax, path, "time (s)", "front-left swing (rad)", title)
+
+
+def plot_baseline_curve(path, rows: list[dict], title="Model-free baseline") -> None:
+    """Evaluation return and mean speed after the ramp against environment steps, per seed."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for seed in sorted({r["seed"] for r in rows}):
+        sel = [r for r in rows if r["seed"] == seed]
+        steps = [max(r["env_steps"], 1) for r in sel]
+        axes[0].plot(steps, [r["return"] for r in sel], "o-", ms=3, label=f"seed {seed}")
+        axes[1].plot(steps, [np.nan if r["mean_speed_const"] is None else r["mean_speed_const"] for r in sel],
+                     "o-", ms=3, label=f"seed {seed}")
+    for ax, label in ((axes[0], "return (sum of r dt; a fall = standing still after it)"),
+                      (axes[1], "mean speed after the ramp (m/s)")):
+        ax.set_xscale("log")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel(label, fontsize=8)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

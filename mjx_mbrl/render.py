@@ -48,6 +48,18 @@ def render_rollout(path, mj_model, qpos, control_dt: float, fps: int = 30, **kw)
     return len(frames)
 
 
+def render_or_warn(path, mj_model, qpos, control_dt: float) -> bool:
+    """render_rollout, or (no GL context) one line on stderr saying how to get one; True if written."""
+    import sys
+
+    try:
+        render_rollout(path, mj_model, qpos, control_dt)
+        return True
+    except RenderError as e:
+        print(f"mjx-mbrl: {e}", file=sys.stderr)
+        return False
+
+
 def saved_episode(path, seed: int = 0, episode: int = -1):
     """qpos (T + 1, nq) of one run's episode in a saved rollout file, up to its last valid step."""
     data = np.load(path)

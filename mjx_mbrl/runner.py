@@ -20,6 +20,7 @@ import numpy as np
 
 from mjx_mbrl import checkpoint, dynamics, loop
 from mjx_mbrl.config import Config, ConfigError
+from mjx_mbrl.render import render_or_warn
 from mjx_mbrl.robot import Robot
 
 STOP_AFTER_ENV = "MJX_MBRL_STOP_AFTER_PHASE"  # tests: exit abruptly after this many phases
@@ -157,10 +158,10 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
     return runner, rs, rows
 
 
-def _bar(total, start, enabled):
+def _bar(total, start, enabled, unit="phase"):
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=start, disable=not enabled, unit="phase", file=sys.stderr,
+    return tqdm(total=total, initial=start, disable=not enabled, unit=unit, file=sys.stderr,
                 dynamic_ncols=True)
 
 
@@ -213,12 +214,7 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
     plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs)
     plots.plot_gait(out / "gait.png", cfg, obs, actions)
     if video:
-        from mjx_mbrl.render import RenderError, render_rollout
-
-        try:
-            render_rollout(out / "last_episode.mp4", runner.robot.mj_model, qpos, cfg.robot.control_dt)
-        except RenderError as e:
-            print(f"mjx-mbrl: {e}", file=sys.stderr)
+        render_or_warn(out / "last_episode.mp4", runner.robot.mj_model, qpos, cfg.robot.control_dt)
 
 
 # -- reusing a trained model: zero-shot tasks ------------------------------------------------------------
@@ -230,10 +226,20 @@ def checkpoint_dir(path) -> Path:
     return path / "checkpoints" if (path / "checkpoints").is_dir() else path
 
 
-def load_run(path):
-    """(config, RunState of all training seeds, meta) from a `train` checkpoint alone."""
+def _model_meta(path):
+    """(checkpoints dir, step, config, meta) of a `train` checkpoint; refuses a policy checkpoint."""
     ckpt = checkpoint_dir(path)
     step, cfg, meta = checkpoint.load_meta(ckpt)
+    if "policy" in meta:
+        raise checkpoint.CheckpointError(
+            f"{ckpt} is a policy checkpoint (mjx-mbrl baseline --algo {meta['policy']['algo']}), not a model "
+            f"checkpoint (mjx-mbrl train)")
+    return ckpt, step, cfg, meta
+
+
+def load_run(path):
+    """(config, RunState of all training seeds, meta) from a `train` checkpoint alone."""
+    ckpt, step, cfg, meta = _model_meta(path)
     seeds = meta.get("seeds")
     if not seeds:
         raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
@@ -243,7 +249,7 @@ def load_run(path):
 def trained_config(path, overrides=()) -> Config:
     """A `train` checkpoint's config with `overrides` ("section.field=value") applied, validated;
     the model's shape must stay as trained."""
-    trained = checkpoint.load_meta(checkpoint_dir(path))[1]
+    trained = _model_meta(path)[2]
     cfg = trained.override(list(overrides)).validate()
     if dynamics.build(cfg) != dynamics.build(trained):
         raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
@@ -253,23 +259,35 @@ def trained_config(path, overrides=()) -> Config:
 def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,
               overrides: list[str] = ()) -> dict:
     """Plan for a new task through a trained model: no data is added and nothing is trained.
-    Evaluation seed k uses training seed k mod (training seeds)'s model."""
-    from mjx_mbrl import plots, tasks
+    Evaluation seed k uses training seed k mod (training seeds)'s model. Given a `baseline` policy
+    checkpoint instead, runs that policy on the task (a policy cannot be re-targeted: it shows
+    what a model-free learner carries over)."""
+    from mjx_mbrl import baselines, plots, tasks
 
-    _, rs, meta = load_run(path)
-    cfg = trained_config(path, list(overrides) + [f"task.name={task}"])
-    spec = tasks.get(task)
-    n_train = meta["seeds"]
-    robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
-    params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
     base = jax.random.fold_in(jax.random.PRNGKey(seed0), 77_777)  # streams unlike training's
     keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
         jnp.arange(episodes)))(jnp.arange(seeds))
-    print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through the trained model "
+    if baselines.is_policy(path):
+        cfg, algo, stacked, meta = baselines.load_policy(path, list(overrides) + [f"task.name={task}"])
+        n_train = meta["seeds"]
+        params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], stacked)
+        env = baselines.make_env(cfg)
+        mj_model, what = env.robot.mj_model, f"the {algo.upper()} policy"
+        episodes_fn = lambda: baselines.evaluate(cfg, algo, env, params, keys)
+    else:
+        _, rs, meta = load_run(path)
+        cfg = trained_config(path, list(overrides) + [f"task.name={task}"])
+        n_train = meta["seeds"]
+        robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
+        params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
+        mj_model, what = robot.mj_model, "the trained model"
+        episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k)[0]))(
+            params, keys)
+    spec = tasks.get(task)
+    print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "
           f"(compiling first)...", file=sys.stderr)
     t0 = time.perf_counter()
-    eps, _ = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k)))(params, keys)
-    jax.block_until_ready(eps)
+    eps = jax.block_until_ready(episodes_fn())
     wall = time.perf_counter() - t0
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -284,14 +302,9 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
     plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
                   title=f"{task}: base trajectory, episode 0 of each seed")
     files = ["metrics.jsonl", "summary.json", "rollout_latest.npz", "speed_tracking.png", "xy.png"]
-    if video:
-        from mjx_mbrl.render import RenderError, render_rollout
-
-        try:
-            render_rollout(out / "zero_shot.mp4", robot.mj_model, np.asarray(eps.qpos[0, 0]), cfg.robot.control_dt)
-            files.append("zero_shot.mp4")
-        except RenderError as e:
-            print(f"mjx-mbrl: {e}", file=sys.stderr)
+    if video and render_or_warn(out / "zero_shot.mp4", mj_model, np.asarray(eps.qpos[0, 0]),
+                                cfg.robot.control_dt):
+        files.append("zero_shot.mp4")
     keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
     summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
                "falls": sum(r["fell"] for r in rows),

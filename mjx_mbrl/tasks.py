@@ -129,6 +129,17 @@ for _name, _sign in (("turn_left", 1.0), ("turn_right", -1.0)):
              _forward_speed, lambda t, c, s=_sign: s * c.yaw_rate + 0.0 * t)
 
 
+def fall_penalty(task: TaskConfig, dt: float, steps: int):
+    """(steps + 1,): the return a fall after k control steps forgoes, scored as if the robot stood
+    still for the rest of the episode: -sum_{j=k+1..steps} |v_des(j dt)| dt (the speed term at v = 0).
+    Model-free learners that may end an episode by falling need it, or falling early pays: every
+    reward here is negative."""
+    t = jnp.arange(1, steps + 1) * dt
+    per_step = jnp.abs(desired_speed(t, task)) * dt
+    tail = jnp.cumsum(per_step[::-1])[::-1]  # tail[k] = sum over steps k+1..steps
+    return -jnp.concatenate([tail, jnp.zeros(1)])
+
+
 def reward(history, action, t, task: TaskConfig, dt: float):
     """Total reward and its named terms. history: (..., H, 18), newest last; t: its time (s)."""
     terms = get(task.name).terms(history, action, t, task, dt)

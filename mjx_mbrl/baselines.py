@@ -1,0 +1,311 @@
+"""Model-free baselines on the same robot (paper Fig. 7): Brax's PPO and SAC trainers on
+`brax_env.MinitaurEnv`, seeds one after another, with metrics.jsonl, an orbax checkpoint of the
+policies, a learning curve, a rollout file and a video of the final policy.
+
+Hyperparameters are the `ppo` / `sac` sections of the config (config.py says where they come
+from). Brax 0.14.2 calls `jax.device_put_replicated`, which JAX 0.10 removed; `brax_compat`
+puts back an equivalent (as brax's main branch does it) until a brax release carries the fix.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl import checkpoint, loop
+from mjx_mbrl.config import Config, ConfigError
+from mjx_mbrl.rollout import rollout
+
+ALGOS = ("ppo", "sac")
+
+
+def device_put_replicated(x, devices):
+    """`x` stacked once per device along a new leading axis, that axis sharded over a one-axis
+    mesh of `devices`: what the removed `jax.device_put_replicated` returned."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    sharding = NamedSharding(Mesh(np.array(devices), ("i",)), PartitionSpec("i"))
+    return jax.device_put(jax.tree.map(lambda a: jnp.stack([jnp.asarray(a)] * len(devices)), x), sharding)
+
+
+def brax_compat() -> None:
+    if not hasattr(jax, "device_put_replicated"):
+        jax.device_put_replicated = device_put_replicated
+
+
+def min_steps(cfg: Config, algo: str) -> int:
+    """Environment steps of one training batch: fewer trains nothing."""
+    if algo == "ppo":
+        return cfg.ppo.steps_per_batch
+    return cfg.sac.min_replay_size + cfg.sac.num_envs
+
+
+def check_args(cfg: Config, algo: str, steps: int, seeds: int) -> None:
+    if algo not in ALGOS:
+        raise ConfigError(f"--algo: unknown {algo!r}; known: {', '.join(ALGOS)}")
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be positive, got {seeds}")
+    need = min_steps(cfg, algo)
+    if steps < need:
+        what = ("ppo.batch_size x ppo.unroll_length x ppo.num_minibatches" if algo == "ppo"
+                else "sac.min_replay_size + sac.num_envs")
+        raise ConfigError(f"--steps ({steps}) is below one {algo.upper()} training batch ({need} env steps = {what})")
+
+
+def networks(cfg: Config, algo: str):
+    """Brax's network factory for `algo` with the config's layer sizes."""
+    if algo == "ppo":
+        from brax.training.agents.ppo import networks as ppo_networks
+
+        return functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=cfg.ppo.policy_hidden,
+                                 value_hidden_layer_sizes=cfg.ppo.value_hidden)
+    from brax.training.agents.sac import networks as sac_networks
+
+    return functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=cfg.sac.hidden)
+
+
+def _built(cfg: Config, algo: str, env):
+    from brax.training.acme import running_statistics
+
+    return networks(cfg, algo)(env.observation_size, env.action_size,
+                               preprocess_observations_fn=running_statistics.normalize)
+
+
+def params_template(cfg: Config, algo: str, env):
+    """Abstract policy parameters as the trainer returns them: (normalizer, policy[, value])."""
+    from brax.training.acme import running_statistics, specs
+
+    nets = _built(cfg, algo, env)
+
+    def init(key):
+        norm = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")))
+        if algo == "ppo":
+            return norm, nets.policy_network.init(key), nets.value_network.init(key)
+        return norm, nets.policy_network.init(key)
+    return jax.eval_shape(init, jax.random.PRNGKey(0))
+
+
+def make_policy(cfg: Config, algo: str, env, params):
+    """Deterministic policy(obs (O,), key) -> action in [-1, 1]^A for one seed's `params`."""
+    nets = _built(cfg, algo, env)
+    if algo == "ppo":
+        from brax.training.agents.ppo.networks import make_inference_fn
+    else:
+        from brax.training.agents.sac.networks import make_inference_fn
+    policy = make_inference_fn(nets)(tuple(params), deterministic=True)
+    return lambda obs, key: policy(obs, key)[0]
+
+
+def train_seed(cfg: Config, algo: str, env, steps: int, seed: int, on_eval):
+    """One Brax training run; on_eval(env_steps, metrics) at each evaluation. Returns the params."""
+    brax_compat()
+    common = dict(environment=env, num_timesteps=steps, episode_length=cfg.episode_steps, seed=seed,
+                  normalize_observations=True, network_factory=networks(cfg, algo), deterministic_eval=True,
+                  progress_fn=on_eval)
+    if algo == "ppo":
+        from brax.training.agents.ppo import train as ppo
+
+        p = cfg.ppo
+        _, params, _ = ppo.train(
+            **common, num_envs=p.num_envs, batch_size=p.batch_size, num_minibatches=p.num_minibatches,
+            unroll_length=p.unroll_length, num_updates_per_batch=p.num_updates_per_batch,
+            discounting=p.discounting, learning_rate=p.learning_rate, entropy_cost=p.entropy_cost,
+            clipping_epsilon=p.clipping_epsilon, gae_lambda=p.gae_lambda, max_grad_norm=p.max_grad_norm,
+            reward_scaling=p.reward_scaling, num_evals=p.num_evals, num_eval_envs=p.num_eval_envs)
+    else:
+        from brax.training.agents.sac import train as sac
+
+        s = cfg.sac
+        _, params, _ = sac.train(
+            **common, num_envs=s.num_envs, batch_size=s.batch_size, grad_updates_per_step=s.grad_updates_per_step,
+            discounting=s.discounting, learning_rate=s.learning_rate, tau=s.tau, reward_scaling=s.reward_scaling,
+            min_replay_size=s.min_replay_size, max_replay_size=min(s.max_replay_size, steps),
+            num_evals=s.num_evals, num_eval_envs=s.num_eval_envs)
+    return tuple(params)
+
+
+def eval_row(env_steps: int, metrics: dict) -> dict:
+    """A metrics row from Brax's evaluator (means over its episodes of per-episode sums)."""
+    m = {k: float(np.asarray(v)) for k, v in metrics.items() if k.startswith("eval/")}
+    const = m["eval/episode_const_steps"]
+    return {"env_steps": int(env_steps), "return": round(m["eval/episode_reward"], 5),
+            "task_return": round(m["eval/episode_task_return"], 5),
+            "mean_speed_const": round(m["eval/episode_speed_const"] / const, 5) if const > 0 else None,
+            "fall_rate": round(m["eval/episode_fell"], 4), "episode_length": round(m["eval/avg_episode_length"], 1)}
+
+
+# -- running learned policies: the project's episode records and metrics --------------------------------
+
+
+def policy_episode(env, policy, key) -> loop.Episode:
+    """One episode of a policy in the (unwrapped) environment, recorded as the learning loop
+    records its episodes (so `loop.episode_metrics` and `render` apply)."""
+    k_reset, k_act = jax.random.split(key)
+    s0 = env.reset(k_reset)
+
+    def step(carry, k):  # carry: (env state, the action it last executed)
+        u = policy(carry[0].obs, k)
+        return env.step(carry[0], u), env.robot_action(u)
+
+    def record(carry, k):
+        rs = carry[0].pipeline_state
+        return rs.obs, rs.data.qpos, rs.done, rs.data.ctrl, carry[1]
+
+    carry0 = (s0, jnp.zeros(12, jnp.float32))
+    _, (obs, qpos, done, ctrl, actions) = rollout(step, carry0, jax.random.split(k_act, env.episode_steps), record)
+    return loop.assemble_episode(s0.pipeline_state, actions, obs, qpos, done, ctrl)
+
+
+def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:
+    """Episodes (seeds, E) of each seed's deterministic policy (stacked params, keys (seeds, E, 2))."""
+    return jax.jit(jax.vmap(lambda p, ks: jax.vmap(
+        lambda k: policy_episode(env, make_policy(cfg, algo, env, p), k))(ks)))(stacked, keys)
+
+
+def fall_return(cfg: Config, ret, length, fell):
+    """The return with a fall scored as standing still after it (`tasks.fall_penalty`), as the
+    environment's reward sums it; arrays of any matching shapes."""
+    from mjx_mbrl import tasks
+
+    penalty = np.asarray(tasks.fall_penalty(cfg.task, cfg.robot.control_dt, cfg.episode_steps))
+    return np.asarray(ret) + np.where(np.asarray(fell), penalty[np.asarray(length)], 0.0)
+
+
+def make_env(cfg: Config):
+    from mjx_mbrl.brax_env import MinitaurEnv
+
+    return MinitaurEnv(cfg)
+
+
+# -- the `mjx-mbrl baseline` run ------------------------------------------------------------------------
+
+
+def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool = False, progress: bool = True,
+        video: bool = True, seed0: int = 0, final_episodes: int = 4) -> dict:
+    """Train `seeds` policies one after another; checkpoint after each seed (a killed run resumes
+    with the next seed). Writes metrics.jsonl (one row per evaluation), checkpoints/,
+    learning_curve.png, rollout_latest.npz, final_policy.mp4 and summary.json into `out`."""
+    from mjx_mbrl import plots
+    from mjx_mbrl.render import render_or_warn
+    from mjx_mbrl.runner import _bar, _save_rollout, _write_metrics, episode_metrics_fn
+
+    check_args(cfg, algo, steps, seeds)
+    out = Path(out)
+    ckpt = out / "checkpoints"
+    env = make_env(cfg)
+    template = params_template(cfg, algo, env)
+    labels = {"algo": algo, "steps": steps, "seed0": seed0}
+    done_params, rows = [], []
+    if checkpoint.latest_step(ckpt) is not None:
+        if not resume:
+            raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
+                                             f"or choose another --out")
+        step, saved_cfg, meta = checkpoint.load_meta(ckpt)
+        if "policy" not in meta:
+            raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy")
+        if saved_cfg.portable_dict() != cfg.portable_dict() or meta["policy"] != labels:
+            raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config; rerun "
+                                             f"without --resume or with the same arguments")
+        stacked = checkpoint.restore(ckpt, _stack_template(template, step), step, cfg)
+        done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
+        rows = meta["rows"]
+    out.mkdir(parents=True, exist_ok=True)
+    bar = _bar(steps * seeds, len(done_params) * steps, progress, unit="step")
+    t_start = time.perf_counter()
+    for s in range(len(done_params), seeds):
+        bar.set_description(f"{algo} seed {s}")
+        t0 = time.perf_counter()
+
+        def on_eval(n, metrics, s=s):
+            row = {"algo": algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
+            rows.append(row)
+            _write_metrics(out, rows)
+            bar.n = s * steps + min(n, steps)
+            bar.set_postfix_str(f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
+            bar.refresh()
+
+        done_params.append(train_seed(cfg, algo, env, steps, seed0 + s, on_eval))
+        stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
+        checkpoint.save(ckpt, s + 1, stacked, cfg, {"policy": labels, "seeds": s + 1, "rows": rows})
+    bar.close()
+    wall = time.perf_counter() - t_start
+    stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
+    keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed0), 55_555 + s),
+                                               final_episodes))(jnp.arange(seeds))
+    eps = evaluate(cfg, algo, env, stacked, keys)
+    m = jax.tree.map(np.asarray, episode_metrics_fn(cfg)(eps))
+    m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
+
+    _save_rollout(out, eps, 0, cfg.robot.control_dt)
+    plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")
+    files = ["metrics.jsonl", "checkpoints", "learning_curve.png", "rollout_latest.npz", "summary.json"]
+    if video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
+                                cfg.robot.control_dt):
+        files.append("final_policy.mp4")
+    summary = {"algo": algo, "task": cfg.task.name, "tg": cfg.tg.enabled, "seeds": seeds, "steps": steps,
+               "env_steps": max(r["env_steps"] for r in rows) if rows else 0, "wall_s": round(wall, 1),
+               "final": {"episodes_per_seed": final_episodes,
+                         "return": _round(m["fall_return"].mean()), "task_return": _round(m["return"].mean()),
+                         "mean_speed_const": _round(m["mean_speed_const"].mean()),
+                         "falls": int(m["fell"].sum()),
+                         "return_per_seed": [_round(v) for v in m["fall_return"].mean(1)]},
+               "files": files}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    return summary
+
+
+def _round(x) -> float:
+    return round(float(x), 4)
+
+
+def _stack_template(template, n: int):
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct((n,) + x.shape, x.dtype), template)
+
+
+def is_policy(path) -> bool:
+    """Whether `path` (a run folder or its checkpoints/) holds a `baseline` policy checkpoint."""
+    from mjx_mbrl.runner import checkpoint_dir
+
+    return "policy" in checkpoint.load_meta(checkpoint_dir(path))[2]
+
+
+def load_policy(path, overrides=()):
+    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone; the
+    config with `overrides` applied (validated; they may not change the policy's input or output)."""
+    from mjx_mbrl.runner import checkpoint_dir
+
+    ckpt = checkpoint_dir(path)
+    step, trained, meta = checkpoint.load_meta(ckpt)
+    if "policy" not in meta:
+        raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
+                                         f"(mjx-mbrl baseline)")
+    algo = meta["policy"]["algo"]
+    cfg = trained.override(list(overrides)).validate()
+    env, env0 = make_env(cfg), make_env(trained)
+    if (env.observation_size, env.action_size) != (env0.observation_size, env0.action_size):
+        raise ConfigError("--set: the policy's inputs and outputs must stay as trained (robot.history and "
+                          "tg.enabled are fixed)")
+    template = _stack_template(params_template(trained, algo, env0), step)
+    return cfg, algo, checkpoint.restore(ckpt, template, step, trained), meta
+
+
+def render_policy(path, out, seed: int = 0) -> int:
+    """One episode of seed `seed`'s policy from a `baseline` run folder, rendered to MP4; returns
+    the number of frames."""
+    from mjx_mbrl.render import render_rollout
+
+    cfg, algo, stacked, meta = load_policy(path)
+    if not 0 <= seed < meta["seeds"]:
+        raise ValueError(f"{path} holds {meta['seeds']} seed(s); no seed {seed}")
+    env = make_env(cfg)
+    one = jax.tree.map(lambda x: x[seed: seed + 1], stacked)
+    ep = jax.tree.map(lambda x: np.asarray(x[0, 0]), evaluate(cfg, algo, env, one,
+                                                               jax.random.PRNGKey(seed)[None, None]))
+    return render_rollout(out, env.robot.mj_model, ep.qpos[: int(ep.length) + 1], cfg.robot.control_dt)
