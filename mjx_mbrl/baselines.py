@@ -133,9 +133,10 @@ def train_seed(cfg: Config, algo: str, env, steps: int, seed: int, on_eval):
 
 def eval_row(env_steps: int, metrics: dict) -> dict:
     """A metrics row from Brax's evaluator (means over its episodes of per-episode sums)."""
-    m = {k: float(np.asarray(v)) for k, v in metrics.items() if k.startswith("eval/")}
+    m = {k: float(np.asarray(v)) for k, v in metrics.items() if k.startswith(("eval/", "training/sps"))}
     const = m["eval/episode_const_steps"]
-    return {"env_steps": int(env_steps), "return": round(m["eval/episode_reward"], 5),
+    sps = {"train_sps": round(m["training/sps"])} if "training/sps" in m else {}
+    return {**sps, "env_steps": int(env_steps), "return": round(m["eval/episode_reward"], 5),
             "task_return": round(m["eval/episode_task_return"], 5),
             "mean_speed_const": round(m["eval/episode_speed_const"] / const, 5) if const > 0 else None,
             "fall_rate": round(m["eval/episode_fell"], 4), "episode_length": round(m["eval/avg_episode_length"], 1)}

@@ -204,3 +204,22 @@ def plot_baseline_curve(path, rows: list[dict], title="Model-free baseline") -> 
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def plot_sample_efficiency(path, curves: dict, target: float | None = None,
+                           title="Sample efficiency on the Minitaur (paper Fig. 7)") -> None:
+    """Return against environment steps on a log axis, mean and range over seeds per method.
+    curves: name -> (steps (N,), returns (seeds, N), ...), NaN where a seed has no value."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 4.2))
+    for name, (steps, ret, *_) in curves.items():
+        with np.errstate(all="ignore"):
+            mean, lo, hi = np.nanmean(ret, 0), np.nanmin(ret, 0), np.nanmax(ret, 0)
+        steps = np.maximum(np.asarray(steps, float), 1.0)
+        ax.plot(steps, mean, "o-", ms=2.5, label=f"{name} ({ret.shape[0]} seeds)")
+        ax.fill_between(steps, lo, hi, alpha=0.2)
+    if target is not None:
+        ax.axhline(target, color="k", ls=":", lw=1, label="model-based final return")
+    ax.set_xscale("log")
+    _finish(fig, ax, path, "environment steps (6 ms control steps)", "return (sum of r dt; a fall = standing still)",
+            title)

@@ -1,0 +1,127 @@
+"""Brax PPO and SAC on the smoke preset: the JAX compatibility shim, the files a run writes, the
+policy checkpoint round trip, resume, zero-shot and render with a policy, one-line refusals."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_mbrl import baselines, cli
+from mjx_mbrl.config import Config
+
+STEPS = {"ppo": 2000, "sac": 400}
+
+
+def test_device_put_replicated_shim():
+    tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": jnp.int32(7)}
+    devices = jax.local_devices()
+    out = baselines.device_put_replicated(tree, devices)
+    assert out["a"].shape == (len(devices), 2, 3) and out["b"].shape == (len(devices),)
+    for i in range(len(devices)):
+        np.testing.assert_array_equal(np.asarray(out["a"][i]), np.asarray(tree["a"]))
+    assert out["a"].sharding.device_set == set(devices)
+    baselines.brax_compat()
+    assert hasattr(jax, "device_put_replicated")
+
+
+@pytest.fixture(scope="module", params=["ppo", "sac"])
+def trained(request, tmp_path_factory):
+    algo = request.param
+    out = tmp_path_factory.mktemp(algo) / "run"
+    cfg = Config.smoke().validate()
+    summary = baselines.run(cfg, algo, STEPS[algo], 1, out, progress=False)
+    return algo, cfg, out, summary
+
+
+def test_run_writes_curve_metrics_and_video(trained):
+    algo, cfg, out, summary = trained
+    rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    steps = [r["env_steps"] for r in rows]
+    assert len(rows) == cfg.ppo.num_evals if algo == "ppo" else len(rows) == cfg.sac.num_evals
+    assert steps[0] == 0 and steps == sorted(steps) and steps[-1] >= STEPS[algo]
+    assert all(r["algo"] == algo and r["fall_rate"] == 0.0 and r["episode_length"] == cfg.episode_steps
+               for r in rows)
+    assert (out / "learning_curve.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "final_policy.mp4").stat().st_size > 1000
+    assert summary["final"]["falls"] == 0 and summary["env_steps"] == steps[-1]
+
+
+def test_policy_checkpoint_round_trip(trained):
+    """The restored policy replays the run's final evaluation episodes exactly."""
+    algo, cfg, out, _ = trained
+    cfg2, algo2, stacked, meta = baselines.load_policy(out)
+    assert algo2 == algo and meta["seeds"] == 1 and cfg2 == cfg
+    saved = np.load(out / "rollout_latest.npz")
+    keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 55_555 + s), 4))(
+        jnp.arange(1))
+    eps = baselines.evaluate(cfg, algo, baselines.make_env(cfg), stacked, keys)
+    np.testing.assert_array_equal(np.asarray(eps.obs), saved["obs"])
+    np.testing.assert_array_equal(np.asarray(eps.actions), saved["actions"])
+
+
+def test_resume_adds_seeds_and_keeps_the_first(trained, tmp_path):
+    algo, cfg, out, _ = trained
+    if algo != "ppo":
+        pytest.skip("one trainer suffices for the host loop")
+    import shutil
+
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    before = (out / "metrics.jsonl").read_text().splitlines()
+    with pytest.raises(Exception, match="--resume"):
+        baselines.run(cfg, algo, STEPS[algo], 2, copy, progress=False, video=False)
+    baselines.run(cfg, algo, STEPS[algo], 2, copy, resume=True, progress=False, video=False)
+    after = (copy / "metrics.jsonl").read_text().splitlines()
+    assert after[: len(before)] == before and {json.loads(l)["seed"] for l in after} == {0, 1}
+    _, _, stacked, meta = baselines.load_policy(copy)
+    assert meta["seeds"] == 2
+    first = baselines.load_policy(out)[2]
+    for a, b in zip(jax.tree.leaves(first), jax.tree.leaves(stacked)):
+        np.testing.assert_array_equal(np.asarray(a)[0], np.asarray(b)[0])
+    with pytest.raises(Exception, match="other arguments"):
+        baselines.run(cfg, algo, STEPS[algo] * 2, 2, copy, resume=True, progress=False, video=False)
+
+
+def test_zero_shot_and_render_take_a_policy(trained, tmp_path, capsys):
+    algo, cfg, out, _ = trained
+    if algo != "sac":
+        pytest.skip("one trainer suffices")
+    from mjx_mbrl import runner
+
+    summary = runner.zero_shot(out, "backward", episodes=1, seeds=2, out=tmp_path / "zs", video=False)
+    rows = [json.loads(l) for l in (tmp_path / "zs" / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and {r["task"] for r in rows} == {"backward"} and summary["seeds"] == 2
+    assert cli.main(["render", str(out), "--out", str(tmp_path / "p.mp4")]) == 0
+    import imageio_ffmpeg
+
+    frames = json.loads(capsys.readouterr().out)["frames"]
+    n, secs = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "p.mp4"))
+    assert n == frames and abs(secs - cfg.task.episode_time) < 0.05  # one whole episode at real-time speed
+
+
+def _one_line_refusal(capsys, argv, *, match, out=None):
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0], err
+    if out is not None:
+        assert not out.exists()
+
+
+def test_bad_input_is_refused_in_one_line(trained, smoke_run, tmp_path, capsys):
+    algo, _, out, _ = trained
+    if algo != "ppo":
+        pytest.skip("one trainer suffices")
+    o = tmp_path / "o"
+    _one_line_refusal(capsys, ["baseline", "--algo", "dqn", "--steps", "5000", "--out", str(o)], match="--algo", out=o)
+    _one_line_refusal(capsys, ["baseline", "--algo", "ppo", "--steps", "39", "--preset", "smoke", "--out", str(o)],
+                      match="below one PPO training batch (40", out=o)
+    _one_line_refusal(capsys, ["baseline", "--algo", "sac", "--steps", "19", "--preset", "smoke", "--out", str(o)],
+                      match="below one SAC training batch (20", out=o)
+    # a policy where a model is expected, and the reverse
+    _one_line_refusal(capsys, ["sweep", "--kind", "planner", "--checkpoint", str(out), "--grid", "gamma=0.1,0.2",
+                               "--out", str(o)], match="is a policy checkpoint", out=o)
+    _one_line_refusal(capsys, ["render", str(smoke_run[0]), "--out", str(o)], match="is a model checkpoint", out=o)
+    _one_line_refusal(capsys, ["baseline", "--algo", "ppo", "--steps", "40", "--preset", "smoke", "--resume",
+                               "--out", str(smoke_run[0])], match="is a model checkpoint")
