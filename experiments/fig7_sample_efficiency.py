@@ -7,8 +7,8 @@ learner's final return and a mean speed of 0.55 m/s after the ramp.
 
 Returns are compared as the Brax environment sums them: a fall scores as standing still for the
 rest of the episode (`tasks.fall_penalty`); the model-based rows get the same adjustment. Curves
-are means over seeds (each baseline folder's seeds count as seeds); a method "reaches" a threshold
-at the first point where its mean curve does.
+are means over seeds (each baseline folder's seeds count as seeds; a seed's curve is interpolated
+in log steps and ends at its last evaluation); see the table's heading for how thresholds are read.
 """
 
 from __future__ import annotations
@@ -41,26 +41,45 @@ def mb_curve(folder: Path, cfg):
     return steps, ret, speed
 
 
-def baseline_curve(folders: list[Path]):
-    """(env steps (N,), return (S, N), speed (S, N)) over every seed of the folders, NaN where a
-    seed's run stopped before that evaluation."""
+def baseline_runs(folders: list[Path]) -> list[tuple]:
+    """[(env steps (N,), return (N,), speed (N,))] per seed of the folders (each folder's seeds)."""
     runs = []
     for f in folders:
         rows = _rows(f)
         for s in sorted({r["seed"] for r in rows}):
-            runs.append({r["env_steps"]: r for r in rows if r["seed"] == s})
-    steps = sorted(set().union(*runs))
-    pick = lambda run, n, k: np.nan if n not in run or run[n][k] is None else run[n][k]
-    return (np.array(steps, float), np.array([[pick(r, n, "return") for n in steps] for r in runs]),
-            np.array([[pick(r, n, "mean_speed_const") for n in steps] for r in runs]))
+            sel = sorted((r for r in rows if r["seed"] == s), key=lambda r: r["env_steps"])
+            runs.append(tuple(np.array([np.nan if r[k] is None else r[k] for r in sel], float)
+                              for k in ("env_steps", "return", "mean_speed_const")))
+    return runs
+
+
+def on_grid(runs: list[tuple]):
+    """Seeds' curves on the union of their evaluation steps (linear in log steps, NaN past a seed's
+    last evaluation): (steps (N,), return (S, N), speed (S, N))."""
+    grid = np.unique(np.concatenate([r[0] for r in runs]))
+    x = np.log1p(grid)
+    interp = lambda st, v: np.where(grid <= st[-1], np.interp(x, np.log1p(st), v), np.nan)
+    return grid, np.stack([interp(r[0], r[1]) for r in runs]), np.stack([interp(r[0], r[2]) for r in runs])
 
 
 def first_reach(steps, values, threshold):
-    """Steps at the first point where the mean over seeds reaches `threshold`, else None."""
-    with np.errstate(all="ignore"):
-        mean = np.nanmean(values, axis=0)
-    hit = np.nonzero(mean >= threshold)[0]
+    """Steps of the first point at or above `threshold`, else None."""
+    hit = np.nonzero(np.asarray(values) >= threshold)[0]
     return float(steps[hit[0]]) if hit.size else None
+
+
+def summarise(runs: list[tuple], target: float) -> dict:
+    """Per seed: steps run, final return, first steps at the target return and at SPEED m/s."""
+    seeds = [{"steps_run": float(st[-1]), "final_return": round(float(ret[-1]), 3),
+              "best_return": round(float(np.nanmax(ret)), 3),
+              "steps_to_mb_final_return": first_reach(st, ret, target),
+              "steps_to_speed": first_reach(st, sp, SPEED)} for st, ret, sp in runs]
+    out = {"seeds": len(seeds), "per_seed": seeds}
+    for key in ("steps_to_mb_final_return", "steps_to_speed"):
+        hits = [s[key] for s in seeds if s[key] is not None]
+        out[key] = float(np.median(hits)) if hits else None
+        out[key.replace("steps_to", "reached")] = len(hits)
+    return out
 
 
 def main(argv=None) -> dict:
@@ -72,40 +91,41 @@ def main(argv=None) -> dict:
     p.add_argument("--out", type=Path, default=Path("runs/fig7"))
     args = p.parse_args(argv)
     cfg = preset(args.preset)
-    curves = {"model-based (this project)": mb_curve(args.mb, cfg)}
-    if args.ppo:
-        curves["PPO (Brax)"] = baseline_curve(args.ppo)
-    if args.sac:
-        curves["SAC (Brax)"] = baseline_curve(args.sac)
-    mb_steps, mb_ret, _ = curves["model-based (this project)"]
+    mb_steps, mb_ret, mb_speed = mb_curve(args.mb, cfg)
     target = float(mb_ret[:, -1].mean())
-    table, ref = {}, {}
-    for name, (steps, ret, speed) in curves.items():
-        with np.errstate(all="ignore"):
-            final = float(np.nanmean(ret[:, -1]))
-            best = float(np.nanmax(np.nanmean(ret, axis=0)))
-        row = {"seeds": int(ret.shape[0]), "max_steps": float(steps[-1]), "final_return": round(final, 3),
-               "best_mean_return": round(best, 3),
-               "steps_to_mb_final_return": first_reach(steps, ret, target),
-               f"steps_to_{SPEED}_m_s": first_reach(steps, speed, SPEED)}
-        table[name] = row
-    for key in ("steps_to_mb_final_return", f"steps_to_{SPEED}_m_s"):
-        ref[key] = table["model-based (this project)"][key]
-        for row in table.values():
-            row[key.replace("steps_to", "ratio")] = (round(row[key] / ref[key], 1) if row[key] and ref[key] else None)
+    mb = {"seeds": int(mb_ret.shape[0]), "per_seed": [],
+          "steps_to_mb_final_return": first_reach(mb_steps, mb_ret.mean(0), target),
+          "steps_to_speed": first_reach(mb_steps, mb_speed.mean(0), SPEED),
+          "max_steps": float(mb_steps[-1]), "final_return": round(target, 3)}
+    mb["reached_mb_final_return"] = mb["reached_speed"] = mb["seeds"]
+    curves = {"model-based (this project)": (mb_steps, mb_ret)}
+    table = {"model-based (this project)": mb}
+    for name, folders in (("PPO (Brax)", args.ppo), ("SAC (Brax)", args.sac)):
+        if folders:
+            runs = baseline_runs(folders)
+            curves[name] = on_grid(runs)[:2]
+            table[name] = summarise(runs, target)
+            table[name]["max_steps"] = max(r[0][-1] for r in runs)
+    for row in table.values():
+        for key in ("steps_to_mb_final_return", "steps_to_speed"):
+            ref = mb[key]
+            row[key.replace("steps_to", "ratio")] = round(row[key] / ref, 1) if row[key] and ref else None
     args.out.mkdir(parents=True, exist_ok=True)
     plots.plot_sample_efficiency(args.out / "fig7.png", curves, target)
-    lines = [f"Threshold: the model-based learner's final return {target:.3f} (mean of {mb_ret.shape[0]} seeds' "
-             f"last episodes), and {SPEED} m/s mean speed after the ramp.", "",
-             "| method | seeds | steps run | final return | steps to MB final return | ratio | "
-             f"steps to {SPEED} m/s | ratio |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
-    fmt = lambda v, run: f"{v:,.0f}" if v else f"not reached in {run:,.0f}"
+    lines = [f"Thresholds: the model-based learner's final return {target:.3f} (mean of its {mb['seeds']} seeds' "
+             f"last episodes) and {SPEED} m/s mean speed after the ramp. Model-based: first episode where its "
+             f"mean over seeds reaches them; baselines: median over the seeds that reached them (first "
+             f"evaluation at or above), ratio to the model-based steps.", "",
+             "| method | seeds | most steps run | steps to MB final return (seeds reaching) | ratio | "
+             f"steps to {SPEED} m/s (seeds reaching) | ratio |", "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    fmt = lambda v, n, of: f"{v:,.0f} ({n}/{of})" if v else f"not reached (0/{of})"
     for name, r in table.items():
-        lines.append(f"| {name} | {r['seeds']} | {r['max_steps']:,.0f} | {r['final_return']} | "
-                     f"{fmt(r['steps_to_mb_final_return'], r['max_steps'])} | {r['ratio_to_mb_final_return'] or '-'} | "
-                     f"{fmt(r[f'steps_to_{SPEED}_m_s'], r['max_steps'])} | {r[f'ratio_to_{SPEED}_m_s'] or '-'} |")
+        lines.append(f"| {name} | {r['seeds']} | {r['max_steps']:,.0f} | "
+                     f"{fmt(r['steps_to_mb_final_return'], r['reached_mb_final_return'], r['seeds'])} | "
+                     f"{r['ratio_mb_final_return'] or '-'} | "
+                     f"{fmt(r['steps_to_speed'], r['reached_speed'], r['seeds'])} | {r['ratio_speed'] or '-'} |")
     (args.out / "fig7_table.md").write_text("\n".join(lines) + "\n")
-    result = {"target_return": round(target, 4), "methods": table}
+    result = {"target_return": round(target, 4), "speed_threshold": SPEED, "methods": table}
     (args.out / "fig7.json").write_text(json.dumps(result, indent=1))
     print("\n".join(lines))
     return result

@@ -215,9 +215,10 @@ def plot_sample_efficiency(path, curves: dict, target: float | None = None,
     for name, (steps, ret, *_) in curves.items():
         with np.errstate(all="ignore"):
             mean, lo, hi = np.nanmean(ret, 0), np.nanmin(ret, 0), np.nanmax(ret, 0)
-        steps = np.maximum(np.asarray(steps, float), 1.0)
-        ax.plot(steps, mean, "o-", ms=2.5, label=f"{name} ({ret.shape[0]} seeds)")
-        ax.fill_between(steps, lo, hi, alpha=0.2)
+        steps = np.asarray(steps, float)
+        k = steps > 0  # a log axis has no 0: the untrained evaluations are left out
+        ax.plot(steps[k], mean[k], "o-", ms=2.5, label=f"{name} ({ret.shape[0]} seeds)")
+        ax.fill_between(steps[k], lo[k], hi[k], alpha=0.2)
     if target is not None:
         ax.axhline(target, color="k", ls=":", lw=1, label="model-based final return")
     ax.set_xscale("log")

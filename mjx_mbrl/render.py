@@ -32,12 +32,22 @@ def render_frames(mj_model, qpos, *, every: int = 1, height: int = 480, width: i
     return frames
 
 
-def write_video(path, frames, fps: float) -> None:
+def _mediapy():
+    """mediapy using the ffmpeg binary of the imageio-ffmpeg wheel (no system ffmpeg needed)."""
     import imageio_ffmpeg
     import mediapy
 
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
-    mediapy.write_video(str(path), frames, fps=fps)
+    return mediapy
+
+
+def write_video(path, frames, fps: float) -> None:
+    _mediapy().write_video(str(path), frames, fps=fps)
+
+
+def read_video(path):
+    """An MP4 back as frames (T, H, W, 3) uint8: `mediapy.read_video` with the bundled ffmpeg."""
+    return _mediapy().read_video(str(path))
 
 
 def render_rollout(path, mj_model, qpos, control_dt: float, fps: int = 30, **kw) -> int:

@@ -62,8 +62,18 @@ def test_sampling_is_uniform_over_windows():
 
 
 def test_capacity_holds_the_paper_protocol():
-    buf = B.empty(36, 1250, 18, 12)
-    assert buf.capacity * buf.max_steps == 45000
+    """The paper preset's buffer keeps every transition of its 36 x 7.5 s protocol (paper: ~45,000
+    control steps): filled with the protocol's episodes, nothing is overwritten."""
+    from mjx_mbrl.config import Config
+
+    cfg = Config.paper().validate()
+    T = cfg.episode_steps
+    buf = B.empty(cfg.buffer.capacity, T, 1, 1)
+    add = jax.jit(B.add_episode)
+    for e in range(cfg.loop.total_episodes):
+        buf = add(buf, jnp.full((T + 1, 1), float(e)), jnp.zeros((T, 1)), T)
+    assert int(buf.length.sum()) == 45000
+    assert sorted(np.asarray(buf.obs[:, 0, 0]).astype(int).tolist()) == list(range(cfg.loop.total_episodes))
 
 
 def test_validation_split_is_whole_episodes():

@@ -49,7 +49,9 @@ def test_cem_finds_the_closed_form_optimum():
     res = jax.jit(lambda k: cem.plan(cfg, step, reward, jnp.asarray(x0, jnp.float32), jnp.zeros((H, 1)), k, low, high))(
         jax.random.PRNGKey(0))
     ret = float(cem.sequence_return(step, reward, jnp.asarray(x0, jnp.float32), res.mean))
-    assert np.isclose(ret_star, -np.sum((M @ a_star - y) ** 2))
+    # the least-squares optimum, scored by the planner's own return on the true system
+    assert np.isclose(float(cem.sequence_return(step, reward, jnp.asarray(x0, jnp.float32),
+                                                jnp.asarray(a_star[:, None], jnp.float32))), ret_star, rtol=1e-4)
     # within 0.5 % of the optimal return, and the plan within 0.05 of the optimal actions
     assert ret <= ret_star + 1e-4 and (ret_star - ret) < 5e-3 * abs(ret_star), (ret, ret_star)
     np.testing.assert_allclose(np.asarray(res.mean[:, 0]), a_star, atol=0.05)

@@ -9,7 +9,6 @@ from pathlib import Path
 import imageio_ffmpeg
 import pytest
 
-from mjx_mbrl.config import Config, ConfigError, RobotConfig, TaskConfig, TGConfig, preset
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,32 +47,3 @@ def test_bench_step_json(tmp_path):
     rows = [json.loads(l) for l in r.stdout.splitlines()]
     assert len(rows) == 1 and rows[0]["envs"] == 2 and rows[0]["control_steps"] == 3
     assert rows[0]["physics_steps_per_s"] > 0 and rows[0]["compile_s"] > 0
-
-
-@pytest.mark.parametrize("args", [["bench", "step", "--envs", "0"], ["demo", "--seconds", "-1"],
-                                  ["demo", "--preset", "nope"]])
-def test_bad_arguments_are_one_line(args):
-    r = _cli(*args)
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert len(r.stderr.strip().splitlines()[-1]) > 0
-
-
-@pytest.mark.parametrize("change, field", [
-    (dict(robot=RobotConfig(control_dt=0.0)), "robot.control_dt"),
-    (dict(robot=RobotConfig(extension_min=2.0)), "robot.extension_min"),
-    (dict(tg=TGConfig(stance_phase=7.0)), "tg.stance_phase"),
-    (dict(tg=TGConfig(phase_offsets=(0.0, 0.5))), "tg.phase_offsets"),
-    (dict(tg=TGConfig(frequency=100.0)), "tg.frequency"),
-    (dict(task=TaskConfig(name="moonwalk")), "task.name"),
-    (dict(task=TaskConfig(episode_time=-1.0)), "task.episode_time"),
-    (dict(robot=RobotConfig(xml_path="/no/such.xml")), "robot.xml_path"),
-])
-def test_config_errors_name_the_field(change, field):
-    with pytest.raises(ConfigError, match=field.replace(".", r"\.")) as e:
-        Config().replace(**change).validate()
-    assert "\n" not in str(e.value)
-
-
-def test_unknown_preset_lists_known():
-    with pytest.raises(ConfigError, match="paper"):
-        preset("nope")

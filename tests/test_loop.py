@@ -1,4 +1,4 @@
-"""The learning loop at smoke sizes: files and keys, kill-and-resume equality, config errors."""
+"""The learning loop at smoke sizes: files and keys, kill-and-resume equality."""
 
 import json
 import os
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mjx_mbrl import loop, runner
-from mjx_mbrl.config import CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig
+from mjx_mbrl.config import Config
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"seed", "episode", "env_steps", "return", "mean_speed", "tracking_error", "fell"}
@@ -61,34 +61,3 @@ def test_kill_and_resume_equals_uninterrupted(smoke_run, tmp_path):
     assert "resuming after phase 2/4" in r.stderr
     resumed = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
     assert resumed == rows_ref  # bit-identical metrics on the same device
-
-
-@pytest.mark.parametrize("change, field", [
-    (dict(cem=CEMConfig(horizon=0)), "cem.horizon"),
-    (dict(cem=CEMConfig(horizon=-5)), "cem.horizon"),
-    (dict(model=ModelConfig(multi_step=2000)), "model.multi_step"),
-    (dict(mpc=MPCConfig(replan_every=100)), "mpc.replan_every"),
-    (dict(mpc=MPCConfig(latency=20)), "mpc.latency"),
-    (dict(mpc=MPCConfig(mode="fast")), "mpc.mode"),
-    (dict(cem=CEMConfig(elites=500)), "cem.elites"),
-    (dict(cem=CEMConfig(gamma=1.5)), "cem.gamma"),
-    (dict(loop=LoopConfig(total_episodes=37)), "loop.total_episodes"),
-])
-def test_config_errors_name_the_field(change, field):
-    with pytest.raises(ConfigError, match=field.replace(".", r"\.")) as e:
-        Config().replace(**change).validate()
-    assert "\n" not in str(e.value)
-
-
-@pytest.mark.parametrize("assignment, field", [
-    ("cem.horizon=abc", "cem.horizon"), ("cem.nope=1", "cem.nope"), ("mpc.mode=fast", "mpc.mode"),
-    ("cem.horizon=0", "cem.horizon")])
-def test_overrides_fail_naming_the_field(assignment, field):
-    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
-        Config().override([assignment]).validate()
-    assert Config().override(["cem.horizon=50", "model.hidden=64,64"]).validate().model.hidden == (64, 64)
-
-
-def test_unknown_preset_is_one_line_before_any_compile():
-    r = _cli("train", "--preset", "huge")
-    assert r.returncode == 2 and "Traceback" not in r.stderr and "huge" in r.stderr

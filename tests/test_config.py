@@ -1,0 +1,79 @@
+"""Config validation and overrides: every bad value gets one line naming the field, before anything
+is compiled; argparse errors name the argument."""
+
+import jax
+import pytest
+
+from mjx_mbrl import cli
+from mjx_mbrl.config import (CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig, PPOConfig,
+                             RobotConfig, SACConfig, TaskConfig, TGConfig, preset)
+
+
+@pytest.mark.parametrize("change, field", [
+    (dict(robot=RobotConfig(control_dt=0.0)), "robot.control_dt"),
+    (dict(robot=RobotConfig(extension_min=2.0)), "robot.extension_min"),
+    (dict(robot=RobotConfig(xml_path="/no/such.xml")), "robot.xml_path"),
+    (dict(tg=TGConfig(stance_phase=7.0)), "tg.stance_phase"),
+    (dict(tg=TGConfig(phase_offsets=(0.0, 0.5))), "tg.phase_offsets"),
+    (dict(tg=TGConfig(frequency=100.0)), "tg.frequency"),
+    (dict(task=TaskConfig(name="moonwalk")), "task.name"),
+    (dict(task=TaskConfig(episode_time=-1.0)), "task.episode_time"),
+    (dict(cem=CEMConfig(horizon=0)), "cem.horizon"),
+    (dict(cem=CEMConfig(horizon=-5)), "cem.horizon"),
+    (dict(cem=CEMConfig(elites=500)), "cem.elites"),
+    (dict(cem=CEMConfig(gamma=1.5)), "cem.gamma"),
+    (dict(model=ModelConfig(multi_step=2000)), "model.multi_step"),
+    (dict(mpc=MPCConfig(replan_every=100)), "mpc.replan_every"),
+    (dict(mpc=MPCConfig(latency=20)), "mpc.latency"),
+    (dict(mpc=MPCConfig(mode="fast")), "mpc.mode"),
+    (dict(loop=LoopConfig(total_episodes=37)), "loop.total_episodes"),
+    (dict(ppo=PPOConfig(num_envs=3)), "ppo.num_envs"),
+    (dict(ppo=PPOConfig(discounting=1.0)), "ppo.discounting"),
+    (dict(ppo=PPOConfig(policy_hidden=())), "ppo.policy_hidden"),
+    (dict(sac=SACConfig(min_replay_size=10**7)), "sac.min_replay_size"),
+    (dict(sac=SACConfig(learning_rate=float("nan"))), "sac.learning_rate"),
+])
+def test_config_errors_name_the_field(change, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")) as e:
+        Config().replace(**change).validate()
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("assignment, field", [
+    ("cem.horizon=abc", "cem.horizon"), ("cem.nope=1", "cem.nope"), ("mpc.mode=fast", "mpc.mode"),
+    ("cem.horizon=0", "cem.horizon"), ("ppo.batch_size=x", "ppo.batch_size")])
+def test_overrides_fail_naming_the_field(assignment, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        Config().override([assignment]).validate()
+    assert Config().override(["cem.horizon=50", "model.hidden=64,64"]).validate().model.hidden == (64, 64)
+
+
+def test_unknown_preset_lists_known():
+    with pytest.raises(ConfigError, match="known: paper, laptop, smoke"):
+        preset("nope")
+
+
+def test_bad_value_is_refused_before_any_compile(tmp_path, monkeypatch, capsys):
+    def compiled(*args, **kwargs):
+        raise AssertionError("something was jitted before the config was validated")
+
+    monkeypatch.setattr(jax, "jit", compiled)
+    for argv in (["train", "--set", "cem.horizon=-5"], ["train", "--preset", "smoke", "--set", "model.hidden=0"],
+                 ["baseline", "--algo", "ppo", "--steps", "10", "--set", "ppo.num_envs=3"]):
+        out = tmp_path / "o"
+        assert cli.main(argv + ["--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and argv[-1].split("=")[0] in err[0], err
+        assert not out.exists()
+
+
+@pytest.mark.parametrize("args, name", [(["bench", "step", "--envs", "0"], "--envs"),
+                                        (["demo", "--seconds", "-1"], "--seconds"),
+                                        (["train", "--preset", "huge"], "--preset"),
+                                        (["baseline", "--algo", "ppo"], "--steps")])
+def test_argument_errors_name_the_argument(args, name, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(args)
+    assert e.value.code == 2
+    errors = [l for l in capsys.readouterr().err.splitlines() if "error:" in l]
+    assert len(errors) == 1 and name in errors[0], errors

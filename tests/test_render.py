@@ -1,0 +1,20 @@
+"""Videos written by the package read back with the pinned mediapy."""
+
+import numpy as np
+
+
+def test_written_video_reads_back(tmp_path):
+    import imageio_ffmpeg
+    import mediapy
+
+    from mjx_mbrl.render import read_video, write_video
+
+    # 12 frames of 64 x 48 whose brightness ramps: count, size and content must survive the round trip
+    frames = np.stack([np.full((48, 64, 3), 20 * i, np.uint8) for i in range(12)])
+    path = tmp_path / "ramp.mp4"
+    write_video(path, frames, fps=30)
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())  # what a notebook user does
+    back = mediapy.read_video(str(path))
+    assert back.shape == frames.shape
+    np.testing.assert_allclose(back.reshape(12, -1).mean(1), frames.reshape(12, -1).mean(1), atol=3)
+    assert read_video(path).shape == frames.shape
