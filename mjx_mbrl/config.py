@@ -226,11 +226,12 @@ class Config:
 
     @classmethod
     def laptop(cls) -> "Config":
-        """A small learning run that finishes on a 2-core CPU: fewer episodes, a smaller model and
-        planner; robot, TG, task and control timing as in the paper."""
-        return cls(model=ModelConfig(hidden=(128,), multi_step=10, batch_size=128, epochs=15, steps_per_epoch=50),
-                   cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50),
-                   loop=LoopConfig(total_episodes=15), buffer=BufferConfig(capacity=15))
+        """The paper protocol (36 episodes) sized for a 2-core CPU: a CEM of 3 x 200 x 50 (1/5 of
+        the paper's model steps per plan, the planner being most of the CPU time) and shorter
+        training (n = 10, 500 updates of 128 windows per round); robot, TG, task, model, control
+        timing and latency as in the paper. Walks at ~0.55 m/s in ~4 minutes (docs/RESULTS.md)."""
+        return cls(model=ModelConfig(multi_step=10, batch_size=128, epochs=10, steps_per_epoch=50),
+                   cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50))
 
     @classmethod
     def smoke(cls) -> "Config":

@@ -142,7 +142,9 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
             before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
             new_rows = _rows(runner.metrics(eps), eps.length, first, before, kind, labels)
             rows += new_rows
-            info = {"returns": [r["return"] for r in new_rows if r["episode"] == new_rows[-1]["episode"]]}
+            newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
+            info = {"returns": [r["return"] for r in newest],
+                    "speed(m/s)": [round(r["mean_speed_const"], 2) for r in newest]}
             _save_rollout(out, eps, first, cfg.robot.control_dt)
         jax.block_until_ready(rs)
         checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": len(labels),

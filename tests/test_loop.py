@@ -7,7 +7,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from mjx_mbrl import loop, runner
 from mjx_mbrl.config import Config
