@@ -4,8 +4,13 @@ on CPU), and JAX's persistent compilation cache so reruns skip them."""
 import os
 from pathlib import Path
 
-import jax
-import pytest
+# The suite is mostly XLA compiling MJX graphs; LLVM's optimisation passes are a quarter of that and
+# buy little for test-sized runs. Subprocesses that the tests start inherit the flag, so results
+# compared across processes are computed alike.
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
 
 jax.config.update("jax_compilation_cache_dir", os.environ.get(
     "JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parent.parent / ".cache" / "jax")))

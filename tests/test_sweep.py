@@ -161,7 +161,7 @@ def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
 
 def _run(argv, devices=1, stop_after=None):
     env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"),
-               XLA_FLAGS=f"--xla_force_host_platform_device_count={devices}")
+               XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}")
     if stop_after:
         env[runner.STOP_AFTER_ENV] = str(stop_after)
     return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *argv], capture_output=True, text=True,
