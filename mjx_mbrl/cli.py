@@ -290,7 +290,6 @@ def _baseline(args) -> int:
     from mjx_mbrl.config import preset
 
     cfg = preset(args.preset).override(args.set + ([f"task.name={args.task}"] if args.task else [])).validate()
-    baselines.check_args(cfg, args.algo, args.steps, args.seeds)
     out = args.out or Path(f"runs/baseline_{args.algo}")
     summary = baselines.run(cfg, args.algo, args.steps, args.seeds, out, resume=args.resume,
                             progress=not args.no_progress, video=not args.no_video, seed0=args.seed)

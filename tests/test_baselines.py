@@ -109,10 +109,14 @@ def _one_line_refusal(capsys, argv, *, match, out=None):
         assert not out.exists()
 
 
-def test_bad_input_is_refused_in_one_line(trained, smoke_run, tmp_path, capsys):
-    algo, _, out, _ = trained
+def test_bad_input_is_refused_in_one_line(trained, tmp_path, capsys):
+    algo, cfg, out, _ = trained
     if algo != "ppo":
         pytest.skip("one trainer suffices")
+    from mjx_mbrl import checkpoint
+
+    model_run = tmp_path / "model_run"  # what `train` writes, minus the arrays: its meta has no policy
+    checkpoint.save(model_run / "checkpoints", 1, {"x": jnp.zeros(1)}, cfg, {"seeds": 1, "rows": []})
     o = tmp_path / "o"
     _one_line_refusal(capsys, ["baseline", "--algo", "dqn", "--steps", "5000", "--out", str(o)], match="--algo", out=o)
     _one_line_refusal(capsys, ["baseline", "--algo", "ppo", "--steps", "39", "--preset", "smoke", "--out", str(o)],
@@ -122,6 +126,6 @@ def test_bad_input_is_refused_in_one_line(trained, smoke_run, tmp_path, capsys):
     # a policy where a model is expected, and the reverse
     _one_line_refusal(capsys, ["sweep", "--kind", "planner", "--checkpoint", str(out), "--grid", "gamma=0.1,0.2",
                                "--out", str(o)], match="is a policy checkpoint", out=o)
-    _one_line_refusal(capsys, ["render", str(smoke_run[0]), "--out", str(o)], match="is a model checkpoint", out=o)
+    _one_line_refusal(capsys, ["render", str(model_run), "--out", str(o)], match="is a model checkpoint", out=o)
     _one_line_refusal(capsys, ["baseline", "--algo", "ppo", "--steps", "40", "--preset", "smoke", "--resume",
-                               "--out", str(smoke_run[0])], match="is a model checkpoint")
+                               "--out", str(model_run)], match="is a model checkpoint")

@@ -54,6 +54,9 @@ def test_unknown_preset_lists_known():
 
 
 def test_bad_value_is_refused_before_any_compile(tmp_path, monkeypatch, capsys):
+    import mjx_mbrl.baselines  # noqa: F401  (imported first: optax jits at import time)
+    import mjx_mbrl.runner  # noqa: F401
+
     def compiled(*args, **kwargs):
         raise AssertionError("something was jitted before the config was validated")
 
