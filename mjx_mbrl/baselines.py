@@ -200,20 +200,17 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
     out = Path(out)
     ckpt = out / "checkpoints"
     env = make_env(cfg)
-    template = params_template(cfg, algo, env)
     labels = {"algo": algo, "steps": steps, "seed0": seed0}
     done_params, rows = [], []
     if checkpoint.latest_step(ckpt) is not None:
         if not resume:
             raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
                                              f"or choose another --out")
-        step, saved_cfg, meta = checkpoint.load_meta(ckpt)
-        if "policy" not in meta:
-            raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy")
+        _, step, saved_cfg, meta = _policy_meta(ckpt)
         if saved_cfg.portable_dict() != cfg.portable_dict() or meta["policy"] != labels:
             raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config; rerun "
                                              f"without --resume or with the same arguments")
-        stacked = checkpoint.restore(ckpt, _stack_template(template, step), step, cfg)
+        stacked = checkpoint.restore(ckpt, _stack_template(params_template(cfg, algo, env), step), step, cfg)
         done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
         rows = meta["rows"]
     out.mkdir(parents=True, exist_ok=True)
@@ -276,16 +273,22 @@ def is_policy(path) -> bool:
     return "policy" in checkpoint.load_meta(checkpoint_dir(path))[2]
 
 
-def load_policy(path, overrides=()):
-    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone; the
-    config with `overrides` applied (validated; they may not change the policy's input or output)."""
+def _policy_meta(path):
+    """(checkpoints dir, step, config, meta) of a `baseline` checkpoint; refuses a model checkpoint."""
     from mjx_mbrl.runner import checkpoint_dir
 
     ckpt = checkpoint_dir(path)
-    step, trained, meta = checkpoint.load_meta(ckpt)
+    step, cfg, meta = checkpoint.load_meta(ckpt)
     if "policy" not in meta:
         raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
                                          f"(mjx-mbrl baseline)")
+    return ckpt, step, cfg, meta
+
+
+def load_policy(path, overrides=()):
+    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone; the
+    config with `overrides` applied (validated; they may not change the policy's input or output)."""
+    ckpt, step, trained, meta = _policy_meta(path)
     algo = meta["policy"]["algo"]
     cfg = trained.override(list(overrides)).validate()
     env, env0 = make_env(cfg), make_env(trained)
