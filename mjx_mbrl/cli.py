@@ -208,7 +208,9 @@ def enable_compilation_cache() -> None:
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, on_saved=None) -> int:
+    """The command line. on_saved (for `train` and `sweep`): called after each checkpoint with the
+    number of phases or episode batches saved (tests use it to stop a run as a kill would)."""
     args = build_parser().parse_args(argv)
     try:
         import mujoco  # noqa: F401  (fails at import when MUJOCO_GL names an unusable backend)
@@ -224,13 +226,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.verb == "demo":
             return _demo(args)
         if args.verb == "train":
-            return _train(args)
+            return _train(args, on_saved)
         if args.verb == "zero-shot":
             return _zero_shot(args)
         if args.verb == "render":
             return _render(args)
         if args.verb == "sweep":
-            return _sweep(args)
+            return _sweep(args, on_saved)
         if args.verb == "baseline":
             return _baseline(args)
         if args.verb == "bench":
@@ -255,7 +257,7 @@ def _zero_shot(args) -> int:
     return 0
 
 
-def _sweep(args) -> int:
+def _sweep(args, on_saved=None) -> int:
     from mjx_mbrl import sweep
 
     if args.seeds < 1 or args.episodes < 1:
@@ -269,7 +271,7 @@ def _sweep(args) -> int:
             return 2
         grid = sweep.parse_grid(trained_config(args.checkpoint, args.set), args.grid, "planner", args.each)
         result = sweep.planner(grid, args.checkpoint, args.seeds, args.episodes, args.out, args.resume,
-                               not args.no_progress, not args.no_pad, args.seed)
+                               not args.no_progress, not args.no_pad, args.seed, on_saved)
     else:
         from mjx_mbrl.config import preset
 
@@ -278,7 +280,7 @@ def _sweep(args) -> int:
             return 2
         grid = sweep.parse_grid(preset(args.preset).override(args.set).validate(), args.grid, "learning", args.each)
         result = sweep.learning(grid, args.seeds, args.out, args.resume, not args.no_progress, not args.no_pad,
-                                args.seed)
+                                args.seed, on_saved)
     result = {k: v for k, v in result.items() if k != "summary"}
     print(json.dumps({"out": str(args.out), **result}))
     print((args.out / "table.md").read_text(), file=sys.stderr)
@@ -322,7 +324,7 @@ def _render(args) -> int:
     return 0
 
 
-def _train(args) -> int:
+def _train(args, on_saved=None) -> int:
     from mjx_mbrl.config import preset
     from mjx_mbrl.runner import run
 
@@ -331,7 +333,7 @@ def _train(args) -> int:
         return 2
     cfg = preset(args.preset).override(args.set).validate()
     rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
-               video=not args.no_video, seed0=args.seed)
+               video=not args.no_video, seed0=args.seed, on_saved=on_saved)
     last = max(r["episode"] for r in rows)
     final = [r for r in rows if r["episode"] == last]
     print(json.dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),

@@ -12,6 +12,7 @@ the first component is the forward speed whatever the heading.
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import math
 
@@ -52,19 +53,30 @@ def quat_to_rpy(q):
     return jnp.stack([roll, pitch, yaw], -1)
 
 
+@functools.lru_cache(maxsize=8)
+def _simulator(xml_path: str, control_dt: float):
+    """(MjModel, mjx.Model, physics substeps per control step, jitted control-step physics, jitted
+    forward kinematics) of one MJCF file, shared by all Robots of it. The physics are inner jits, so
+    every graph that contains them reuses one trace (and vmap one batched trace) instead of tracing
+    MJX again: tracing, not XLA, was half of a CPU smoke run's compile time."""
+    mj_model = mujoco.MjModel.from_xml_path(xml_path)
+    model = mjx.put_model(mj_model)
+    substeps = round(control_dt / mj_model.opt.timestep)
+    if not math.isclose(substeps * mj_model.opt.timestep, control_dt, rel_tol=1e-6):
+        raise ValueError(f"robot.control_dt ({control_dt}) is not a multiple of the MJCF timestep "
+                         f"({mj_model.opt.timestep})")
+    physics = jax.jit(lambda d: jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(model, x), d))
+    return mj_model, model, substeps, physics, jax.jit(lambda d: mjx.forward(model, d))
+
+
 class Robot:
     """Holds the (static) model; its methods are pure functions of their arguments."""
 
     def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig):
         self.cfg, self.tg = cfg, tg_cfg
-        self.mj_model = mujoco.MjModel.from_xml_path(cfg.xml_path)
-        self.model = mjx.put_model(self.mj_model)
+        self.mj_model, self.model, self.substeps, self._physics, self._forward = _simulator(
+            cfg.xml_path, cfg.control_dt)
         m = self.mj_model
-        self.substeps = int(round(cfg.control_dt / m.opt.timestep))
-        if not math.isclose(self.substeps * m.opt.timestep, cfg.control_dt, rel_tol=1e-6):
-            raise ValueError(
-                f"robot.control_dt ({cfg.control_dt}) is not a multiple of the MJCF timestep "
-                f"({m.opt.timestep})")
         adr = lambda name: int(m.jnt_qposadr[m.joint(name).id])
         self.motor_qpos = jnp.array([adr(f"motor_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
         self.knee_qpos = jnp.array([adr(f"knee_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
@@ -101,14 +113,18 @@ class Robot:
         swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg, use_tg)
         motors = legs.leg_to_motor(swing, ext) + u(k_mot, (8,), c.init_motor)
         qpos = self.pose_qpos(motors, (0.0, 0.0, u(k_yaw, (), c.init_yaw)))
-        qpos = qpos.at[2].add(jax.random.uniform(k_drop, (), maxval=c.init_drop))
-        data = self._data0.replace(qpos=qpos, ctrl=motors)
-        data = mjx.forward(self.model, data)
+        drop = jax.random.uniform(k_drop, (), maxval=c.init_drop)
+        data = self._data0.replace(qpos=qpos.at[2].add(drop), ctrl=motors)
+        data = self._forward(data)
         obs = self.observe(data, phase)
         false = jnp.zeros((), bool)
-        return RobotState(
+        state = RobotState(
             data=data, phase=phase, obs=obs, history=jnp.tile(obs, (c.history, 1)),
             t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, tg=use_tg)
+        # Every leaf made to depend on the key (values unchanged): under vmap the whole state is then
+        # batched from the start, and lax.scan's batching rule batches an episode's body once instead
+        # of again for each carry that turns batched (halves tracing a vmapped episode of MJX).
+        return jax.tree.map(lambda x: jnp.where(drop >= 0, x, x), state)
 
     def bounds(self, use_tg=True):
         """Action bounds (low (12,), high (12,)) with or without the TG."""
@@ -128,7 +144,7 @@ class Robot:
         action = self.clip_action(jnp.nan_to_num(action), state.tg)
         ctrl = self.motor_targets(state.phase, action, state.tg)
         data = state.data.replace(ctrl=ctrl)
-        data = jax.lax.fori_loop(0, self.substeps, lambda _, d: mjx.step(self.model, d), data)
+        data = self._physics(data)
         phase = tg.advance(state.phase, action[8:12], self.cfg.control_dt)
         nan = bad_action | ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # Keep the last finite physics state so that nothing downstream sees NaN; the flag says why.

@@ -8,8 +8,8 @@ uninterrupted one.
 
 from __future__ import annotations
 
+import functools
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -23,7 +23,6 @@ from mjx_mbrl.config import Config, ConfigError
 from mjx_mbrl.render import render_or_warn
 from mjx_mbrl.robot import Robot
 
-STOP_AFTER_ENV = "MJX_MBRL_STOP_AFTER_PHASE"  # tests: exit abruptly after this many phases
 
 
 def mesh():
@@ -76,6 +75,13 @@ class Runner:
         self.collect = self.batch.jit(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2])
         self.metrics = episode_metrics_fn(cfg)
 
+    @staticmethod
+    @functools.lru_cache(maxsize=4)
+    def cached(cfg: Config, size: int) -> "Runner":
+        """One Runner (and so one set of compiled phases) per (config, batch size) in a process:
+        a resumed or repeated run in the same process compiles nothing again."""
+        return Runner(cfg, size)
+
     def init(self, keys, kn: loop.Knobs):
         """RunStates for a batch of keys (size,) and knobs (size, ...)."""
         return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, kn)
@@ -92,23 +98,26 @@ def seed_keys(seed0: int, seeds: int):
 
 
 def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool = True, video: bool = True,
-        seed0: int = 0) -> list[dict]:
-    """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl)."""
+        seed0: int = 0, on_saved=None) -> list[dict]:
+    """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl).
+    on_saved(phases done), if given, is called after each phase's checkpoint and metrics are written."""
     kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
     labels = [{"seed": s} for s in range(seeds)]
-    runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress)
+    runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
+                            on_saved=on_saved)
     _results(cfg, runner, Path(out), rows, video)
     return rows
 
 
 def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resume: bool = False,
-          progress: bool = True, desc: str = ""):
+          progress: bool = True, desc: str = "", on_saved=None):
     """Every phase of the learning loop for a batch of runs (keys (B,), knobs (B, ...)); labels[b]
     names run b in the metrics rows. Checkpoints after every phase into out/checkpoints;
-    resume=True continues from the last one. Returns (runner, final RunStates, rows)."""
+    resume=True continues from the last one; on_saved(phases done) after each. Returns (runner,
+    final RunStates, rows)."""
     ckpt_dir = out / "checkpoints"
     plan = loop.phases(cfg)
-    runner = Runner(cfg, len(labels))
+    runner = Runner.cached(cfg, len(labels))
     rows: list[dict] = []
     start = 0
     if resume and checkpoint.latest_step(ckpt_dir) is not None:
@@ -128,7 +137,6 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
         rs = runner.init(keys, kn)
     out.mkdir(parents=True, exist_ok=True)
     bar = _bar(len(plan), start, progress)
-    stop_after = int(os.environ.get(STOP_AFTER_ENV, "0"))
     for i in range(start, len(plan)):
         kind = plan[i]
         bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
@@ -153,9 +161,8 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
         bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
             f"{k}={v}" for k, v in info.items()))
         bar.update(1)
-        if stop_after and i + 1 >= stop_after:
-            bar.close()
-            os._exit(3)  # simulate a kill right after a checkpoint
+        if on_saved is not None:
+            on_saved(i + 1)
     bar.close()
     return runner, rs, rows
 

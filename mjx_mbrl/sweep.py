@@ -28,7 +28,6 @@ from __future__ import annotations
 import csv
 import itertools
 import json
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -152,15 +151,17 @@ def _batch(grid: Grid, idx: list[int], seeds: int, seed0: int):
 
 
 def learning(grid: Grid, seeds: int, out: Path, resume: bool = False, progress: bool = True,
-             pad: bool = True, seed0: int = 0) -> dict:
-    """The whole learning run for every setting x seed. Checkpoints every phase; resumable."""
+             pad: bool = True, seed0: int = 0, on_saved=None) -> dict:
+    """The whole learning run for every setting x seed. Checkpoints every phase; resumable.
+    on_saved(phases done in the current group) after each checkpoint."""
     out = Path(out)
     t0 = time.perf_counter()
     rows, finals = [], {}
     for g, (static, idx) in enumerate(groups(grid, pad)):
         kn, keys, labels = _batch(grid, idx, seeds, seed0)
         gdir = out / "runs" / f"group{g}"
-        run, rs, grows = runner.learn(static, keys, kn, labels, gdir, resume, progress, desc=f"group {g}: ")
+        run, rs, grows = runner.learn(static, keys, kn, labels, gdir, resume, progress, desc=f"group {g}: ",
+                                     on_saved=on_saved)
         rows += grows
         for b, lab in enumerate(labels):
             finals[(lab["setting"], lab["seed"])] = (run, jax.tree.map(lambda x: x[b], rs.train.best), b, g)
@@ -251,9 +252,9 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
 
 
 def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, resume: bool = False,
-            progress: bool = True, pad: bool = True, seed0: int = 0) -> dict:
+            progress: bool = True, pad: bool = True, seed0: int = 0, on_saved=None) -> dict:
     """`episodes` evaluation episodes per setting and seed through a trained model. Results are saved
-    after every episode batch; resumable."""
+    after every episode batch (then on_saved(batches done), if given); resumable."""
     from tqdm import tqdm
 
     from mjx_mbrl import dynamics
@@ -280,7 +281,6 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
     todo = [(g, e) for g in range(len(gs)) for e in range(episodes) if [g, e] not in state["done"]]
     bar = tqdm(total=len(gs) * episodes, initial=len(state["done"]), disable=not progress,
                unit="episode batch", file=sys.stderr, dynamic_ncols=True)
-    stop_after = int(os.environ.get(runner.STOP_AFTER_ENV, "0"))
     base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # evaluation streams unlike training's
     prepared = {}  # per group, built once: its batch and compiled functions
     for g, e in todo:
@@ -311,9 +311,8 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
         tmp.write_text(json.dumps(state))
         tmp.replace(state_file)
         bar.update(1)
-        if stop_after and len(state["done"]) >= stop_after:
-            bar.close()
-            os._exit(3)  # simulate a kill right after saving
+        if on_saved is not None:
+            on_saved(len(state["done"]))
     bar.close()
     rows = state["rows"]
     _write_rows(out / "metrics.jsonl", rows)

@@ -36,16 +36,15 @@ def test_env_matches_the_projects_episode_code(robot, cfg, use_tg):
     assert env.action_size == (12 if use_tg else 8) and env.observation_size == 4 * 18 + 1
     key = jax.random.PRNGKey(11)
     us = jax.random.uniform(jax.random.PRNGKey(5), (cfg.episode_steps, env.action_size), minval=-1.0, maxval=1.0)
-    state = jax.jit(env.reset)(key)
-    _, (obs, rew, done, metrics) = jax.jit(lambda s, u: _scan_env(env, s, u))(state, us)
-
     # the project's path: the same affine map onto the robot's bounds, written out here
     low, high = (np.asarray(b) for b in robot.bounds(use_tg))
     full = np.asarray(us) if use_tg else np.concatenate([np.asarray(us), np.zeros((us.shape[0], 4))], 1)
     actions = low + (full + 1.0) / 2.0 * (high - low)
     if not use_tg:
         np.testing.assert_allclose(actions[:, 8:], cfg.tg.nominal_rate, rtol=1e-6)  # rates fixed
-    ep = jax.jit(lambda a: loop.run_episode(robot, robot.reset(key, use_tg), a))(jnp.asarray(actions, jnp.float32))
+    both = jax.jit(lambda u, a: (_scan_env(env, env.reset(key), u)[1],  # one compile for the two paths
+                                 loop.run_episode(robot, robot.reset(key, use_tg), a)))
+    (obs, rew, done, metrics), ep = both(us, jnp.asarray(actions, jnp.float32))
     m = loop.episode_metrics(cfg, ep)
     assert not bool(ep.fell) and not np.any(np.asarray(done))
     np.testing.assert_allclose(np.asarray(obs)[:, -19:-1], np.asarray(ep.obs[1:]), atol=2e-4)
@@ -74,15 +73,15 @@ def test_fall_ends_the_episode_with_the_penalty_and_auto_resets(robot, cfg):
     falling = copy.copy(robot)
     falling.cfg = cfg.robot
     env = MinitaurEnv(cfg, falling)
-    s = jax.jit(env.step)(jax.jit(env.reset)(jax.random.PRNGKey(0)), jnp.zeros(12))
-    assert float(s.done) == 1.0 and float(s.metrics["fell"]) == 1.0
-    penalty = np.asarray(tasks.fall_penalty(cfg.task, cfg.robot.control_dt, cfg.episode_steps))[1]
-    assert penalty < 0
-    np.testing.assert_allclose(float(s.reward), float(s.metrics["task_return"]) + penalty, rtol=1e-5)
     wrapped = training.wrap(env, episode_length=cfg.episode_steps)
     s0 = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
     s1 = jax.jit(wrapped.step)(s0, jnp.zeros((2, 12)))
-    assert np.all(np.asarray(s1.done) == 1.0) and np.all(np.asarray(s1.info["truncation"]) == 0.0)
+    # the step's done, reward and metrics survive the auto-reset; its observation does not
+    assert np.all(np.asarray(s1.done) == 1.0) and np.all(np.asarray(s1.metrics["fell"]) == 1.0)
+    penalty = np.asarray(tasks.fall_penalty(cfg.task, cfg.robot.control_dt, cfg.episode_steps))[1]
+    assert penalty < 0
+    np.testing.assert_allclose(np.asarray(s1.reward), np.asarray(s1.metrics["task_return"]) + penalty, rtol=1e-5)
+    assert np.all(np.asarray(s1.info["truncation"]) == 0.0)
     np.testing.assert_array_equal(np.asarray(s1.obs), np.asarray(s0.obs))  # reset to where it began
     assert not np.asarray(s1.pipeline_state.done).any()
 

@@ -1,4 +1,5 @@
-"""The command line: outputs of `demo` and `bench step`, one-line errors."""
+"""The command line: outputs of `demo` and `bench step` (in-process: they share this process's
+compiled physics), and the one-line message when no GL context can be made (a fresh process)."""
 
 import json
 import os
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import imageio_ffmpeg
 
+from mjx_mbrl import cli
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -18,10 +20,9 @@ def _cli(*args, env=None):
                           env=full_env, cwd=ROOT, timeout=600)
 
 
-def test_demo_writes_plot_and_video(tmp_path):
-    r = _cli("demo", "--out", str(tmp_path), "--seconds", "0.3")
-    assert r.returncode == 0, r.stderr
-    summary = json.loads(r.stdout)
+def test_demo_writes_plot_and_video(tmp_path, capsys):
+    assert cli.main(["demo", "--out", str(tmp_path), "--seconds", "0.3"]) == 0
+    summary = json.loads(capsys.readouterr().out)
     assert summary["steps"] == 50 and summary["fell"] is False
     assert (tmp_path / "tg_gait.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     frames, secs = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "tg_gait.mp4"))
@@ -31,7 +32,7 @@ def test_demo_writes_plot_and_video(tmp_path):
 
 def test_demo_without_gl_says_how_in_one_line(tmp_path):
     # libglvnd finds no EGL vendor library: no GL context can be made
-    r = _cli("demo", "--out", str(tmp_path), "--seconds", "0.06",
+    r = _cli("demo", "--out", str(tmp_path), "--seconds", "0.3",  # as above: compiled graphs cached
              env={"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent.json"})
     assert r.returncode == 0
     assert "Traceback" not in r.stderr
@@ -40,9 +41,8 @@ def test_demo_without_gl_says_how_in_one_line(tmp_path):
     assert (tmp_path / "tg_gait.png").exists() and not (tmp_path / "tg_gait.mp4").exists()
 
 
-def test_bench_step_json(tmp_path):
-    r = _cli("bench", "step", "--envs", "2", "--steps", "3", "--json")
-    assert r.returncode == 0, r.stderr
-    rows = [json.loads(l) for l in r.stdout.splitlines()]
+def test_bench_step_json(capsys):
+    assert cli.main(["bench", "step", "--envs", "2", "--steps", "3", "--json"]) == 0
+    rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     assert len(rows) == 1 and rows[0]["envs"] == 2 and rows[0]["control_steps"] == 3
     assert rows[0]["physics_steps_per_s"] > 0 and rows[0]["compile_s"] > 0

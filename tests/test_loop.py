@@ -1,27 +1,14 @@
 """The learning loop at smoke sizes: files and keys, kill-and-resume equality."""
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
+from cli_driver import spawn
 
-from mjx_mbrl import loop, runner
+from mjx_mbrl import cli, loop
 from mjx_mbrl.config import Config
 
-ROOT = Path(__file__).resolve().parent.parent
 KEYS = {"seed", "episode", "env_steps", "return", "mean_speed", "tracking_error", "fell"}
-
-
-def _cli(*args, stop_after=None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT),
-               JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"))
-    if stop_after:
-        env[runner.STOP_AFTER_ENV] = str(stop_after)
-    return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *args], capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=900)
 
 
 def test_smoke_run_writes_every_file(smoke_run):
@@ -45,18 +32,18 @@ def test_smoke_run_writes_every_file(smoke_run):
     assert len(loop.phases(cfg)) == 4
 
 
-def test_kill_and_resume_equals_uninterrupted(smoke_run, tmp_path):
+def test_kill_and_resume_equals_uninterrupted(smoke_run, tmp_path, capsys):
+    """Killed (in another process, abruptly) right after the first training phase's checkpoint,
+    then resumed here: the same metrics, bit for bit, as the uninterrupted run."""
     out_ref, rows_ref = smoke_run
     out = tmp_path / "killed"
     args = ["train", "--preset", "smoke", "--seeds", "2", "--out", str(out), "--no-video", "--no-progress"]
-    r = _cli(*args, stop_after=2)  # dies right after the first training phase's checkpoint
+    r = spawn([args], stop_after=2)
     assert r.returncode == 3, r.stderr
     partial = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
     assert partial == rows_ref[:2]  # the exploration episodes of both seeds
-    r = _cli(*args)
-    assert r.returncode == 2 and "--resume" in r.stderr  # refuses to overwrite a run
-    r = _cli(*args, "--resume")
-    assert r.returncode == 0, r.stderr
-    assert "resuming after phase 2/4" in r.stderr
+    assert cli.main(args) == 2 and "--resume" in capsys.readouterr().err  # refuses to overwrite a run
+    assert cli.main(args + ["--resume"]) == 0
+    assert "resuming after phase 2/4" in capsys.readouterr().err
     resumed = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
     assert resumed == rows_ref  # bit-identical metrics on the same device

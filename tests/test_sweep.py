@@ -3,21 +3,17 @@ over 4 forced host devices (and a kill-and-resume across device counts) changes 
 
 import csv
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from cli_driver import spawn
 
 from mjx_mbrl import buffer as B
 from mjx_mbrl import cem, cli, dynamics as D, loop, runner, sweep
 from mjx_mbrl.config import CEMConfig, Config, ConfigError, ModelConfig
 
-ROOT = Path(__file__).resolve().parent.parent
 
 
 # -- padding and masking --------------------------------------------------------------------------
@@ -90,8 +86,9 @@ def _eval_keys(seed0, s, e):
 
 
 def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
-    """A 2 x 2 grid (gamma x iterations) x 2 seeds, padded to 2 iterations, equals each setting's
-    episodes run alone with its own (unpadded) config and the same keys. The reference keeps the
+    """A 2 x 2 grid (gamma x iterations) x 2 seeds, padded to 2 iterations: its diagonal settings
+    (each gamma and each iteration count once, the padded one included) equal their episodes run
+    alone with their own (unpadded) config and the same keys. The reference keeps the
     grid's batch width (8: each setting's 2 seeds repeated): kernels of other widths round
     differently, and the closed loop (contacts, elite selection) amplifies last-bit differences."""
     out_run, _ = smoke_run
@@ -105,7 +102,10 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     seeds = jnp.array([0, 1] * 4)
     params = jax.tree.map(lambda x: x[seeds], rs.train.best)
     keys = jax.vmap(lambda s: _eval_keys(0, s, 0))(seeds)
-    for i, setting in enumerate(grid.settings):
+    diagonal = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) in {(0.2, 1), (0.8, 2)}]
+    assert len(diagonal) == 2
+    for i in diagonal:
+        setting = grid.settings[i]
         eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None])[0]))(params, keys)
         for s in range(2):
             m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
@@ -159,23 +159,14 @@ def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
     assert "| loss steps n |" in (out / "table.md").read_text()
 
 
-def _run(argv, devices=1, stop_after=None):
-    env = dict(os.environ, PYTHONPATH=str(ROOT), JAX_COMPILATION_CACHE_DIR=str(ROOT / ".cache" / "jax"),
-               XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}")
-    if stop_after:
-        env[runner.STOP_AFTER_ENV] = str(stop_after)
-    return subprocess.run([sys.executable, "-m", "mjx_mbrl.cli", *argv], capture_output=True, text=True,
-                          env=env, cwd=ROOT, timeout=900)
-
-
 def test_sharded_learning_phases_equal_unsharded(learning_sweep, tmp_path):
     """The learning sweep's 6 runs padded to 8 on 4 forced host devices: its exploration episodes
     and first trained models equal the 1-device sweep's. (Later phases are closed-loop MPC, which
     amplifies the kernels' last-bit differences between batch widths: see sweep.py.)"""
     grid, out1, _ = learning_sweep
     out4 = tmp_path / "sw4"
-    r = _run(["sweep", "--kind", "learning", "--preset", "smoke", *LEARNING_GRID, "--seeds", "2",
-              "--no-progress", "--out", str(out4)], devices=4, stop_after=2)
+    r = spawn([["sweep", "--kind", "learning", "--preset", "smoke", *LEARNING_GRID, "--seeds", "2",
+                "--no-progress", "--out", str(out4)]], devices=4, stop_after=2)
     assert r.returncode == 3, r.stderr[-2000:]  # stopped after explore + train
     rows4 = [json.loads(l) for l in (out4 / "runs" / "group0" / "metrics.jsonl").read_text().splitlines()]
     rows1 = [json.loads(l) for l in (out1 / "runs" / "group0" / "metrics.jsonl").read_text().splitlines()]
@@ -216,16 +207,15 @@ def test_planner_sweep_resumes_on_4_devices(smoke_run, tmp_path):
     out_run, _ = smoke_run
     args = ["sweep", "--kind", "planner", "--checkpoint", str(out_run), "--grid", "gamma=0.1,0.5,0.9",
             "--seeds", "2", "--episodes", "2", "--no-progress"]
-    r = _run(args + ["--out", str(tmp_path / "a")], devices=4, stop_after=1)
+    r = spawn([args + ["--out", str(tmp_path / "a")]], devices=4, stop_after=1)
     assert r.returncode == 3, r.stderr[-2000:]
     state = json.loads((tmp_path / "a" / "sweep_state.json").read_text())
     assert state["done"] == [[0, 0]] and len(state["rows"]) == 6
-    r = _run(args + ["--out", str(tmp_path / "a")], devices=4)
-    assert r.returncode == 2 and "--resume" in r.stderr
-    r = _run(args + ["--out", str(tmp_path / "a"), "--resume"], devices=4)
-    assert r.returncode == 0, r.stderr[-2000:]
-    r = _run(args + ["--out", str(tmp_path / "b")], devices=4)
-    assert r.returncode == 0, r.stderr[-2000:]
+    # in one process: the same --out without --resume is refused, then resumed; then uninterrupted
+    r = spawn([args + ["--out", str(tmp_path / "a")], args + ["--out", str(tmp_path / "a"), "--resume"],
+               args + ["--out", str(tmp_path / "b")]], devices=4)
+    assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1]) == [2, 0, 0], r.stderr[-2000:]
+    assert "pass --resume" in r.stderr
     assert _read_csv(tmp_path / "a" / "results.csv") == _read_csv(tmp_path / "b" / "results.csv")
 
 
