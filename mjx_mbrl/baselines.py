@@ -10,7 +10,6 @@ puts back an equivalent (as brax's main branch does it) until a brax release car
 from __future__ import annotations
 
 import functools
-import json
 import time
 from pathlib import Path
 
@@ -18,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import checkpoint, loop
+from mjx_mbrl import checkpoint, loop, results
 from mjx_mbrl.config import Config, ConfigError
 from mjx_mbrl.rollout import rollout
 
@@ -194,7 +193,6 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
     learning_curve.png, rollout_latest.npz, final_policy.mp4 and summary.json into `out`."""
     from mjx_mbrl import plots
     from mjx_mbrl.render import render_or_warn
-    from mjx_mbrl.runner import _bar, _save_rollout, _write_metrics, episode_metrics_fn
 
     check_args(cfg, algo, steps, seeds)
     out = Path(out)
@@ -214,7 +212,7 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
         done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
         rows = meta["rows"]
     out.mkdir(parents=True, exist_ok=True)
-    bar = _bar(steps * seeds, len(done_params) * steps, progress, unit="step")
+    bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
     t_start = time.perf_counter()
     for s in range(len(done_params), seeds):
         bar.set_description(f"{algo} seed {s}")
@@ -223,7 +221,7 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
         def on_eval(n, metrics, s=s):
             row = {"algo": algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
             rows.append(row)
-            _write_metrics(out, rows)
+            results.write_jsonl(out / "metrics.jsonl", rows)
             bar.n = s * steps + min(n, steps)
             bar.set_postfix_str(f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
             bar.refresh()
@@ -237,10 +235,10 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
     keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed0), 55_555 + s),
                                                final_episodes))(jnp.arange(seeds))
     eps = evaluate(cfg, algo, env, stacked, keys)
-    m = jax.tree.map(np.asarray, episode_metrics_fn(cfg)(eps))
+    m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))
     m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
 
-    _save_rollout(out, eps, 0, cfg.robot.control_dt)
+    results.save_rollout(out, eps, 0, cfg.robot)
     plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")
     files = ["metrics.jsonl", "checkpoints", "learning_curve.png", "rollout_latest.npz", "summary.json"]
     if video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
@@ -254,7 +252,7 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
                          "falls": int(m["fell"].sum()),
                          "return_per_seed": [_round(v) for v in m["fall_return"].mean(1)]},
                "files": files}
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    results.write_json(out / "summary.json", summary)
     return summary
 
 
@@ -268,16 +266,14 @@ def _stack_template(template, n: int):
 
 def is_policy(path) -> bool:
     """Whether `path` (a run folder or its checkpoints/) holds a `baseline` policy checkpoint."""
-    from mjx_mbrl.runner import checkpoint_dir
 
-    return "policy" in checkpoint.load_meta(checkpoint_dir(path))[2]
+    return "policy" in checkpoint.load_meta(checkpoint.checkpoint_dir(path))[2]
 
 
 def _policy_meta(path):
     """(checkpoints dir, step, config, meta) of a `baseline` checkpoint; refuses a model checkpoint."""
-    from mjx_mbrl.runner import checkpoint_dir
 
-    ckpt = checkpoint_dir(path)
+    ckpt = checkpoint.checkpoint_dir(path)
     step, cfg, meta = checkpoint.load_meta(ckpt)
     if "policy" not in meta:
         raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
@@ -297,18 +293,3 @@ def load_policy(path, overrides=()):
                           "tg.enabled are fixed)")
     template = _stack_template(params_template(trained, algo, env0), step)
     return cfg, algo, checkpoint.restore(ckpt, template, step, trained), meta
-
-
-def render_policy(path, out, seed: int = 0) -> int:
-    """One episode of seed `seed`'s policy from a `baseline` run folder, rendered to MP4; returns
-    the number of frames."""
-    from mjx_mbrl.render import render_rollout
-
-    cfg, algo, stacked, meta = load_policy(path)
-    if not 0 <= seed < meta["seeds"]:
-        raise ValueError(f"{path} holds {meta['seeds']} seed(s); no seed {seed}")
-    env = make_env(cfg)
-    one = jax.tree.map(lambda x: x[seed: seed + 1], stacked)
-    ep = jax.tree.map(lambda x: np.asarray(x[0, 0]), evaluate(cfg, algo, env, one,
-                                                               jax.random.PRNGKey(seed)[None, None]))
-    return render_rollout(out, env.robot.mj_model, ep.qpos[: int(ep.length) + 1], cfg.robot.control_dt)

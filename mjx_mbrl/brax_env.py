@@ -23,7 +23,8 @@ import jax.numpy as jnp
 
 from mjx_mbrl import tasks
 from mjx_mbrl.config import Config
-from mjx_mbrl.robot import OBS_DIM, Robot  # before brax: robot.py imports mjx quietly
+from mjx_mbrl import obs as O
+from mjx_mbrl.robot import Robot  # before brax: robot.py imports mjx quietly
 
 from brax.envs.base import Env, State  # noqa: E402
 
@@ -40,7 +41,7 @@ class MinitaurEnv(Env):
 
     @property
     def observation_size(self) -> int:
-        return self.cfg.robot.history * OBS_DIM + 1
+        return self.cfg.robot.history * O.DIM + 1
 
     @property
     def action_size(self) -> int:

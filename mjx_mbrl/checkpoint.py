@@ -172,28 +172,7 @@ def _brief(e: Exception) -> str:
 # -- the learned model with its data ---------------------------------------------------------------
 
 
-def model_template(cfg: Config) -> dict:
-    """Abstract {train: TrainState, buffer: Buffer} of the shapes `cfg` implies."""
-    from mjx_mbrl import buffer, dynamics
-
-    model = dynamics.build(cfg)
-    spec = model.spec
-    return {
-        "train": jax.eval_shape(lambda k: dynamics.init_train_state(model, cfg.model, k), jax.random.PRNGKey(0)),
-        "buffer": jax.eval_shape(lambda: buffer.empty(cfg.buffer.capacity, cfg.episode_steps, spec.obs_dim, spec.act_dim)),
-    }
-
-
-def save_model(directory, step: int, cfg: Config, train_state, buf, counters: dict | None = None) -> None:
-    save(directory, step, {"train": train_state, "buffer": buf}, cfg, {"counters": counters or {}})
-
-
-def load_model(directory, step: int | None = None, cfg: Config | None = None):
-    """(config, Dynamics, {train, buffer}, meta) from a checkpoint alone; with `cfg`, the arrays
-    must fit that config's shapes instead of the checkpoint's own."""
-    from mjx_mbrl import dynamics
-
-    step, saved_cfg, meta = load_meta(directory, step)
-    cfg = cfg or saved_cfg
-    tree = restore(directory, model_template(cfg), step, cfg)
-    return cfg, dynamics.build(cfg), tree, meta
+def checkpoint_dir(path) -> Path:
+    """A run folder (holding checkpoints/) or the checkpoints folder itself."""
+    path = Path(path)
+    return path / "checkpoints" if (path / "checkpoints").is_dir() else path

@@ -150,12 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser(
         "render", help="render a saved rollout to MP4 (optionally two side by side)",
-        description="Render one episode of a saved rollout (rollout_latest.npz from train or "
-                    "zero-shot, rollout_group*.npz or runs/group*/rollout_latest.npz from sweep) offscreen "
+        description="Render one episode of a saved rollout (rollout_latest.npz from train, zero-shot or "
+                    "baseline, rollout_group*.npz or runs/group*/rollout_latest.npz from sweep) offscreen "
                     "at real-time speed with a camera that follows the robot.")
     r.add_argument("rollout", type=Path,
-                   help="a rollout_latest.npz, or a `baseline` run folder (its seed --seed's policy is "
-                        "rolled out for one episode of its task)")
+                   help="a rollout file, or a run folder (its rollout_latest.npz: for a `baseline` run, "
+                        "the final policies' evaluation episodes)")
     r.add_argument("--compare", type=Path, default=None, help="a second rollout, rendered beside the first")
     r.add_argument("--seed", type=int, default=0, help="seed (run) index (default: 0)")
     r.add_argument("--compare-seed", type=int, default=None,
@@ -247,7 +247,7 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
 
 
 def _zero_shot(args) -> int:
-    from mjx_mbrl.runner import zero_shot
+    from mjx_mbrl.zeroshot import zero_shot
 
     if args.seeds < 1 or args.episodes < 1:
         print("mjx-mbrl: --seeds and --episodes must be positive", file=sys.stderr)
@@ -302,21 +302,13 @@ def _baseline(args) -> int:
 def _render(args) -> int:
     from mjx_mbrl.render import RenderError, render_saved
 
-    if args.rollout.is_dir() and args.compare:
-        print("mjx-mbrl: --compare takes rollout files; render a baseline run folder alone", file=sys.stderr)
-        return 2
-    for p in [] if args.rollout.is_dir() else [args.rollout] + ([args.compare] if args.compare else []):
+    rollout = args.rollout / "rollout_latest.npz" if args.rollout.is_dir() else args.rollout
+    for p in [rollout] + ([args.compare] if args.compare else []):
         if not p.is_file():
             print(f"mjx-mbrl: no such rollout file: {p}", file=sys.stderr)
             return 2
     try:
-        if args.rollout.is_dir():
-            from mjx_mbrl import baselines
-
-            n = baselines.render_policy(args.rollout, args.out, args.seed)
-        else:
-            n = render_saved(args.rollout, args.out, args.seed, args.episode, args.compare,
-                             compare_seed=args.compare_seed)
+        n = render_saved(rollout, args.out, args.seed, args.episode, args.compare, compare_seed=args.compare_seed)
     except (RenderError, ValueError, KeyError) as e:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import sys
+from mjx_mbrl import tasks
+from mjx_mbrl.errors import ConfigError  # noqa: F401  (re-exported: callers import it from here)
 
 
 def _asset() -> Path:
@@ -22,10 +24,6 @@ def _asset() -> Path:
 
 
 ASSET = _asset()
-
-
-class ConfigError(ValueError):
-    """A bad configuration value; the message names the field."""
 
 
 @dataclass(frozen=True)
@@ -272,8 +270,6 @@ class Config:
         if not 0.0 <= tg.nominal_rate <= r.max_phase_rate:
             raise ConfigError(
                 f"tg.frequency ({tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
-        from mjx_mbrl import tasks  # tasks imports this module
-
         tasks.get(task.name)  # raises ConfigError naming task.name
         _positive("task.episode_time", task.episode_time)
         _positive("task.ramp_time", task.ramp_time)

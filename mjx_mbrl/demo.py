@@ -11,7 +11,8 @@ import numpy as np
 
 from mjx_mbrl import legs, loop, plots, tg
 from mjx_mbrl.config import preset
-from mjx_mbrl.robot import MOTORS, PHASES, VEL, Robot
+from mjx_mbrl.obs import MOTORS, PHASES, VEL
+from mjx_mbrl.robot import Robot
 
 
 def tg_episode(robot: Robot, key, steps: int) -> loop.Episode:

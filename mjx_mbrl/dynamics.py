@@ -28,6 +28,7 @@ import optax
 from flax import struct
 
 from mjx_mbrl import buffer as buf_lib
+from mjx_mbrl import obs as O
 from mjx_mbrl.config import ModelConfig
 from mjx_mbrl.rollout import rollout
 
@@ -46,7 +47,7 @@ class MinitaurSpec:
     action_low: tuple[float, ...]
     action_high: tuple[float, ...]
     history: int = 4
-    obs_dim: int = 18
+    obs_dim: int = O.DIM
     act_dim: int = 12
     delta_dim: int = 14
 
@@ -62,20 +63,20 @@ class MinitaurSpec:
         return jnp.clip(action, jnp.asarray(self.action_low), jnp.asarray(self.action_high))
 
     def features(self, history, action):
-        yaw_rel = _wrap(history[:, 5] - history[-1, 5])
-        ph = history[:, 14:18]
+        yaw_rel = _wrap(history[:, O.YAW] - history[-1, O.YAW])
+        ph = history[:, O.PHASES]
         frames = jnp.concatenate(
-            [history[:, 0:5], yaw_rel[:, None], history[:, 6:14], jnp.sin(ph), jnp.cos(ph)], axis=1)
+            [history[:, : O.YAW], yaw_rel[:, None], history[:, O.MOTORS], jnp.sin(ph), jnp.cos(ph)], axis=1)
         return jnp.concatenate([frames.reshape(-1), self._clip(action)])
 
     def delta(self, obs, next_obs):
-        d = next_obs[:14] - obs[:14]
-        return d.at[5].set(_wrap(d[5]))
+        d = next_obs[O.PHYSICAL] - obs[O.PHYSICAL]
+        return d.at[O.YAW].set(_wrap(d[O.YAW]))
 
     def next_obs(self, obs, action, delta):
-        phys = obs[:14] + delta
-        phys = phys.at[5].set(_wrap(phys[5]))
-        phase = jnp.mod(obs[14:18] + self._clip(action)[8:12] * self.control_dt, TWO_PI)
+        phys = obs[O.PHYSICAL] + delta
+        phys = phys.at[O.YAW].set(_wrap(phys[O.YAW]))
+        phase = jnp.mod(obs[O.PHASES] + self._clip(action)[8:12] * self.control_dt, TWO_PI)
         return jnp.concatenate([phys, phase])
 
 

@@ -89,8 +89,8 @@ def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps:
 
     from mjx_mbrl.config import ASSET, Config
 
-    model = mujoco.MjModel.from_xml_path(str(ASSET))
     data = np.load(path)
+    model = mujoco.MjModel.from_xml_path(str(data["xml_path"]) if "xml_path" in data else str(ASSET))
     dt = float(data["control_dt"]) if "control_dt" in data else Config().robot.control_dt
     every = max(1, int(round(1.0 / (fps * dt))))
     videos = []

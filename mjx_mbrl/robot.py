@@ -22,13 +22,12 @@ import mujoco
 from flax import struct
 
 from mjx_mbrl import legs, tg
+from mjx_mbrl.obs import RPY
 from mjx_mbrl.config import RobotConfig, TGConfig
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints a notice when the optional warp is absent
     from mujoco import mjx
 
-OBS_DIM = 18
-VEL, RPY, MOTORS, PHASES = slice(0, 3), slice(3, 6), slice(6, 14), slice(14, 18)
 
 
 @struct.dataclass
@@ -163,7 +162,7 @@ class Robot:
         c, s = jnp.cos(rpy[2]), jnp.sin(rpy[2])
         v = data.qvel[0:3]  # free joint: world-frame linear velocity
         v_heading = jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
-        return jnp.concatenate([v_heading, rpy, data.qpos[self.motor_qpos], phase])
+        return jnp.concatenate([v_heading, rpy, data.qpos[self.motor_qpos], phase])  # layout: obs.py
 
     # -- helpers for analysis (host or traced) ------------------------------------------------------
 

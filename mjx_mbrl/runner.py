@@ -9,7 +9,6 @@ uninterrupted one.
 from __future__ import annotations
 
 import functools
-import json
 import sys
 import time
 from pathlib import Path
@@ -18,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import checkpoint, dynamics, loop
+from mjx_mbrl import checkpoint, dynamics, loop, results
 from mjx_mbrl.config import Config, ConfigError
 from mjx_mbrl.render import render_or_warn
 from mjx_mbrl.robot import Robot
@@ -73,7 +72,7 @@ class Runner:
         self.explore = self.batch.jit(lambda rs: loop.explore_phase(r, cfg, rs))
         self.train = self.batch.jit(lambda rs: loop.train_phase(m, cfg, rs))
         self.collect = self.batch.jit(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2])
-        self.metrics = episode_metrics_fn(cfg)
+        self.metrics = results.episode_metrics_fn(cfg)
 
     @staticmethod
     @functools.lru_cache(maxsize=4)
@@ -128,7 +127,7 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
                 f"or with the same arguments")
         rs = checkpoint.restore(ckpt_dir, runner.template(), step, cfg)
         rows, start = meta["rows"], meta["next_phase"]
-        _write_metrics(out, rows)  # the kill may have come between checkpoint and metrics
+        results.write_jsonl(out / "metrics.jsonl", rows)  # the kill may have come between checkpoint and metrics
         print(f"resuming after phase {start}/{len(plan)} ({plan[start - 1]})", file=sys.stderr)
     elif ckpt_dir.exists() and checkpoint.latest_step(ckpt_dir) is not None:
         raise checkpoint.CheckpointError(f"{ckpt_dir} already holds a run: pass --resume to continue it, "
@@ -136,7 +135,7 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
     else:
         rs = runner.init(keys, kn)
     out.mkdir(parents=True, exist_ok=True)
-    bar = _bar(len(plan), start, progress)
+    bar = results.progress_bar(len(plan), start, progress)
     for i in range(start, len(plan)):
         kind = plan[i]
         bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
@@ -148,16 +147,16 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
             first = int(rs.episodes[0])
             rs, eps = (runner.explore(rs) if kind == "explore" else runner.collect(rs))
             before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
-            new_rows = _rows(runner.metrics(eps), eps.length, first, before, kind, labels)
+            new_rows = results.episode_rows(runner.metrics(eps), eps.length, first, before, kind, labels)
             rows += new_rows
             newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
             info = {"returns": [r["return"] for r in newest],
                     "speed(m/s)": [round(r["mean_speed_const"], 2) for r in newest]}
-            _save_rollout(out, eps, first, cfg.robot.control_dt)
+            results.save_rollout(out, eps, first, cfg.robot)
         jax.block_until_ready(rs)
         checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": len(labels),
                                                   "labels": labels, "phases": plan})
-        _write_metrics(out, rows)
+        results.write_jsonl(out / "metrics.jsonl", rows)
         bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
             f"{k}={v}" for k, v in info.items()))
         bar.update(1)
@@ -165,53 +164,6 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
             on_saved(i + 1)
     bar.close()
     return runner, rs, rows
-
-
-def _bar(total, start, enabled, unit="phase"):
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=start, disable=not enabled, unit=unit, file=sys.stderr,
-                dynamic_ncols=True)
-
-
-def episode_metrics_fn(cfg: Config):
-    """Jitted metrics of a (seeds, episodes) batch of episodes."""
-    return jax.jit(jax.vmap(jax.vmap(lambda ep: loop.episode_metrics(cfg, ep))))
-
-
-def _rows(metrics: dict, lengths, first: int, steps_before, kind: str, labels=None) -> list[dict]:
-    """One row per run and episode. metrics: arrays (runs, episodes); lengths likewise;
-    steps_before (runs,): valid transitions collected before these episodes; labels[b] (default
-    {"seed": b}) heads run b's rows."""
-    m = jax.tree.map(np.asarray, metrics)
-    lengths = np.asarray(lengths)
-    rows = []
-    for s in range(lengths.shape[0]):
-        steps = int(steps_before[s])
-        for j in range(lengths.shape[1]):
-            steps += int(lengths[s, j])
-            rows.append({
-                **(labels[s] if labels else {"seed": s}), "episode": first + j, "kind": kind, "env_steps": steps,
-                "return": round(float(m["return"][s, j]), 5), "mean_speed": round(float(m["mean_speed"][s, j]), 5),
-                "mean_speed_const": round(float(m["mean_speed_const"][s, j]), 5),
-                "tracking_error": round(float(m["tracking_error"][s, j]), 5),
-                "mean_yaw_rate_const": round(float(m["mean_yaw_rate_const"][s, j]), 4),
-                "smoothness": round(float(m["smoothness"][s, j]), 6), "fell": bool(m["fell"][s, j]),
-                "length": int(m["length"][s, j])})
-    return rows
-
-
-def _save_rollout(out: Path, eps, first: int, control_dt: float, name: str = "rollout_latest.npz") -> None:
-    """Episodes (runs, episodes, ...), e.g. the latest phase's: what plots, videos and `render` read."""
-    np.savez_compressed(out / name, obs=np.asarray(eps.obs), actions=np.asarray(eps.actions),
-                        qpos=np.asarray(eps.qpos), length=np.asarray(eps.length), first_episode=first,
-                        control_dt=control_dt)
-
-
-def _write_metrics(out: Path, rows: list[dict]) -> None:
-    tmp = out / "metrics.jsonl.tmp"
-    tmp.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    tmp.replace(out / "metrics.jsonl")
 
 
 def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bool) -> None:
@@ -226,18 +178,12 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
         render_or_warn(out / "last_episode.mp4", runner.robot.mj_model, qpos, cfg.robot.control_dt)
 
 
-# -- reusing a trained model: zero-shot tasks ------------------------------------------------------------
-
-
-def checkpoint_dir(path) -> Path:
-    """A run folder (holding checkpoints/) or the checkpoints folder itself."""
-    path = Path(path)
-    return path / "checkpoints" if (path / "checkpoints").is_dir() else path
+# -- loading a trained run -------------------------------------------------------------------------------
 
 
 def _model_meta(path):
     """(checkpoints dir, step, config, meta) of a `train` checkpoint; refuses a policy checkpoint."""
-    ckpt = checkpoint_dir(path)
+    ckpt = checkpoint.checkpoint_dir(path)
     step, cfg, meta = checkpoint.load_meta(ckpt)
     if "policy" in meta:
         raise checkpoint.CheckpointError(
@@ -263,64 +209,3 @@ def trained_config(path, overrides=()) -> Config:
     if dynamics.build(cfg) != dynamics.build(trained):
         raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
     return cfg
-
-
-def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,
-              overrides: list[str] = ()) -> dict:
-    """Plan for a new task through a trained model: no data is added and nothing is trained.
-    Evaluation seed k uses training seed k mod (training seeds)'s model. Given a `baseline` policy
-    checkpoint instead, runs that policy on the task (a policy cannot be re-targeted: it shows
-    what a model-free learner carries over)."""
-    from mjx_mbrl import baselines, plots, tasks
-
-    base = jax.random.fold_in(jax.random.PRNGKey(seed0), 77_777)  # streams unlike training's
-    keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
-        jnp.arange(episodes)))(jnp.arange(seeds))
-    if baselines.is_policy(path):
-        cfg, algo, stacked, meta = baselines.load_policy(path, list(overrides) + [f"task.name={task}"])
-        n_train = meta["seeds"]
-        params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], stacked)
-        env = baselines.make_env(cfg)
-        mj_model, what = env.robot.mj_model, f"the {algo.upper()} policy"
-        episodes_fn = lambda: baselines.evaluate(cfg, algo, env, params, keys)
-    else:
-        _, rs, meta = load_run(path)
-        cfg = trained_config(path, list(overrides) + [f"task.name={task}"])
-        n_train = meta["seeds"]
-        robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
-        params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
-        mj_model, what = robot.mj_model, "the trained model"
-        episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k)[0]))(
-            params, keys)
-    spec = tasks.get(task)
-    print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "
-          f"(compiling first)...", file=sys.stderr)
-    t0 = time.perf_counter()
-    eps = jax.block_until_ready(episodes_fn())
-    wall = time.perf_counter() - t0
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = _rows(episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
-    for r in rows:
-        r["task"] = task
-        r["model_seed"] = r["seed"] % n_train
-    _write_metrics(out, rows)
-    _save_rollout(out, eps, 0, cfg.robot.control_dt)
-    obs0 = np.asarray(eps.obs[0, 0])
-    plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
-    plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
-                  title=f"{task}: base trajectory, episode 0 of each seed")
-    files = ["metrics.jsonl", "summary.json", "rollout_latest.npz", "speed_tracking.png", "xy.png"]
-    if video and render_or_warn(out / "zero_shot.mp4", mj_model, np.asarray(eps.qpos[0, 0]),
-                                cfg.robot.control_dt):
-        files.append("zero_shot.mp4")
-    keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
-    summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
-               "falls": sum(r["fell"] for r in rows),
-               **{k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys_},
-               "desired_speed_const": round(float(spec.speed(jnp.float32(cfg.task.episode_time), cfg.task)), 4),
-               "files": files}
-    if spec.yaw_rate is not None:
-        summary["desired_yaw_rate"] = float(spec.yaw_rate(jnp.float32(0.0), cfg.task))
-    (out / "summary.json").write_text(json.dumps(summary, indent=1))
-    return summary

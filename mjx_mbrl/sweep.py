@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import loop, runner
+from mjx_mbrl import loop, results, runner
 from mjx_mbrl.config import Config, ConfigError
 
 ALIASES = {"n": "model.multi_step", "gamma": "cem.gamma", "horizon": "cem.horizon",
@@ -166,7 +166,7 @@ def learning(grid: Grid, seeds: int, out: Path, resume: bool = False, progress: 
         for b, lab in enumerate(labels):
             finals[(lab["setting"], lab["seed"])] = (run, jax.tree.map(lambda x: x[b], rs.train.best), b, g)
     wall = time.perf_counter() - t0
-    _write_rows(out / "metrics.jsonl", rows)
+    results.write_jsonl(out / "metrics.jsonl", rows)
     last = grid.base.loop.episodes_per_round
     final = _final_rows(grid, rows, lambda r: r["episode"] >= grid.base.loop.total_episodes - last)
     extra = _learning_figures(grid, seeds, out, rows, finals, seed0)
@@ -292,7 +292,7 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
             robot, model = Robot(static.robot, static.tg), dynamics.build(static)
             episodes_fn = runner.Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
-            prepared[g] = (kn, labels, seed_of, params, episodes_fn, runner.episode_metrics_fn(static))
+            prepared[g] = (kn, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
         kn, labels, seed_of, params, episodes_fn, metrics_fn = prepared[g]
         keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(base, s), e))(seed_of)
         bar.set_description(f"group {g} episode {e}")
@@ -301,21 +301,19 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
         m = metrics_fn(jax.tree.map(lambda x: x[:, None], eps))
         jax.block_until_ready(m)
         state["wall_s"] += time.perf_counter() - t0
-        rows = runner._rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner", labels)
+        rows = results.episode_rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner", labels)
         state["rows"] += rows
         state["done"].append([g, e])
         if e == 0:  # runs in order (setting, seed) of the group's settings
-            runner._save_rollout(out, jax.tree.map(lambda x: x[:, None], eps), 0, static.robot.control_dt,
+            results.save_rollout(out, jax.tree.map(lambda x: x[:, None], eps), 0, static.robot,
                                  f"rollout_group{g}.npz")
-        tmp = state_file.with_suffix(".tmp")
-        tmp.write_text(json.dumps(state))
-        tmp.replace(state_file)
+        results.write_json(state_file, state)
         bar.update(1)
         if on_saved is not None:
             on_saved(len(state["done"]))
     bar.close()
     rows = state["rows"]
-    _write_rows(out / "metrics.jsonl", rows)
+    results.write_jsonl(out / "metrics.jsonl", rows)
     final = _final_rows(grid, rows, lambda r: True)
     rollouts = {}
     for g, (_, idx) in enumerate(gs):
@@ -327,10 +325,6 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
 
 
 # -- outputs ---------------------------------------------------------------------------------------
-
-
-def _write_rows(path: Path, rows: list[dict]) -> None:
-    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
 
 
 def _final_rows(grid: Grid, rows: list[dict], use) -> list[dict]:
@@ -416,5 +410,5 @@ def _write_outputs(grid: Grid, kind: str, final: list[dict], out: Path, wall: fl
     files = sorted(p.name for p in out.iterdir() if p.suffix in (".csv", ".md", ".png"))
     result = {"kind": kind, "settings": len(grid.settings), "wall_s": round(wall, 1), "summary": summary,
               **extra, "files": files}
-    (out / "summary.json").write_text(json.dumps(result, indent=1))
+    results.write_json(out / "summary.json", result)
     return result

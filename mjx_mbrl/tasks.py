@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import TYPE_CHECKING, Callable, Optional
 
 import jax.numpy as jnp
 
-from mjx_mbrl.config import ConfigError, TaskConfig
-from mjx_mbrl.robot import RPY, VEL
+from mjx_mbrl.errors import ConfigError
+from mjx_mbrl.obs import RPY, VEL
+
+if TYPE_CHECKING:
+    from mjx_mbrl.config import TaskConfig
 
 
 @dataclass(frozen=True)

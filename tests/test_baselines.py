@@ -88,9 +88,9 @@ def test_zero_shot_and_render_take_a_policy(trained, tmp_path, capsys):
     algo, cfg, out, _ = trained
     if algo != "sac":
         pytest.skip("one trainer suffices")
-    from mjx_mbrl import runner
+    from mjx_mbrl.zeroshot import zero_shot
 
-    summary = runner.zero_shot(out, "backward", episodes=1, seeds=2, out=tmp_path / "zs", video=False)
+    summary = zero_shot(out, "backward", episodes=1, seeds=2, out=tmp_path / "zs", video=False)
     rows = [json.loads(l) for l in (tmp_path / "zs" / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and {r["task"] for r in rows} == {"backward"} and summary["seeds"] == 2
     assert cli.main(["render", str(out), "--out", str(tmp_path / "p.mp4")]) == 0
@@ -126,6 +126,6 @@ def test_bad_input_is_refused_in_one_line(trained, tmp_path, capsys):
     # a policy where a model is expected, and the reverse
     _one_line_refusal(capsys, ["sweep", "--kind", "planner", "--checkpoint", str(out), "--grid", "gamma=0.1,0.2",
                                "--out", str(o)], match="is a policy checkpoint", out=o)
-    _one_line_refusal(capsys, ["render", str(model_run), "--out", str(o)], match="is a model checkpoint", out=o)
+    _one_line_refusal(capsys, ["render", str(model_run), "--out", str(o)], match="no such rollout file", out=o)
     _one_line_refusal(capsys, ["baseline", "--algo", "ppo", "--steps", "40", "--preset", "smoke", "--resume",
                                "--out", str(model_run)], match="is a model checkpoint")

@@ -1,6 +1,8 @@
-"""Checkpoints: a fresh process rebuilds the model from the checkpoint alone; wrong shapes and
-damaged checkpoints are refused in one line."""
+"""Checkpoints, on what `train` writes: a fresh process rebuilds the models through the public
+loader (`runner.load_run`, what the commands use) and predicts what the run's own arrays predict;
+wrong shapes and damaged checkpoints are refused in one line."""
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,75 +15,70 @@ import pytest
 from mjx_mbrl import buffer as B
 from mjx_mbrl import checkpoint as C
 from mjx_mbrl import dynamics as D
-from mjx_mbrl.config import Config, ModelConfig
+from mjx_mbrl import runner
+from mjx_mbrl.config import ModelConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-@pytest.fixture(scope="module")
-def saved(tmp_path_factory):
-    cfg = Config.smoke()
-    model = D.build(cfg)
-    state = D.init_train_state(model, cfg.model, jax.random.PRNGKey(0))
-    rng = np.random.default_rng(0)
-    state = state.replace(best=state.best.replace(norm=D.Normalizer(
-        *(jnp.asarray(rng.uniform(0.5, 1.5, x.shape), jnp.float32) for x in jax.tree.leaves(state.best.norm)))))
-    buf = B.empty(cfg.buffer.capacity, cfg.episode_steps, 18, 12)
-    buf = B.add_episode(buf, jnp.asarray(rng.normal(size=(cfg.episode_steps + 1, 18)), jnp.float32),
-                        jnp.asarray(rng.normal(size=(cfg.episode_steps, 12)), jnp.float32), 37)
-    directory = tmp_path_factory.mktemp("ckpt") / "run"
-    C.save_model(directory, 7, cfg, state, buf, {"episodes": 1, "env_steps": 37})
-    hist = jnp.asarray(rng.normal(size=(4, 18)), jnp.float32)
-    action = jnp.asarray(rng.normal(size=12), jnp.float32)
-    pred = np.asarray(model.delta(state.best, hist, action))
-    return directory, cfg, state, buf, hist, action, pred
-
-
-def test_round_trip_in_a_fresh_process(saved, tmp_path):
-    directory, cfg, state, buf, hist, action, pred = saved
-    np.save(tmp_path / "hist.npy", np.asarray(hist))
-    np.save(tmp_path / "action.npy", np.asarray(action))
+def test_round_trip_in_a_fresh_process(smoke_run, tmp_path):
+    """The README's example, in a fresh process, on the smoke run: seed 1's model predicts, for the
+    first window of its own buffer, what the same arrays predict here."""
+    out, rows = smoke_run
+    cfg, rs, meta = runner.load_run(out)
+    h, a, _, _ = B.transitions(jax.tree.map(lambda x: x[1], rs.buffer), cfg.robot.history, jnp.ones(cfg.buffer.capacity, bool))
+    params = jax.tree.map(lambda x: x[1], rs.train.best)
+    pred = np.asarray(D.build(cfg).delta(params, h[0], a[0]))
+    np.save(tmp_path / "hist.npy", np.asarray(h[0]))
+    np.save(tmp_path / "action.npy", np.asarray(a[0]))
     script = f"""
-import numpy as np, jax.numpy as jnp
-from mjx_mbrl import checkpoint as C
-cfg, model, tree, meta = C.load_model({str(directory)!r})
-h = jnp.asarray(np.load({str(tmp_path / 'hist.npy')!r})); a = jnp.asarray(np.load({str(tmp_path / 'action.npy')!r}))
-np.save({str(tmp_path / 'pred.npy')!r}, np.asarray(model.delta(tree['train'].best, h, a)))
-print(meta['counters']['env_steps'], int(tree['buffer'].length[0]), int(tree['buffer'].count), cfg.model.hidden)
+import jax, numpy as np
+from mjx_mbrl import dynamics, runner
+cfg, state, meta = runner.load_run({str(out)!r})
+model = dynamics.build(cfg)
+params = jax.tree.map(lambda x: x[1], state.train.best)   # seed 1: weights + normaliser
+history, action = np.load({str(tmp_path / 'hist.npy')!r}), np.load({str(tmp_path / 'action.npy')!r})
+np.save({str(tmp_path / 'pred.npy')!r}, np.asarray(model.delta(params, history, action)))
+print(meta["seeds"], len(meta["rows"]), int(state.env_steps[1]))
 """
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split()[:3] == ["37", "37", "1"]
+    last = max(r["env_steps"] for r in rows if r["seed"] == 1)
+    assert r.stdout.split() == ["2", str(len(rows)), str(last)]
     np.testing.assert_array_equal(np.load(tmp_path / "pred.npy"), pred)
 
 
-def test_round_trip_restores_every_array(saved):
-    directory, cfg, state, buf, *_ = saved
-    _, _, tree, _ = C.load_model(directory)
-    for a, b in zip(jax.tree.leaves({"train": state, "buffer": buf}), jax.tree.leaves(tree)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+def test_save_and_restore_every_array(tmp_path, cfg):
+    rng = np.random.default_rng(0)
+    tree = {"a": jnp.asarray(rng.normal(size=(3, 5)), jnp.float32), "b": {"c": jnp.arange(7, dtype=jnp.int32)},
+            "d": jnp.asarray(rng.uniform(size=4) > 0.5)}
+    C.save(tmp_path / "c", 3, tree, cfg, {"note": "x"})
+    step, saved_cfg, meta = C.load_meta(tmp_path / "c")
+    assert step == 3 and saved_cfg == cfg and meta["note"] == "x"
+    back = C.restore(tmp_path / "c", jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tree))
+    for x, y in zip(jax.tree.leaves(tree), jax.tree.leaves(back)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_wrong_shape_is_refused_in_one_line(saved):
-    directory, cfg, *_ = saved
+def test_wrong_shape_is_refused_in_one_line(smoke_run):
+    out = smoke_run[0]
+    cfg, _, meta = runner.load_run(out)
     other = cfg.replace(model=ModelConfig(**{**cfg.model.__dict__, "hidden": (8,)}))
     with pytest.raises(C.CheckpointError) as e:
-        C.load_model(directory, cfg=other)
+        C.restore(out / "checkpoints", runner.Runner(other, meta["seeds"]).template(), None, other)
     msg = str(e.value)
     assert "\n" not in msg and "Dense_0" in msg and "(32" in msg and "model.hidden" in msg
 
 
-def test_damaged_checkpoint_is_refused_in_one_line(saved, tmp_path):
-    import shutil
-
-    directory = saved[0]
+def test_damaged_checkpoint_is_refused_in_one_line(smoke_run, tmp_path):
     copy = tmp_path / "damaged"
-    shutil.copytree(directory, copy)
-    for f in (copy / "7" / "state").rglob("*"):
+    shutil.copytree(smoke_run[0] / "checkpoints", copy / "checkpoints")
+    last = C.latest_step(copy / "checkpoints")
+    for f in (copy / "checkpoints" / str(last) / "state").rglob("*"):
         if f.is_file() and f.stat().st_size > 0 and "/d/" in str(f):
             f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
     with pytest.raises(C.CheckpointError) as e:
-        C.load_model(copy)
+        runner.load_run(copy)
     assert "\n" not in str(e.value) and "corrupt" in str(e.value)
     with pytest.raises(C.CheckpointError, match="no checkpoint directory"):
-        C.load_model(tmp_path / "nothing")
+        runner.load_run(tmp_path / "nothing")

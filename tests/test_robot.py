@@ -8,7 +8,7 @@ import pytest
 
 from conftest import STAND_STEPS
 from mjx_mbrl import legs, tg
-from mjx_mbrl.robot import MOTORS, PHASES, RPY
+from mjx_mbrl.obs import MOTORS, PHASES, RPY
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_mbrl import runner
+from mjx_mbrl import runner, zeroshot
 from mjx_mbrl.checkpoint import CheckpointError
 
 
@@ -26,7 +26,7 @@ def zero_shot_run(smoke_run, tmp_path_factory):
     _, before, _ = runner.load_run(out_run)
     digest = _digest(out_run / "checkpoints")
     out = tmp_path_factory.mktemp("zs") / "turn"
-    summary = runner.zero_shot(out_run, "turn_left", episodes=2, seeds=3, out=out)
+    summary = zeroshot.zero_shot(out_run, "turn_left", episodes=2, seeds=3, out=out)
     return out_run, before, digest, out, summary
 
 
@@ -82,6 +82,6 @@ def test_zero_shot_refuses_bad_checkpoint_and_task(smoke_run, tmp_path):
     from mjx_mbrl.config import ConfigError
 
     with pytest.raises(CheckpointError):
-        runner.zero_shot(tmp_path / "nothing", "backward", 1, 1, tmp_path / "o")
+        zeroshot.zero_shot(tmp_path / "nothing", "backward", 1, 1, tmp_path / "o")
     with pytest.raises(ConfigError, match="known"):
-        runner.zero_shot(smoke_run[0], "moonwalk", 1, 1, tmp_path / "o")
+        zeroshot.zero_shot(smoke_run[0], "moonwalk", 1, 1, tmp_path / "o")

@@ -1,0 +1,16 @@
+"""The 18-D observation the whole package shares: the robot writes it, the tasks reward it, the
+dynamics model predicts it, plots and benchmarks read it, always by these names.
+
+    [0:3]   base linear velocity (m/s) in the heading frame: forward, left, up
+    [3:6]   roll, pitch, yaw (rad)
+    [6:14]  motor angles (rad), legs fl, bl, fr, br, motors a then b of each leg
+    [14:18] trajectory-generator phases (rad, in [0, 2 pi)), same leg order
+"""
+
+DIM = 18
+VEL = slice(0, 3)
+RPY = slice(3, 6)
+YAW = 5
+MOTORS = slice(6, 14)
+PHASES = slice(14, 18)
+PHYSICAL = slice(0, 14)  # all but the phases: what the dynamics model predicts (as deltas)

@@ -1,0 +1,71 @@
+"""What a run leaves on disk, in one schema: metrics rows (one per run and episode), atomic JSONL
+and JSON writers, the rollout archive that plots, videos and `render` read, and the progress bar."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from mjx_mbrl import loop
+from mjx_mbrl.config import Config, RobotConfig
+
+# Metrics of one episode (loop.episode_metrics) as a row stores them: name -> decimals.
+METRICS = {"return": 5, "mean_speed": 5, "mean_speed_const": 5, "tracking_error": 5, "mean_yaw_rate_const": 4,
+           "smoothness": 6}
+
+
+def progress_bar(total: int, start: int, enabled: bool, unit: str = "phase"):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=start, disable=not enabled, unit=unit, file=sys.stderr, dynamic_ncols=True)
+
+
+def episode_metrics_fn(cfg: Config):
+    """Jitted metrics of a (runs, episodes) batch of episodes."""
+    return jax.jit(jax.vmap(jax.vmap(lambda ep: loop.episode_metrics(cfg, ep))))
+
+
+def episode_rows(metrics: dict, lengths, first: int, steps_before, kind: str, labels=None) -> list[dict]:
+    """One row per run and episode. metrics: arrays (runs, episodes); lengths likewise;
+    steps_before (runs,): valid transitions collected before these episodes; labels[b] (default
+    {"seed": b}) heads run b's rows."""
+    m = jax.tree.map(np.asarray, metrics)
+    lengths = np.asarray(lengths)
+    rows = []
+    for s in range(lengths.shape[0]):
+        steps = int(steps_before[s])
+        for j in range(lengths.shape[1]):
+            steps += int(lengths[s, j])
+            rows.append({**(labels[s] if labels else {"seed": s}), "episode": first + j, "kind": kind,
+                         "env_steps": steps, **{k: round(float(m[k][s, j]), d) for k, d in METRICS.items()},
+                         "fell": bool(m["fell"][s, j]), "length": int(m["length"][s, j])})
+    return rows
+
+
+def save_rollout(out: Path, eps, first: int, robot: RobotConfig, name: str = "rollout_latest.npz") -> None:
+    """Episodes (runs, episodes, ...), e.g. the latest phase's: what plots, videos and `render` read
+    (with the robot's control step and MJCF file)."""
+    tmp = out / (name + ".tmp.npz")
+    np.savez_compressed(tmp, obs=np.asarray(eps.obs), actions=np.asarray(eps.actions), qpos=np.asarray(eps.qpos),
+                        length=np.asarray(eps.length), first_episode=first, control_dt=robot.control_dt,
+                        xml_path=robot.xml_path)
+    tmp.replace(out / name)
+
+
+def _replace(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def write_jsonl(path: Path, rows: list[dict]) -> None:
+    """All rows, replacing the file at once (a kill leaves the old file or the new one)."""
+    _replace(Path(path), "".join(json.dumps(r) + "\n" for r in rows))
+
+
+def write_json(path: Path, obj) -> None:
+    _replace(Path(path), json.dumps(obj, indent=1))

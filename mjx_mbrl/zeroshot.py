@@ -1,0 +1,75 @@
+"""Zero-shot reuse (paper Sec. 5.3): plan for a task the model was never trained on, through a
+trained `train` run's models, or run a `baseline` policy on it for comparison."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl import baselines, dynamics, loop, plots, results, runner, tasks
+from mjx_mbrl.render import render_or_warn
+from mjx_mbrl.robot import Robot
+
+
+def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,
+              overrides: list[str] = ()) -> dict:
+    """Plan for a new task through a trained model: no data is added and nothing is trained.
+    Evaluation seed k uses training seed k mod (training seeds)'s model. Given a `baseline` policy
+    checkpoint instead, runs that policy on the task (a policy cannot be re-targeted: it shows
+    what a model-free learner carries over)."""
+    base = jax.random.fold_in(jax.random.PRNGKey(seed0), 77_777)  # streams unlike training's
+    keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
+        jnp.arange(episodes)))(jnp.arange(seeds))
+    if baselines.is_policy(path):
+        cfg, algo, stacked, meta = baselines.load_policy(path, list(overrides) + [f"task.name={task}"])
+        n_train = meta["seeds"]
+        params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], stacked)
+        env = baselines.make_env(cfg)
+        mj_model, what = env.robot.mj_model, f"the {algo.upper()} policy"
+        episodes_fn = lambda: baselines.evaluate(cfg, algo, env, params, keys)
+    else:
+        _, rs, meta = runner.load_run(path)
+        cfg = runner.trained_config(path, list(overrides) + [f"task.name={task}"])
+        n_train = meta["seeds"]
+        robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
+        params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
+        mj_model, what = robot.mj_model, "the trained model"
+        episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k)[0]))(
+            params, keys)
+    spec = tasks.get(task)
+    print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "
+          f"(compiling first)...", file=sys.stderr)
+    t0 = time.perf_counter()
+    eps = jax.block_until_ready(episodes_fn())
+    wall = time.perf_counter() - t0
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = results.episode_rows(results.episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
+    for r in rows:
+        r["task"] = task
+        r["model_seed"] = r["seed"] % n_train
+    results.write_jsonl(out / "metrics.jsonl", rows)
+    results.save_rollout(out, eps, 0, cfg.robot)
+    obs0 = np.asarray(eps.obs[0, 0])
+    plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
+    plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
+                  title=f"{task}: base trajectory, episode 0 of each seed")
+    files = ["metrics.jsonl", "summary.json", "rollout_latest.npz", "speed_tracking.png", "xy.png"]
+    if video and render_or_warn(out / "zero_shot.mp4", mj_model, np.asarray(eps.qpos[0, 0]),
+                                cfg.robot.control_dt):
+        files.append("zero_shot.mp4")
+    keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
+    summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
+               "falls": sum(r["fell"] for r in rows),
+               **{k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys_},
+               "desired_speed_const": round(float(spec.speed(jnp.float32(cfg.task.episode_time), cfg.task)), 4),
+               "files": files}
+    if spec.yaw_rate is not None:
+        summary["desired_yaw_rate"] = float(spec.yaw_rate(jnp.float32(0.0), cfg.task))
+    results.write_json(out / "summary.json", summary)
+    return summary
