@@ -15,7 +15,7 @@ import time
 import jax
 import numpy as np
 
-from mjx_mbrl import loop, mpc
+from mjx_mbrl import controllers, loop
 from mjx_mbrl.cli import enable_compilation_cache
 from mjx_mbrl.config import CEMConfig, Config, MPCConfig
 from mjx_mbrl.robot import Robot
@@ -36,7 +36,7 @@ def main(argv=None) -> int:
                       horizon=args.horizon),
         mpc=MPCConfig(mode=args.mode)).validate()
     robot = Robot(cfg.robot, cfg.tg)
-    ctrl = mpc.oracle_controller(cfg, robot)
+    ctrl = controllers.oracle_controller(cfg, robot)
     t0 = time.perf_counter()
     eps, _ = jax.jit(jax.vmap(lambda k: loop.mpc_episode(robot, cfg, ctrl, k)))(
         jax.random.split(jax.random.PRNGKey(0), args.seeds))

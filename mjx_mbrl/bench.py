@@ -8,6 +8,7 @@ import time
 import jax
 import jax.numpy as jnp
 
+from mjx_mbrl import obs as O
 from mjx_mbrl import tg
 from mjx_mbrl.config import Config
 from mjx_mbrl.robot import Robot
@@ -67,7 +68,7 @@ def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int
     model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
     key = jax.random.PRNGKey(0)
     steps = cfg.episode_steps
-    buf = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, 18)), actions=jax.random.normal(key, (36, steps, 12)),
+    buf = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, O.DIM)), actions=jax.random.normal(key, (36, steps, 12)),
                    length=jnp.full((36,), steps, jnp.int32), count=jnp.array(36, jnp.int32))
     state = D.init_train_state(model, mcfg, key)
     run = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k)[0].params.net)
@@ -92,14 +93,14 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
     not depend on their values), `seeds` plans vmapped; median over `repeats` after warm-up."""
     import statistics
 
-    from mjx_mbrl import cem, mpc
+    from mjx_mbrl import cem, controllers
     from mjx_mbrl import dynamics as D
 
     model = D.build(cfg)
     mp = model.init(jax.random.PRNGKey(0))
     robot_low, robot_high = tg.action_bounds(cfg.robot)
-    ctrl = mpc.model_controller(cfg, model, mp, robot_low, robot_high)
-    start = mpc.ModelState(jnp.zeros((cfg.robot.history, 18)), jnp.zeros((), jnp.int32))
+    ctrl = controllers.model_controller(cfg, model, mp, robot_low, robot_high)
+    start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
 
     def one(key):

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mjx_mbrl import cem, mpc, tg
+from mjx_mbrl import cem, controllers, mpc, tg
 from mjx_mbrl.config import Config
 from mjx_mbrl.robot import Robot
 from mjx_mbrl.rollout import rollout
@@ -87,7 +87,7 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None
         mean0 = jnp.tile(nominal, (cfg.cem.horizon, 1))
     initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
     res = mpc.episode(cfg.mpc, cfg.cem, ctrl, robot.step, state0, k_plan, cfg.episode_steps, initial, mean0,
-                      record=_record, predict=lambda s: s.history[-1], mode=kn.mode, plan_knobs=kn.plan)
+                      record=_record, mode=kn.mode, plan_knobs=kn.plan)
     return assemble_episode(state0, res.actions, *res.record), res
 
 
@@ -155,7 +155,7 @@ def train_phase(model, cfg: Config, rs: RunState):
 def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs | None = None):
     """MPC episodes (vmapped over keys) planned through the learned model with `params`."""
     kn = knobs(cfg) if kn is None else kn
-    ctrl = mpc.model_controller(cfg, model, params, *robot.bounds(kn.tg))
+    ctrl = controllers.model_controller(cfg, model, params, *robot.bounds(kn.tg))
     return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k, kn=kn))(keys)
 
 

@@ -23,8 +23,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mjx_mbrl import cem, tasks
-from mjx_mbrl.config import MPC_MODES, CEMConfig, Config, MPCConfig
+from mjx_mbrl import cem
+from mjx_mbrl.config import MPC_MODES, CEMConfig, MPCConfig
 from mjx_mbrl.rollout import rollout
 
 
@@ -44,10 +44,6 @@ class EpisodeResult:
     record: object  # record(env state, action) per executed step, (T, ...)
     actions: jax.Array  # (T, A) executed
     rewards: jax.Array  # (T,) reward of each executed step on the true state
-    plans: jax.Array  # (cycles, H, A) each cycle's plan
-    predicted: object  # (cycles, H, ...) predict(planner state) along each plan, through the model
-    plan_start: object  # (cycles, ...) predict(planner state) the plan was made from
-    final_mean: jax.Array  # (H, A) warm start for whatever follows
 
 
 def mode_index(name: str) -> jax.Array:
@@ -59,7 +55,7 @@ IDEAL, SYNC, ASYNC = (MPC_MODES.index(m) for m in ("ideal", "sync", "async"))
 
 def episode(mpc: MPCConfig, cfg: CEMConfig, ctrl: Controller, env_step: Callable, env0, key,
             steps: int, initial_actions, mean0, record: Callable = lambda s, a: None,
-            predict: Callable = lambda s: None, mode=None, plan_knobs: cem.Knobs | None = None) -> EpisodeResult:
+            mode=None, plan_knobs: cem.Knobs | None = None) -> EpisodeResult:
     """Run `steps` control steps of MPC on the environment.
 
     initial_actions (L, A) execute while the first plan is computed (ideal mode: never); mean0
@@ -83,44 +79,9 @@ def episode(mpc: MPCConfig, cfg: CEMConfig, ctrl: Controller, env_step: Callable
             return record(s, a), ctrl.reward(ctrl.observe(s), a)
 
         env, (rec, rew) = rollout(env_step, env, executed, env_record)
-        _, pred = rollout(ctrl.step, start, plan, lambda s, a: predict(s))
-        out = (rec, executed, rew, plan, pred, predict(start))
-        return (env, plan[K - L: K], cem.shift(plan, K, kn.horizon)), out
+        return (env, plan[K - L: K], cem.shift(plan, K, kn.horizon)), (rec, executed, rew)
 
     init = (env0, jnp.asarray(initial_actions)[:L], mean0)
-    (_, _, mean), (rec, acts, rew, plans, pred, starts) = jax.lax.scan(cycle, init, jnp.arange(cycles))
+    _, (rec, acts, rew) = jax.lax.scan(cycle, init, jnp.arange(cycles))
     flat = lambda x: x.reshape((-1,) + x.shape[2:])[:steps]
-    return EpisodeResult(
-        record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew), plans=plans,
-        predicted=pred, plan_start=starts, final_mean=mean)
-
-
-# -- the Minitaur's controllers -------------------------------------------------------------------
-
-
-@struct.dataclass
-class ModelState:
-    """What the learned model plans through: the observation history and the step count."""
-
-    history: jax.Array  # (H, 18)
-    t: jax.Array  # () int32 control steps since the episode began
-
-
-def task_reward(cfg: Config) -> Callable:
-    """reward(state with .history and .t, action): the configured task on the newest observation."""
-    dt = cfg.robot.control_dt
-    return lambda s, a: tasks.reward(s.history, a, s.t * dt, cfg.task, dt)[0]
-
-
-def model_controller(cfg: Config, model, params, low, high) -> Controller:
-    """Plan through the learned dynamics model (the paper's controller)."""
-    return Controller(
-        observe=lambda rs: ModelState(rs.history, rs.t),
-        step=lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1),
-        reward=task_reward(cfg), low=low, high=high)
-
-
-def oracle_controller(cfg: Config, robot) -> Controller:
-    """Plan through the true MJX simulator: an upper bound on what a learned model can give."""
-    return Controller(observe=lambda rs: rs, step=robot.step, reward=task_reward(cfg),
-                      low=robot.action_low, high=robot.action_high)
+    return EpisodeResult(record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew))

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjx_mbrl import obs as O
+
 LEG_NAMES = ("front left", "back left", "front right", "back right")
 
 
@@ -93,8 +95,8 @@ def plot_gait(path, cfg, obs, actions, seconds: float = 1.5, title="Gait, last e
     n = min(obs.shape[0] - 1, int(round(seconds / dt)))
     o = obs[-n:]
     t = dt * np.arange(obs.shape[0] - n, obs.shape[0])
-    swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, 6:14]))[0]) * np.pi / 4  # radians
-    stance = np.asarray(tg.in_stance(jnp.asarray(o[:, 14:18]), cfg.tg))
+    swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, O.MOTORS]))[0]) * np.pi / 4  # radians
+    stance = np.asarray(tg.in_stance(jnp.asarray(o[:, O.PHASES]), cfg.tg))
     fig, axes = plt.subplots(4, 1, figsize=(8, 6), sharex=True)
     for i, ax in enumerate(axes):
         ax.fill_between(t, 0, 1, where=stance[:, i], color="navy", alpha=0.25, step="mid",
@@ -179,7 +181,7 @@ def plot_swing(path, cfg, obs_by_label: dict, seconds: float = 1.5,
     for label, obs in obs_by_label.items():
         n = min(obs.shape[0] - 1, int(round(seconds / dt)))
         o = obs[-n:]
-        swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, 6:14]))[0])[:, 0] * np.pi / 4
+        swing = np.asarray(legs.motor_to_leg(jnp.asarray(o[:, O.MOTORS]))[0])[:, 0] * np.pi / 4
         ax.plot(dt * np.arange(obs.shape[0] - n, obs.shape[0]), swing, lw=1, label=label)
     _finish(fig, ax, path, "time (s)", "front-left swing (rad)", title)
 

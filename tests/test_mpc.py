@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from mjx_mbrl import mpc
+from mjx_mbrl import controllers, mpc
 from mjx_mbrl.config import CEMConfig, MPCConfig
 
 DT = 0.05
@@ -66,7 +66,7 @@ def test_oracle_planner_walks_the_minitaur_forward():
 
     cfg = Config.smoke().replace(task=TaskConfig(top_speed=0.5, ramp_time=0.01, episode_time=1.2)).validate()
     robot = Robot(cfg.robot, cfg.tg)
-    ctrl = mpc.oracle_controller(cfg, robot)
+    ctrl = controllers.oracle_controller(cfg, robot)
     ep, res = jax.jit(lambda k: loop.mpc_episode(robot, cfg, ctrl, k))(jax.random.PRNGKey(1))
     tg_ep = jax.jit(lambda k: loop.run_episode(
         robot, robot.reset(jax.random.split(k)[0]), jnp.tile(tg.nominal_action(cfg.tg), (cfg.episode_steps, 1))))(

@@ -1,0 +1,41 @@
+"""The Minitaur's controllers for `mpc.episode`: what the planner plans through (the learned
+dynamics model, or the true MJX simulator as an oracle) and for (the configured task's reward)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+from flax import struct
+
+from mjx_mbrl import tasks
+from mjx_mbrl.config import Config
+from mjx_mbrl.mpc import Controller
+
+
+@struct.dataclass
+class ModelState:
+    """What the learned model plans through: the observation history and the step count."""
+
+    history: jax.Array  # (H, obs.DIM)
+    t: jax.Array  # () int32 control steps since the episode began
+
+
+def task_reward(cfg: Config) -> Callable:
+    """reward(state with .history and .t, action): the configured task on the newest observation."""
+    dt = cfg.robot.control_dt
+    return lambda s, a: tasks.reward(s.history, a, s.t * dt, cfg.task, dt)[0]
+
+
+def model_controller(cfg: Config, model, params, low, high) -> Controller:
+    """Plan through the learned dynamics model (the paper's controller)."""
+    return Controller(
+        observe=lambda rs: ModelState(rs.history, rs.t),
+        step=lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1),
+        reward=task_reward(cfg), low=low, high=high)
+
+
+def oracle_controller(cfg: Config, robot) -> Controller:
+    """Plan through the true MJX simulator: an upper bound on what a learned model can give."""
+    return Controller(observe=lambda rs: rs, step=robot.step, reward=task_reward(cfg),
+                      low=robot.action_low, high=robot.action_high)
