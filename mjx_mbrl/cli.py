@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -197,6 +196,28 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _out_problem(path: Path, folder: bool) -> str | None:
+    """Why `path` cannot be written as an output folder (or, folder=False, file), before any work."""
+    import os
+
+    if path.exists():
+        if folder != path.is_dir():
+            return "exists and is not a folder" if folder else "is a folder; give a file name"
+        return None if os.access(path if folder else path.parent, os.W_OK) else "is not writable"
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        return f"{parent} is a file, not a folder"
+    return None if os.access(parent, os.W_OK) else f"cannot write in {parent}"
+
+
+def _dumps(obj, **kw) -> str:
+    from mjx_mbrl.results import dumps  # imported late: it pulls in mujoco, whose GL check main() words
+
+    return dumps(obj, **kw)
+
+
 def enable_compilation_cache() -> None:
     """Persist XLA compiles across runs (MJX compiles take many seconds)."""
     import os
@@ -220,6 +241,11 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
         print(f"mjx-mbrl: cannot import mujoco with MUJOCO_GL={os.environ.get('MUJOCO_GL')!r} "
               f"({type(e).__name__}: {e}); set MUJOCO_GL=egl (after apt-get install libegl1 "
               f"libegl-mesa0 libgl1-mesa-dri) or unset it", file=sys.stderr)
+        return 2
+    out = getattr(args, "out", None)
+    problem = out is not None and _out_problem(out, folder=args.verb != "render")
+    if problem:
+        print(f"mjx-mbrl: --out {out}: {problem}", file=sys.stderr)
         return 2
     enable_compilation_cache()
     try:
@@ -252,7 +278,7 @@ def _zero_shot(args) -> int:
     if args.seeds < 1 or args.episodes < 1:
         print("mjx-mbrl: --seeds and --episodes must be positive", file=sys.stderr)
         return 2
-    print(json.dumps(zero_shot(args.checkpoint, args.task, args.episodes, args.seeds, args.out,
+    print(_dumps(zero_shot(args.checkpoint, args.task, args.episodes, args.seeds, args.out,
                                video=not args.no_video, seed0=args.seed, overrides=args.set), indent=1))
     return 0
 
@@ -282,7 +308,7 @@ def _sweep(args, on_saved=None) -> int:
         result = sweep.learning(grid, args.seeds, args.out, args.resume, not args.no_progress, not args.no_pad,
                                 args.seed, on_saved)
     result = {k: v for k, v in result.items() if k != "summary"}
-    print(json.dumps({"out": str(args.out), **result}))
+    print(_dumps({"out": str(args.out), **result}))
     print((args.out / "table.md").read_text(), file=sys.stderr)
     return 0
 
@@ -295,7 +321,7 @@ def _baseline(args) -> int:
     out = args.out or Path(f"runs/baseline_{args.algo}")
     summary = baselines.run(cfg, args.algo, args.steps, args.seeds, out, resume=args.resume,
                             progress=not args.no_progress, video=not args.no_video, seed0=args.seed)
-    print(json.dumps({"out": str(out), **summary}))
+    print(_dumps({"out": str(out), **summary}))
     return 0
 
 
@@ -312,7 +338,7 @@ def _render(args) -> int:
     except (RenderError, ValueError, KeyError) as e:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2
-    print(json.dumps({"out": str(args.out), "frames": n}))
+    print(_dumps({"out": str(args.out), "frames": n}))
     return 0
 
 
@@ -328,7 +354,7 @@ def _train(args, on_saved=None) -> int:
                video=not args.no_video, seed0=args.seed, on_saved=on_saved)
     last = max(r["episode"] for r in rows)
     final = [r for r in rows if r["episode"] == last]
-    print(json.dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),
+    print(_dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),
                       "last_episode": {k: [r[k] for r in final] for k in ("return", "mean_speed_const", "fell")}}))
     return 0
 
@@ -348,7 +374,7 @@ def _bench(args) -> int:
 
         for n, u in [(n, u) for u in args.unroll for n in args.seeds]:
             row = bench_plan(cfg.replace(cem=dataclasses.replace(cfg.cem, unroll=u)).validate(), n, args.repeats)
-            print(json.dumps(row) if args.json else
+            print(_dumps(row) if args.json else
                   f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']}: median "
                   f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "
                   f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")
@@ -360,7 +386,7 @@ def _bench(args) -> int:
         for n in args.multi_step:
             for b in args.batch:
                 row = bench_train(cfg, n, b, args.updates)
-                print(json.dumps(row) if args.json else
+                print(_dumps(row) if args.json else
                       f"n={n} batch={b}: {row['windows_per_s']:,} windows/s ({row['updates_per_s']} updates/s, "
                       f"compile {row['compile_s']} s) on {row['device']}")
         return 0
@@ -380,7 +406,7 @@ def _demo(args) -> int:
     from mjx_mbrl.demo import run_demo
 
     summary = run_demo(args.preset, args.out, args.seconds, args.seed, video=not args.no_video)
-    print(json.dumps(summary, indent=1))
+    print(_dumps(summary, indent=1))
     return 0
 
 

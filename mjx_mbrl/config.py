@@ -251,6 +251,7 @@ class Config:
         return dataclasses.replace(self, **changes)
 
     def validate(self) -> "Config":
+        _finite(self)
         r, tg, task = self.robot, self.tg, self.task
         _positive("robot.control_dt", r.control_dt)
         _positive("robot.history", r.history)
@@ -377,6 +378,11 @@ class Config:
         d["robot"].pop("xml_path")
         return d
 
+    def differences(self, other: "Config") -> list[str]:
+        """'section.field' of every (portable) field where the two configs differ."""
+        a, b = self.portable_dict(), other.portable_dict()
+        return [f"{s}.{f}" for s in a for f in a[s] if a[s][f] != b.get(s, {}).get(f)]
+
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
         """Inverse of to_dict (JSON round trip: lists become tuples again)."""
@@ -398,6 +404,17 @@ def _from_dict(cls, d):
         else:
             kwargs[key] = tuple(value) if isinstance(value, list) else value
     return cls(**kwargs)
+
+
+def _finite(cfg: "Config") -> None:
+    """Every number in every section is finite (NaN and inf pass comparisons like `x < 0` unseen)."""
+    for sec in dataclasses.fields(cfg):
+        sub = getattr(cfg, sec.name)
+        for f in dataclasses.fields(sub):
+            value = getattr(sub, f.name)
+            for v in value if isinstance(value, tuple) else (value,):
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ConfigError(f"{sec.name}.{f.name} must be a finite number, got {value}")
 
 
 def _positive(name: str, value) -> None:

@@ -4,6 +4,7 @@ and JSON writers, the rollout archive that plots, videos and `render` read, and 
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -56,6 +57,20 @@ def save_rollout(out: Path, eps, first: int, robot: RobotConfig, name: str = "ro
     tmp.replace(out / name)
 
 
+def dumps(obj, **kw) -> str:
+    """JSON text of `obj` with every non-finite float (a diverged run's NaN return) as null: bare
+    NaN is not JSON."""
+    def clean(x):
+        if isinstance(x, float):
+            return x if math.isfinite(x) else None
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        return x
+    return json.dumps(clean(obj), allow_nan=False, **kw)
+
+
 def _replace(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
@@ -64,8 +79,8 @@ def _replace(path: Path, text: str) -> None:
 
 def write_jsonl(path: Path, rows: list[dict]) -> None:
     """All rows, replacing the file at once (a kill leaves the old file or the new one)."""
-    _replace(Path(path), "".join(json.dumps(r) + "\n" for r in rows))
+    _replace(Path(path), "".join(dumps(r) + "\n" for r in rows))
 
 
 def write_json(path: Path, obj) -> None:
-    _replace(Path(path), json.dumps(obj, indent=1))
+    _replace(Path(path), dumps(obj, indent=1))

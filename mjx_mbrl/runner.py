@@ -119,11 +119,17 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
     runner = Runner.cached(cfg, len(labels))
     rows: list[dict] = []
     start = 0
+    key_list = np.asarray(keys).tolist()  # the runs' keys: another --seed gives other keys
     if resume and checkpoint.latest_step(ckpt_dir) is not None:
         step, saved_cfg, meta = checkpoint.load_meta(ckpt_dir)
-        if saved_cfg.portable_dict() != cfg.portable_dict() or meta.get("labels") != labels:
+        changed = saved_cfg.differences(cfg)
+        if changed:
             raise checkpoint.CheckpointError(
-                f"{ckpt_dir} was written by another config, grid or seed count; rerun without --resume "
+                f"{ckpt_dir} was written with another config ({', '.join(changed)} differ); rerun without "
+                f"--resume or with the same arguments")
+        if meta.get("labels") != labels or meta.get("keys", key_list) != key_list:
+            raise checkpoint.CheckpointError(
+                f"{ckpt_dir} was written for other runs (grid, seed count or --seed); rerun without --resume "
                 f"or with the same arguments")
         rs = checkpoint.restore(ckpt_dir, runner.template(), step, cfg)
         rows, start = meta["rows"], meta["next_phase"]
@@ -155,7 +161,8 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
             results.save_rollout(out, eps, first, cfg.robot)
         jax.block_until_ready(rs)
         checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": len(labels),
-                                                  "labels": labels, "phases": plan})
+                                                  "labels": labels, "phases": plan,
+                                                  "keys": key_list})
         results.write_jsonl(out / "metrics.jsonl", rows)
         bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
             f"{k}={v}" for k, v in info.items()))

@@ -64,7 +64,9 @@ def get(name: str) -> Task:
         try:
             v = float(name.split(":", 1)[1])
         except ValueError:
-            raise ConfigError(f"task.name: cannot read a speed from {name!r}; use e.g. speed:0.4") from None
+            v = math.nan
+        if not math.isfinite(v):
+            raise ConfigError(f"task.name: cannot read a finite speed from {name!r}; use e.g. speed:0.4")
         return Task(name, lambda h, a, t, c, dt: tracking_terms(h, v + 0.0 * t), lambda t, c: v + 0.0 * t)
     if name not in _REGISTRY:
         raise ConfigError(f"task.name: unknown task {name!r}; known: {', '.join(names())}")

@@ -80,3 +80,30 @@ def test_argument_errors_name_the_argument(args, name, capsys):
     assert e.value.code == 2
     errors = [l for l in capsys.readouterr().err.splitlines() if "error:" in l]
     assert len(errors) == 1 and name in errors[0], errors
+
+
+@pytest.mark.parametrize("assignment, field", [
+    ("explore.swing_std=nan", "explore.swing_std"), ("task.top_speed=nan", "task.top_speed"),
+    ("task.name=speed:nan", "task.name"), ("model.learning_rate=inf", "model.learning_rate"),
+    ("robot.fall_height=nan", "robot.fall_height"), ("tg.phase_offsets=0,nan,0,0", "tg.phase_offsets")])
+def test_non_finite_values_are_refused(assignment, field, tmp_path, capsys):
+    """NaN and inf pass checks such as `x < 0` unseen; each is refused in one line naming the field."""
+    out = tmp_path / "o"
+    assert cli.main(["train", "--preset", "smoke", "--set", assignment, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0] and ("finite" in err[0]), err
+    assert not out.exists()
+
+
+def test_unusable_out_is_refused_before_any_work(tmp_path, capsys):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for argv, match in ((["train", "--preset", "smoke", "--out", str(afile)], "not a folder"),
+                        (["train", "--preset", "smoke", "--out", str(afile / "run")], "is a file"),
+                        (["zero-shot", "--checkpoint", str(tmp_path), "--task", "backward", "--out", str(afile)],
+                         "not a folder"),
+                        (["render", str(tmp_path / "r.npz"), "--out", str(tmp_path)], "give a file name")):
+        assert cli.main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and match in err[0], err
+    assert afile.read_text() == "x"

@@ -47,3 +47,16 @@ def test_kill_and_resume_equals_uninterrupted(smoke_run, tmp_path, capsys):
     assert "resuming after phase 2/4" in capsys.readouterr().err
     resumed = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
     assert resumed == rows_ref  # bit-identical metrics on the same device
+
+
+def test_resume_with_other_seed_or_config_is_refused_naming_it(smoke_run, capsys):
+    """--resume continues only the run that is there: another --seed or a changed field is refused
+    in one line (naming the field), and the run is left as it was."""
+    out = smoke_run[0]
+    before = (out / "metrics.jsonl").read_bytes()
+    args = ["train", "--preset", "smoke", "--seeds", "2", "--out", str(out), "--no-video", "--no-progress", "--resume"]
+    for extra, match in ((["--seed", "5"], "--seed"), (["--set", "cem.gamma=0.3"], "cem.gamma differ")):
+        assert cli.main(args + extra) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and match in err[0], err
+    assert (out / "metrics.jsonl").read_bytes() == before
