@@ -196,63 +196,64 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
 
     check_args(cfg, algo, steps, seeds)
     out = Path(out)
-    ckpt = out / "checkpoints"
-    env = make_env(cfg)
-    labels = {"algo": algo, "steps": steps, "seed0": seed0}
-    done_params, rows = [], []
-    if checkpoint.latest_step(ckpt) is not None:
-        if not resume:
-            raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
-                                             f"or choose another --out")
-        _, step, saved_cfg, meta = _policy_meta(ckpt)
-        if saved_cfg.portable_dict() != cfg.portable_dict() or meta["policy"] != labels:
-            raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config; rerun "
-                                             f"without --resume or with the same arguments")
-        stacked = checkpoint.restore(ckpt, _stack_template(params_template(cfg, algo, env), step), step, cfg)
-        done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
-        rows = meta["rows"]
-    out.mkdir(parents=True, exist_ok=True)
-    bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
-    t_start = time.perf_counter()
-    for s in range(len(done_params), seeds):
-        bar.set_description(f"{algo} seed {s}")
-        t0 = time.perf_counter()
+    with results.exclusive(out):
+        ckpt = out / "checkpoints"
+        env = make_env(cfg)
+        labels = {"algo": algo, "steps": steps, "seed0": seed0}
+        done_params, rows = [], []
+        if checkpoint.latest_step(ckpt) is not None:
+            if not resume:
+                raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
+                                                 f"or choose another --out")
+            _, step, saved_cfg, meta = _policy_meta(ckpt)
+            if saved_cfg.portable_dict() != cfg.portable_dict() or meta["policy"] != labels:
+                raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config; rerun "
+                                                 f"without --resume or with the same arguments")
+            stacked = checkpoint.restore(ckpt, _stack_template(params_template(cfg, algo, env), step), step, cfg)
+            done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
+            rows = meta["rows"]
+        out.mkdir(parents=True, exist_ok=True)
+        bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
+        t_start = time.perf_counter()
+        for s in range(len(done_params), seeds):
+            bar.set_description(f"{algo} seed {s}")
+            t0 = time.perf_counter()
 
-        def on_eval(n, metrics, s=s):
-            row = {"algo": algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
-            rows.append(row)
-            results.write_jsonl(out / "metrics.jsonl", rows)
-            bar.n = s * steps + min(n, steps)
-            bar.set_postfix_str(f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
-            bar.refresh()
+            def on_eval(n, metrics, s=s):
+                row = {"algo": algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
+                rows.append(row)
+                results.write_jsonl(out / "metrics.jsonl", rows)
+                bar.n = s * steps + min(n, steps)
+                bar.set_postfix_str(f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
+                bar.refresh()
 
-        done_params.append(train_seed(cfg, algo, env, steps, seed0 + s, on_eval))
+            done_params.append(train_seed(cfg, algo, env, steps, seed0 + s, on_eval))
+            stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
+            checkpoint.save(ckpt, s + 1, stacked, cfg, {"policy": labels, "seeds": s + 1, "rows": rows})
+        bar.close()
+        wall = time.perf_counter() - t_start
         stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
-        checkpoint.save(ckpt, s + 1, stacked, cfg, {"policy": labels, "seeds": s + 1, "rows": rows})
-    bar.close()
-    wall = time.perf_counter() - t_start
-    stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
-    keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed0), 55_555 + s),
-                                               final_episodes))(jnp.arange(seeds))
-    eps = evaluate(cfg, algo, env, stacked, keys)
-    m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))
-    m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
+        keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed0), 55_555 + s),
+                                                   final_episodes))(jnp.arange(seeds))
+        eps = evaluate(cfg, algo, env, stacked, keys)
+        m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))
+        m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
 
-    results.save_rollout(out, eps, 0, cfg.robot)
-    plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")
-    files = ["metrics.jsonl", "checkpoints", "learning_curve.png", "rollout_latest.npz", "summary.json"]
-    if video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
-                                cfg.robot.control_dt):
-        files.append("final_policy.mp4")
-    summary = {"algo": algo, "task": cfg.task.name, "tg": cfg.tg.enabled, "seeds": seeds, "steps": steps,
-               "env_steps": max(r["env_steps"] for r in rows) if rows else 0, "wall_s": round(wall, 1),
-               "final": {"episodes_per_seed": final_episodes,
-                         "return": _round(m["fall_return"].mean()), "task_return": _round(m["return"].mean()),
-                         "mean_speed_const": _round(m["mean_speed_const"].mean()),
-                         "falls": int(m["fell"].sum()),
-                         "return_per_seed": [_round(v) for v in m["fall_return"].mean(1)]},
-               "files": files}
-    results.write_json(out / "summary.json", summary)
+        results.save_rollout(out, eps, 0, cfg.robot)
+        plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")
+        files = ["metrics.jsonl", "checkpoints", "learning_curve.png", "rollout_latest.npz", "summary.json"]
+        if video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
+                                    cfg.robot.control_dt):
+            files.append("final_policy.mp4")
+        summary = {"algo": algo, "task": cfg.task.name, "tg": cfg.tg.enabled, "seeds": seeds, "steps": steps,
+                   "env_steps": max(r["env_steps"] for r in rows) if rows else 0, "wall_s": round(wall, 1),
+                   "final": {"episodes_per_seed": final_episodes,
+                             "return": _round(m["fall_return"].mean()), "task_return": _round(m["return"].mean()),
+                             "mean_speed_const": _round(m["mean_speed_const"].mean()),
+                             "falls": int(m["fell"].sum()),
+                             "return_per_seed": [_round(v) for v in m["fall_return"].mean(1)]},
+                   "files": files}
+        results.write_json(out / "summary.json", summary)
     return summary
 
 

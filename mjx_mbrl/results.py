@@ -3,8 +3,10 @@ and JSON writers, the rollout archive that plots, videos and `render` read, and 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -12,11 +14,41 @@ import jax
 import numpy as np
 
 from mjx_mbrl import loop
+from mjx_mbrl.checkpoint import CheckpointError
 from mjx_mbrl.config import Config, RobotConfig
 
 # Metrics of one episode (loop.episode_metrics) as a row stores them: name -> decimals.
 METRICS = {"return": 5, "mean_speed": 5, "mean_speed_const": 5, "tracking_error": 5, "mean_yaw_rate_const": 4,
            "smoothness": 6}
+
+
+@contextlib.contextmanager
+def exclusive(out: Path):
+    """Hold `out` (created if needed) as this process's run folder: a second writer, in this process
+    or another, is refused in one line instead of mixing its files with the first's (an advisory
+    lock on out/.lock, released when the run ends or its process dies)."""
+    import fcntl
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    f = open(out / ".lock", "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "?"
+        f.close()
+        raise CheckpointError(f"{out} is being written by another run (process {holder}); wait for it to "
+                              f"finish or choose another --out") from None
+    f.seek(0)
+    f.truncate()
+    f.write(str(os.getpid()))
+    f.flush()
+    try:
+        yield out
+    finally:
+        fcntl.flock(f, fcntl.LOCK_UN)
+        f.close()
 
 
 def progress_bar(total: int, start: int, enabled: bool, unit: str = "phase"):

@@ -102,9 +102,10 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     on_saved(phases done), if given, is called after each phase's checkpoint and metrics are written."""
     kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
     labels = [{"seed": s} for s in range(seeds)]
-    runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
-                            on_saved=on_saved)
-    _results(cfg, runner, Path(out), rows, video)
+    with results.exclusive(out):
+        runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
+                                on_saved=on_saved)
+        _results(cfg, runner, Path(out), rows, video)
     return rows
 
 

@@ -154,7 +154,11 @@ def learning(grid: Grid, seeds: int, out: Path, resume: bool = False, progress: 
              pad: bool = True, seed0: int = 0, on_saved=None) -> dict:
     """The whole learning run for every setting x seed. Checkpoints every phase; resumable.
     on_saved(phases done in the current group) after each checkpoint."""
-    out = Path(out)
+    with results.exclusive(out):
+        return _learning(grid, seeds, Path(out), resume, progress, pad, seed0, on_saved)
+
+
+def _learning(grid: Grid, seeds: int, out: Path, resume, progress, pad, seed0, on_saved) -> dict:
     t0 = time.perf_counter()
     rows, finals = [], {}
     for g, (static, idx) in enumerate(groups(grid, pad)):
@@ -255,13 +259,17 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
             progress: bool = True, pad: bool = True, seed0: int = 0, on_saved=None) -> dict:
     """`episodes` evaluation episodes per setting and seed through a trained model. Results are saved
     after every episode batch (then on_saved(batches done), if given); resumable."""
+    with results.exclusive(out):
+        return _planner(grid, checkpoint_path, seeds, episodes, Path(out), resume, progress, pad, seed0, on_saved)
+
+
+def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, resume, progress, pad, seed0,
+             on_saved) -> dict:
     from tqdm import tqdm
 
     from mjx_mbrl import dynamics
     from mjx_mbrl.robot import Robot
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     _, rs, meta = runner.load_run(checkpoint_path)
     n_train = meta["seeds"]
     state_file = out / "sweep_state.json"

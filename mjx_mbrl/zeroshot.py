@@ -48,28 +48,28 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
     eps = jax.block_until_ready(episodes_fn())
     wall = time.perf_counter() - t0
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    rows = results.episode_rows(results.episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
-    for r in rows:
-        r["task"] = task
-        r["model_seed"] = r["seed"] % n_train
-    results.write_jsonl(out / "metrics.jsonl", rows)
-    results.save_rollout(out, eps, 0, cfg.robot)
-    obs0 = np.asarray(eps.obs[0, 0])
-    plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
-    plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
-                  title=f"{task}: base trajectory, episode 0 of each seed")
-    files = ["metrics.jsonl", "summary.json", "rollout_latest.npz", "speed_tracking.png", "xy.png"]
-    if video and render_or_warn(out / "zero_shot.mp4", mj_model, np.asarray(eps.qpos[0, 0]),
-                                cfg.robot.control_dt):
-        files.append("zero_shot.mp4")
-    keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
-    summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
-               "falls": sum(r["fell"] for r in rows),
-               **{k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys_},
-               "desired_speed_const": round(float(spec.speed(jnp.float32(cfg.task.episode_time), cfg.task)), 4),
-               "files": files}
-    if spec.yaw_rate is not None:
-        summary["desired_yaw_rate"] = float(spec.yaw_rate(jnp.float32(0.0), cfg.task))
-    results.write_json(out / "summary.json", summary)
+    with results.exclusive(out):
+        rows = results.episode_rows(results.episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
+        for r in rows:
+            r["task"] = task
+            r["model_seed"] = r["seed"] % n_train
+        results.write_jsonl(out / "metrics.jsonl", rows)
+        results.save_rollout(out, eps, 0, cfg.robot)
+        obs0 = np.asarray(eps.obs[0, 0])
+        plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
+        plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
+                      title=f"{task}: base trajectory, episode 0 of each seed")
+        files = ["metrics.jsonl", "summary.json", "rollout_latest.npz", "speed_tracking.png", "xy.png"]
+        if video and render_or_warn(out / "zero_shot.mp4", mj_model, np.asarray(eps.qpos[0, 0]),
+                                    cfg.robot.control_dt):
+            files.append("zero_shot.mp4")
+        keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
+        summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
+                   "falls": sum(r["fell"] for r in rows),
+                   **{k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys_},
+                   "desired_speed_const": round(float(spec.speed(jnp.float32(cfg.task.episode_time), cfg.task)), 4),
+                   "files": files}
+        if spec.yaw_rate is not None:
+            summary["desired_yaw_rate"] = float(spec.yaw_rate(jnp.float32(0.0), cfg.task))
+        results.write_json(out / "summary.json", summary)
     return summary

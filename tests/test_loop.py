@@ -60,3 +60,16 @@ def test_resume_with_other_seed_or_config_is_refused_naming_it(smoke_run, capsys
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[0], err
     assert (out / "metrics.jsonl").read_bytes() == before
+
+
+def test_a_second_writer_to_a_run_folder_is_refused(tmp_path, capsys):
+    """While a run holds its folder (here: this test, through a second open file, which flock treats
+    as another owner), `train` into it is refused in one line and writes nothing there."""
+    from mjx_mbrl import results
+
+    out = tmp_path / "o"
+    with results.exclusive(out):
+        assert cli.main(["train", "--preset", "smoke", "--out", str(out), "--no-video", "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "being written by another run" in err[0], err
+    assert [p.name for p in out.iterdir()] == [".lock"]
