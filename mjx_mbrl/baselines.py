@@ -206,13 +206,14 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
                 raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
                                                  f"or choose another --out")
             _, step, saved_cfg, meta = _policy_meta(ckpt)
-            if saved_cfg.portable_dict() != cfg.portable_dict() or meta["policy"] != labels:
-                raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config; rerun "
-                                                 f"without --resume or with the same arguments")
+            changed = saved_cfg.differences(cfg) + [f"--{k.rstrip('0')}" for k in labels if meta["policy"].get(k) != labels[k]]
+            if changed:
+                raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config "
+                                                 f"({', '.join(changed)} differ); rerun without --resume or "
+                                                 f"with the same arguments")
             stacked = checkpoint.restore(ckpt, _stack_template(params_template(cfg, algo, env), step), step, cfg)
             done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
             rows = meta["rows"]
-        out.mkdir(parents=True, exist_ok=True)
         bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
         t_start = time.perf_counter()
         for s in range(len(done_params), seeds):
