@@ -205,13 +205,18 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
             if not resume:
                 raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
                                                  f"or choose another --out")
-            _, step, saved_cfg, meta = _policy_meta(ckpt)
-            changed = saved_cfg.differences(cfg) + [f"--{k.rstrip('0')}" for k in labels if meta["policy"].get(k) != labels[k]]
-            if changed:
-                raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config "
-                                                 f"({', '.join(changed)} differ); rerun without --resume or "
-                                                 f"with the same arguments")
-            stacked = checkpoint.restore(ckpt, _stack_template(params_template(cfg, algo, env), step), step, cfg)
+            def template_for(step, saved_cfg, meta):
+                _policy_meta(ckpt, meta)
+                changed = saved_cfg.differences(cfg) + [f"--{k.rstrip('0')}" for k in labels
+                                                        if meta["policy"].get(k) != labels[k]]
+                if changed:
+                    raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config "
+                                                     f"({', '.join(changed)} differ); rerun without --resume or "
+                                                     f"with the same arguments")
+                return _stack_template(params_template(cfg, algo, env), step)
+
+            step, _, meta, stacked = checkpoint.load(ckpt, template_for, cfg)
+            checkpoint.set_aside(ckpt, step)
             done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
             rows = meta["rows"]
         bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
@@ -272,26 +277,28 @@ def is_policy(path) -> bool:
     return "policy" in checkpoint.load_meta(checkpoint.checkpoint_dir(path))[2]
 
 
-def _policy_meta(path):
-    """(checkpoints dir, step, config, meta) of a `baseline` checkpoint; refuses a model checkpoint."""
-
-    ckpt = checkpoint.checkpoint_dir(path)
-    step, cfg, meta = checkpoint.load_meta(ckpt)
+def _policy_meta(ckpt: Path, meta: dict) -> None:
+    """Refuses a model checkpoint."""
     if "policy" not in meta:
         raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
                                          f"(mjx-mbrl baseline)")
-    return ckpt, step, cfg, meta
 
 
 def load_policy(path, overrides=()):
-    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone; the
-    config with `overrides` applied (validated; they may not change the policy's input or output)."""
-    ckpt, step, trained, meta = _policy_meta(path)
+    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone (its newest
+    intact step); the config with `overrides` applied (validated; they may not change the policy's
+    input or output)."""
+    ckpt = checkpoint.checkpoint_dir(path)
+
+    def template_for(step, trained, meta):
+        _policy_meta(ckpt, meta)
+        return _stack_template(params_template(trained, meta["policy"]["algo"], make_env(trained)), step)
+
+    _, trained, meta, params = checkpoint.load(ckpt, template_for)
     algo = meta["policy"]["algo"]
     cfg = trained.override(list(overrides)).validate()
     env, env0 = make_env(cfg), make_env(trained)
     if (env.observation_size, env.action_size) != (env0.observation_size, env0.action_size):
         raise ConfigError("--set: the policy's inputs and outputs must stay as trained (robot.history and "
                           "tg.enabled are fixed)")
-    template = _stack_template(params_template(trained, algo, env0), step)
-    return cfg, algo, checkpoint.restore(ckpt, template, step, trained), meta
+    return cfg, algo, params, meta

@@ -127,3 +127,40 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
             "hidden": list(cfg.model.hidden), "compile_s": round(compile_s, 2), "median_ms": round(1e3 * med, 3),
             "min_ms": round(1e3 * min(times), 3), "latency_steps": int(-(-med // dt)),
             "control_dt_ms": round(1e3 * dt, 3)}
+
+
+def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3) -> dict:
+    """Cost of the checkpoint checksums on a run state of the preset's sizes (`seeds` runs; random
+    values): save and restore wall time (best of `repeats`), and within them the SHA-256 of every
+    array, which each save computes once and each restore once more."""
+    import shutil
+    from pathlib import Path
+
+    import numpy as np
+
+    from mjx_mbrl import checkpoint
+    from mjx_mbrl.runner import Runner
+
+    template = Runner(cfg, seeds).template()
+    rng = np.random.default_rng(0)
+    tree = jax.tree.map(lambda t: jnp.asarray(rng.normal(size=t.shape).astype(t.dtype)), template)
+    directory = Path(directory)
+    nbytes = sum(x.nbytes for x in jax.tree.leaves(tree))
+    save, restore, digest = [], [], []
+    for r in range(repeats):
+        shutil.rmtree(directory, ignore_errors=True)
+        t0 = time.perf_counter()
+        checkpoint.save(directory, 1, tree, cfg)
+        save.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        jax.block_until_ready(checkpoint.restore(directory, template, 1))
+        restore.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        checkpoint._digests(tree)
+        digest.append(time.perf_counter() - t0)
+    shutil.rmtree(directory, ignore_errors=True)
+    s, rs, d = min(save), min(restore), min(digest)
+    return {"bench": "checkpoint", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
+            "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
+            "checksum_share_of_restore": round(d / rs, 3)}

@@ -3,23 +3,34 @@
 A checkpoint directory holds numbered steps, each with `state` (the pytree) and `meta` (JSON with
 the config and counters). Orbax writes a step into a temporary folder and renames it when
 complete, so `latest_step` only ever sees whole steps: a run killed mid-save resumes from the step
-before. Restoring checks every array's shape against what the config expects first, so a
-checkpoint of another model shape fails with one line naming the array, the shapes and the config
-fields that differ; a damaged checkpoint fails with one line too.
+before. Each step also holds `integrity` (JSON): a SHA-256 of every array's bytes and of the meta,
+verified on restore, so flipped bytes are found as surely as a truncated file. Restoring checks every
+array's shape against what the config expects first, so a checkpoint of another model shape fails
+with one line naming the array, the shapes and the config fields that differ. A damaged step fails
+with one line (`Damaged`); `load` then falls back to the newest intact step and says which.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import shutil
+import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, NamedTuple
 
 import jax
+import numpy as np
 
 from mjx_mbrl.config import Config
 
 
 class CheckpointError(RuntimeError):
     """A checkpoint that cannot be restored; the message is one line."""
+
+
+class Damaged(CheckpointError):
+    """A step whose files are incomplete, unreadable or do not match their checksums."""
 
 
 def _ocp():
@@ -32,18 +43,38 @@ def _manager(directory, create: bool):
     ocp = _ocp()
     options = ocp.CheckpointManagerOptions(enable_async_checkpointing=False, create=create, max_to_keep=None)
     # explicit handlers, so that a fresh process can read metadata before any save or restore
-    handlers = {"state": ocp.StandardCheckpointHandler(), "meta": ocp.JsonCheckpointHandler()}
+    handlers = {"state": ocp.StandardCheckpointHandler(), "meta": ocp.JsonCheckpointHandler(),
+                "integrity": ocp.JsonCheckpointHandler()}
     return ocp.CheckpointManager(Path(directory).resolve(), options=options, item_handlers=handlers)
 
 
+def _digest(x) -> str:
+    x = np.ascontiguousarray(np.asarray(x))
+    h = hashlib.sha256(f"{x.dtype.str}{x.shape}".encode())
+    h.update(memoryview(x).cast("B"))
+    return h.hexdigest()
+
+
+def _digest_json(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
+
+
+def _digests(tree) -> dict[str, str]:
+    return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(jax.device_get(tree))}
+
+
 def save(directory, step: int, tree: Any, cfg: Config, meta: dict | None = None) -> None:
-    """Write `tree` (a pytree of arrays) and {config, **meta} as checkpoint `step`."""
+    """Write `tree` (a pytree of arrays), {config, **meta} and their checksums as checkpoint `step`."""
     ocp = _ocp()
+    payload = json.loads(json.dumps({"config": cfg.to_dict(), **(meta or {})}))  # as it will read back
+    integrity = {"arrays": _digests(tree), "meta": _digest_json(payload)}
     mngr = _manager(directory, create=True)
-    payload = {"config": cfg.to_dict(), **(meta or {})}
-    mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave(payload)))
-    mngr.wait_until_finished()
-    mngr.close()
+    try:
+        mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave(payload),
+                                                integrity=ocp.args.JsonSave(integrity)))
+        mngr.wait_until_finished()
+    finally:
+        mngr.close()
 
 
 def latest_step(directory) -> int | None:
@@ -55,54 +86,151 @@ def latest_step(directory) -> int | None:
     return step
 
 
-def load_meta(directory, step: int | None = None) -> tuple[int, Config, dict]:
-    """(step, config, meta) of checkpoint `step` (default: the latest complete one)."""
-    ocp = _ocp()
-    directory = Path(directory)
-    step = _resolve_step(directory, step)
+def steps(directory) -> list[int]:
+    """The complete steps in `directory`, oldest first."""
+    if not Path(directory).is_dir():
+        return []
     mngr = _manager(directory, create=False)
     try:
-        meta = mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
-        cfg = Config.from_dict(meta.pop("config"))
+        return sorted(mngr.all_steps())
+    finally:
+        mngr.close()
+
+
+def _integrity(mngr, directory: Path, step: int) -> dict | None:
+    """The step's checksums; None for a step written before they were (nothing to verify)."""
+    if not (directory / str(step) / "integrity").is_dir():
+        return None
+    try:
+        return _ocp_restore(mngr, step, integrity=_ocp().args.JsonRestore())["integrity"]
     except Exception as e:
-        raise CheckpointError(f"checkpoint {directory} step {step}: unreadable metadata ({_brief(e)})") from None
+        raise Damaged(f"checkpoint {directory} step {step}: unreadable checksums ({_brief(e)})") from None
+
+
+def checksums(directory, step: int) -> dict | None:
+    """The checksums written with `step`: {"arrays": {name: sha256}, "meta": sha256}."""
+    mngr = _manager(directory, create=False)
+    try:
+        return _integrity(mngr, Path(directory), step)
+    finally:
+        mngr.close()
+
+
+def _ocp_restore(mngr, step, **items):
+    return mngr.restore(step, args=_ocp().args.Composite(**items))
+
+
+def load_meta(directory, step: int | None = None) -> tuple[int, Config, dict]:
+    """(step, config, meta) of checkpoint `step`; by default of the newest step whose meta is intact
+    (a run's config is the same in all its steps). Damaged if that step's meta is not."""
+    directory = Path(directory)
+    if step is None:
+        problem = None
+        for s in reversed(_resolve_steps(directory)):
+            try:
+                return load_meta(directory, s)
+            except Damaged as e:
+                problem = problem or e
+        raise problem
+    mngr = _manager(directory, create=False)
+    try:
+        integrity = _integrity(mngr, directory, step)
+        try:
+            meta = _ocp_restore(mngr, step, meta=_ocp().args.JsonRestore())["meta"]
+        except Exception as e:
+            raise Damaged(f"checkpoint {directory} step {step}: unreadable metadata ({_brief(e)})") from None
+        if integrity is not None and _digest_json(meta) != integrity.get("meta"):
+            raise Damaged(f"checkpoint {directory} step {step}: its metadata does not match its checksum")
+        cfg = Config.from_dict(meta.pop("config"))
     finally:
         mngr.close()
     return step, cfg, meta
 
 
 def restore(directory, template: Any, step: int | None = None, cfg: Config | None = None) -> Any:
-    """Restore checkpoint `step` into the structure and shapes of `template` (arrays or
-    ShapeDtypeStructs). `cfg`, the config the template was built from, names differing fields."""
-    ocp = _ocp()
+    """Restore checkpoint `step` (default: the latest) into the structure and shapes of `template`
+    (arrays or ShapeDtypeStructs), verifying every array against its checksum. `cfg`, the config
+    the template was built from, names differing fields."""
     directory = Path(directory)
-    step = _resolve_step(directory, step)
+    step = _resolve_steps(directory)[-1] if step is None else step
     mngr = _manager(directory, create=False)
     try:
+        integrity = _integrity(mngr, directory, step)
         try:
             saved = mngr.item_metadata(step)["state"]
         except Exception as e:
-            raise CheckpointError(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
+            raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
         _check_shapes(directory, step, saved, template, cfg)
         # onto this process's first device, whatever the topology it was saved from (a sweep sharded
         # over 8 GPUs resumes or serves zero-shot on 1); the runner re-shards what it restores
         one = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=one), template)
         try:
-            return mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract)))["state"]
+            tree = _ocp_restore(mngr, step, state=_ocp().args.StandardRestore(abstract))["state"]
         except Exception as e:
-            raise CheckpointError(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
+            raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
     finally:
         mngr.close()
+    if integrity is not None:
+        have = _digests(tree)
+        bad = sorted(k for k, v in integrity["arrays"].items() if have.get(k) != v)
+        if bad:
+            more = f" (and {len(bad) - 1} more arrays)" if len(bad) > 1 else ""
+            raise Damaged(f"checkpoint {directory} step {step} is damaged: {bad[0]}{more} does not match its checksum")
+    return tree
 
 
-def _resolve_step(directory: Path, step: int | None) -> int:
+class Loaded(NamedTuple):
+    step: int
+    cfg: Config
+    meta: dict
+    tree: Any
+
+
+def load(directory, template_for: Callable[[int, Config, dict], Any], cfg: Config | None = None) -> Loaded:
+    """The newest intact step, restored into `template_for(step, its config, its meta)` (which may
+    raise CheckpointError to refuse the run; that ends the search). Damaged newer steps are skipped
+    with one line on stderr that names them and the step used; no intact step is a CheckpointError."""
+    directory = Path(directory)
+    damaged: list[Damaged] = []
+    for step in reversed(_resolve_steps(directory)):
+        try:
+            _, saved_cfg, meta = load_meta(directory, step)
+            tree = restore(directory, template_for(step, saved_cfg, meta), step, cfg or saved_cfg)
+        except Damaged as e:
+            damaged.append(e)
+            continue
+        if damaged:
+            also = f" (and {len(damaged) - 1} newer damaged steps)" if len(damaged) > 1 else ""
+            print(f"mjx-mbrl: {damaged[0]}{also}; using step {step}, the newest intact one", file=sys.stderr)
+        return Loaded(step, saved_cfg, meta, tree)
+    raise CheckpointError(f"no intact checkpoint in {directory}: {damaged[-1]}" if damaged else
+                          f"no complete checkpoint in {directory}")
+
+
+def set_aside(directory, after: int) -> list[Path]:
+    """Move the steps newer than `after` (damaged ones that `load` skipped) out of the way, into
+    <directory>-damaged/, so that the run can write those steps again; returns where they went."""
+    directory = Path(directory)
+    moved = []
+    for step in [s for s in _resolve_steps(directory) if s > after]:
+        target = directory.with_name(directory.name + "-damaged") / str(step)
+        n = 1
+        while target.exists():
+            target, n = target.with_name(f"{step}.{n}"), n + 1
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(directory / str(step)), str(target))
+        moved.append(target)
+    return moved
+
+
+def _resolve_steps(directory: Path) -> list[int]:
     if not directory.is_dir():
         raise CheckpointError(f"no checkpoint directory {directory}")
-    latest = latest_step(directory)
-    if latest is None:
+    found = steps(directory)
+    if not found:
         raise CheckpointError(f"no complete checkpoint in {directory}")
-    return latest if step is None else step
+    return found
 
 
 def _path_str(path) -> str:

@@ -193,6 +193,15 @@ def build_parser() -> argparse.ArgumentParser:
     bp.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
     bp.add_argument("--unroll", type=_int_list, default=[1], help="scan unroll values to try (default: 1)")
     bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
+    bc = bsub.add_parser(
+        "checkpoint", help="checkpoint save/restore time and what the checksums cost",
+        description="Save and restore a run state of the preset's sizes (random values) through orbax, "
+                    "and time the SHA-256 checksums that each save writes and each restore verifies.")
+    bc.add_argument("--seeds", type=_int_list, default=[1, 5], help="runs in the state (default: 1,5)")
+    bc.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    bc.add_argument("--dir", type=Path, default=Path("bench_checkpoint"),
+                    help="scratch folder, removed afterwards (default: ./bench_checkpoint)")
+    bc.add_argument("--json", action="store_true", help="print one JSON object per seed count")
     return p
 
 
@@ -269,6 +278,9 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
     except CheckpointError as e:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a full disk, a folder gone read-only: what was saved before stays intact
+        print(f"mjx-mbrl: {e.strerror or e}{f': {e.filename}' if e.filename else ''}", file=sys.stderr)
+        return 1
     return 1
 
 
@@ -378,6 +390,16 @@ def _bench(args) -> int:
                   f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']}: median "
                   f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "
                   f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")
+        return 0
+    if args.what == "checkpoint":
+        from mjx_mbrl.bench import bench_checkpoint
+
+        for n in args.seeds:
+            row = bench_checkpoint(cfg, n, args.dir)
+            print(_dumps(row) if args.json else
+                  f"{n} run(s), {row['mbytes']} MiB: save {row['save_s']} s, restore {row['restore_s']} s; "
+                  f"checksums {row['checksum_s']} s each way ({100 * row['checksum_share_of_save']:.0f}% of a "
+                  f"save, {100 * row['checksum_share_of_restore']:.0f}% of a restore) on {row['device']}")
         return 0
     if args.what == "train":
         if args.updates < 1:

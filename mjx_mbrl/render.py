@@ -70,9 +70,21 @@ def render_or_warn(path, mj_model, qpos, control_dt: float) -> bool:
         return False
 
 
+def open_rollout(path):
+    """A saved rollout file (`results.save_rollout`'s npz); ValueError in one line for anything else."""
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError):
+        data = None
+    if not isinstance(data, np.lib.npyio.NpzFile) or not {"qpos", "length"} <= set(data.files):
+        raise ValueError(f"{path} is not a saved rollout (the rollout_latest.npz of train, zero-shot or "
+                         f"baseline, or a sweep's rollout file)")
+    return data
+
+
 def saved_episode(path, seed: int = 0, episode: int = -1):
     """qpos (T + 1, nq) of one run's episode in a saved rollout file, up to its last valid step."""
-    data = np.load(path)
+    data = open_rollout(path)
     qpos, length = data["qpos"], data["length"]
     if not (-qpos.shape[0] <= seed < qpos.shape[0] and -qpos.shape[1] <= episode < qpos.shape[1]):
         raise ValueError(f"{path} holds {qpos.shape[0]} seed(s) x {qpos.shape[1]} episode(s); "
@@ -89,7 +101,7 @@ def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps:
 
     from mjx_mbrl.config import ASSET, Config
 
-    data = np.load(path)
+    data = open_rollout(path)
     model = mujoco.MjModel.from_xml_path(str(data["xml_path"]) if "xml_path" in data else str(ASSET))
     dt = float(data["control_dt"]) if "control_dt" in data else Config().robot.control_dt
     every = max(1, int(round(1.0 / (fps * dt))))

@@ -105,14 +105,35 @@ def dumps(obj, **kw) -> str:
 
 def _replace(path: Path, text: str) -> None:
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
+    try:
+        tmp.write_text(text)
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full disk: the old file stays, the partial one goes
+        raise
     tmp.replace(path)
 
 
+def write_text(path: Path, text: str) -> None:
+    """Replace the file at once (a kill or a full disk leaves the old file or the new one)."""
+    _replace(Path(path), text)
+
+
 def write_jsonl(path: Path, rows: list[dict]) -> None:
-    """All rows, replacing the file at once (a kill leaves the old file or the new one)."""
+    """All rows, one JSON object per line, replacing the file at once."""
     _replace(Path(path), "".join(dumps(r) + "\n" for r in rows))
 
 
 def write_json(path: Path, obj) -> None:
     _replace(Path(path), dumps(obj, indent=1))
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """Rows under a header of the first row's keys, replacing the file at once."""
+    import csv
+    import io
+
+    f = io.StringIO()
+    w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\r\n")
+    w.writeheader()
+    w.writerows(rows)
+    _replace(Path(path), f.getvalue())

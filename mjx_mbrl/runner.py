@@ -122,17 +122,20 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
     start = 0
     key_list = np.asarray(keys).tolist()  # the runs' keys: another --seed gives other keys
     if resume and checkpoint.latest_step(ckpt_dir) is not None:
-        step, saved_cfg, meta = checkpoint.load_meta(ckpt_dir)
-        changed = saved_cfg.differences(cfg)
-        if changed:
-            raise checkpoint.CheckpointError(
-                f"{ckpt_dir} was written with another config ({', '.join(changed)} differ); rerun without "
-                f"--resume or with the same arguments")
-        if meta.get("labels") != labels or meta.get("keys", key_list) != key_list:
-            raise checkpoint.CheckpointError(
-                f"{ckpt_dir} was written for other runs (grid, seed count or --seed); rerun without --resume "
-                f"or with the same arguments")
-        rs = checkpoint.restore(ckpt_dir, runner.template(), step, cfg)
+        def template_for(step, saved_cfg, meta):
+            changed = saved_cfg.differences(cfg)
+            if changed:
+                raise checkpoint.CheckpointError(
+                    f"{ckpt_dir} was written with another config ({', '.join(changed)} differ); rerun without "
+                    f"--resume or with the same arguments")
+            if meta.get("labels") != labels or meta.get("keys", key_list) != key_list:
+                raise checkpoint.CheckpointError(
+                    f"{ckpt_dir} was written for other runs (grid, seed count or --seed); rerun without "
+                    f"--resume or with the same arguments")
+            return runner.template()
+
+        step, _, meta, rs = checkpoint.load(ckpt_dir, template_for, cfg)
+        checkpoint.set_aside(ckpt_dir, step)
         rows, start = meta["rows"], meta["next_phase"]
         results.write_jsonl(out / "metrics.jsonl", rows)  # the kill may have come between checkpoint and metrics
         print(f"resuming after phase {start}/{len(plan)} ({plan[start - 1]})", file=sys.stderr)
@@ -189,30 +192,35 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
 # -- loading a trained run -------------------------------------------------------------------------------
 
 
-def _model_meta(path):
-    """(checkpoints dir, step, config, meta) of a `train` checkpoint; refuses a policy checkpoint."""
-    ckpt = checkpoint.checkpoint_dir(path)
-    step, cfg, meta = checkpoint.load_meta(ckpt)
+def _model_meta(ckpt: Path, meta: dict) -> None:
+    """Refuses a policy checkpoint or one without a seed count."""
     if "policy" in meta:
         raise checkpoint.CheckpointError(
             f"{ckpt} is a policy checkpoint (mjx-mbrl baseline --algo {meta['policy']['algo']}), not a model "
             f"checkpoint (mjx-mbrl train)")
-    return ckpt, step, cfg, meta
+    if not meta.get("seeds"):
+        raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
 
 
 def load_run(path):
-    """(config, RunState of all training seeds, meta) from a `train` checkpoint alone."""
-    ckpt, step, cfg, meta = _model_meta(path)
-    seeds = meta.get("seeds")
-    if not seeds:
-        raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
-    return cfg, checkpoint.restore(ckpt, Runner(cfg, seeds).template(), step, cfg), meta
+    """(config, RunState of all training seeds, meta) from a `train` checkpoint alone: its newest
+    intact step (a damaged newer one is skipped with one line on stderr)."""
+    ckpt = checkpoint.checkpoint_dir(path)
+
+    def template_for(step, cfg, meta):
+        _model_meta(ckpt, meta)
+        return Runner(cfg, meta["seeds"]).template()
+
+    _, cfg, meta, rs = checkpoint.load(ckpt, template_for)
+    return cfg, rs, meta
 
 
 def trained_config(path, overrides=()) -> Config:
     """A `train` checkpoint's config with `overrides` ("section.field=value") applied, validated;
     the model's shape must stay as trained."""
-    trained = _model_meta(path)[2]
+    ckpt = checkpoint.checkpoint_dir(path)
+    _, trained, meta = checkpoint.load_meta(ckpt)
+    _model_meta(ckpt, meta)
     cfg = trained.override(list(overrides)).validate()
     if dynamics.build(cfg) != dynamics.build(trained):
         raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")

@@ -25,7 +25,6 @@ test_sweep.py shows how); seed-to-seed spread dwarfs the difference.
 
 from __future__ import annotations
 
-import csv
 import itertools
 import json
 import sys
@@ -361,13 +360,6 @@ def _summary(grid: Grid, final: list[dict]) -> list[dict]:
     return out
 
 
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
-
-
 def table_markdown(grid: Grid, summary: list[dict], kind: str) -> str:
     """One table per swept field in the paper's Table 1 layout (values across, return below, the
     paper's return where it has one); a product grid gets one row per setting instead."""
@@ -412,9 +404,9 @@ def _title(field: str) -> str:
 
 def _write_outputs(grid: Grid, kind: str, final: list[dict], out: Path, wall: float, extra: dict) -> dict:
     summary = _summary(grid, final)
-    _write_csv(out / "results.csv", final)
-    _write_csv(out / "summary.csv", summary)
-    (out / "table.md").write_text(table_markdown(grid, summary, kind))
+    results.write_csv(out / "results.csv", final)
+    results.write_csv(out / "summary.csv", summary)
+    results.write_text(out / "table.md", table_markdown(grid, summary, kind))
     files = sorted(p.name for p in out.iterdir() if p.suffix in (".csv", ".md", ".png"))
     result = {"kind": kind, "settings": len(grid.settings), "wall_s": round(wall, 1), "summary": summary,
               **extra, "files": files}

@@ -1,8 +1,7 @@
 """Checkpoints, on what `train` writes: a fresh process rebuilds the models through the public
 loader (`runner.load_run`, what the commands use) and predicts what the run's own arrays predict;
-wrong shapes and damaged checkpoints are refused in one line."""
+wrong shapes are refused in one line (damage: test_faults.py)."""
 
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -68,17 +67,3 @@ def test_wrong_shape_is_refused_in_one_line(smoke_run):
         C.restore(out / "checkpoints", runner.Runner(other, meta["seeds"]).template(), None, other)
     msg = str(e.value)
     assert "\n" not in msg and "Dense_0" in msg and "(32" in msg and "model.hidden" in msg
-
-
-def test_damaged_checkpoint_is_refused_in_one_line(smoke_run, tmp_path):
-    copy = tmp_path / "damaged"
-    shutil.copytree(smoke_run[0] / "checkpoints", copy / "checkpoints")
-    last = C.latest_step(copy / "checkpoints")
-    for f in (copy / "checkpoints" / str(last) / "state").rglob("*"):
-        if f.is_file() and f.stat().st_size > 0 and "/d/" in str(f):
-            f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
-    with pytest.raises(C.CheckpointError) as e:
-        runner.load_run(copy)
-    assert "\n" not in str(e.value) and "corrupt" in str(e.value)
-    with pytest.raises(C.CheckpointError, match="no checkpoint directory"):
-        runner.load_run(tmp_path / "nothing")

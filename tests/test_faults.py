@@ -1,0 +1,145 @@
+"""Fault injection on what `train` writes: kill -9 mid-phase and mid-save, a full disk, truncated
+files, flipped bytes, a second writer. Each ends in results identical to the uninterrupted run
+(metrics and every checkpoint's checksums) or in a one-line refusal with nothing lost."""
+
+import errno
+import json
+import os
+import shutil
+import signal
+
+import jax
+import numpy as np
+import pytest
+from cli_driver import inject, spawn
+
+from mjx_mbrl import checkpoint as C
+from mjx_mbrl import cli, results, runner
+
+ARGS = ["train", "--preset", "smoke", "--seeds", "2", "--no-video", "--no-progress"]
+
+
+def _rows(out):
+    return [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+
+
+def _same_as(out, ref):
+    """Every checkpoint step of `out` holds what `ref`'s does (their checksums are equal)."""
+    assert C.steps(out / "checkpoints") == C.steps(ref / "checkpoints")
+    for s in C.steps(ref / "checkpoints"):
+        assert C.checksums(out / "checkpoints", s) == C.checksums(ref / "checkpoints", s), s
+    assert _rows(out) == _rows(ref)
+
+
+def _one_line(err: str) -> str:
+    """The one message line of a refusal or failure (a resume's progress line aside)."""
+    lines = [l for l in err.strip().splitlines() if not l.startswith("resuming after")]
+    assert len(lines) == 1 and "Traceback" not in err and "Exception ignored" not in err, err
+    return lines[0]
+
+
+def _enospc(path):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+
+def _largest(step_dir):
+    return max((f for f in (step_dir / "state").rglob("*") if f.is_file()), key=lambda f: f.stat().st_size)
+
+
+def test_kill_mid_phase_and_mid_save_then_resume_is_identical(smoke_run, tmp_path, capsys):
+    """SIGKILL while phase 3 (collect) is being saved (episodes simulated, no checkpoint yet), then,
+    resumed, while step 3 is committed (its files written, the step not complete): the next resume
+    ends with the uninterrupted run's metrics and checkpoints, bit for bit. The killed processes'
+    lock file stays behind; their lock died with them, so the resume takes the folder over."""
+    ref = smoke_run[0]
+    out = tmp_path / "killed"
+    args = ARGS + ["--out", str(out)]
+    r = spawn([args], kill_at="rollout:2")
+    assert r.returncode == -signal.SIGKILL, r.stderr
+    assert C.steps(out / "checkpoints") == [1, 2] and _rows(out) == _rows(ref)[:2]
+    assert (out / ".lock").exists()
+    assert cli.main(args) == 2 and "--resume" in _one_line(capsys.readouterr().err)
+    r = spawn([args + ["--resume"]], kill_at="commit:1")
+    assert r.returncode == -signal.SIGKILL and "resuming after phase 2/4" in r.stderr, r.stderr
+    assert C.steps(out / "checkpoints") == [1, 2]
+    assert cli.main(args + ["--resume"]) == 0
+    assert "resuming after phase 2/4" in capsys.readouterr().err
+    _same_as(out, ref)
+
+
+def test_a_full_disk_fails_in_one_line_and_loses_nothing(smoke_run, tmp_path, capsys):
+    """No space left while step 3 is committed, then while metrics.jsonl is replaced: one line and
+    exit 1 each time, the steps before and the old metrics intact; the resume after is identical."""
+    ref = smoke_run[0]
+    out = tmp_path / "full"
+    shutil.copytree(ref / "checkpoints", out / "checkpoints")
+    for s in (3, 4):
+        shutil.rmtree(out / "checkpoints" / str(s))
+    args = ARGS + ["--out", str(out), "--resume"]
+    with inject("commit", 1, _enospc):
+        assert cli.main(args) == 1
+    assert "No space left on device" in _one_line(capsys.readouterr().err)
+    assert C.steps(out / "checkpoints") == [1, 2] and _rows(out) == _rows(ref)[:2]
+    with inject("write", 2, _enospc):  # 1: the resume's rewrite of metrics.jsonl; 2: after step 3
+        assert cli.main(args) == 1
+    capsys.readouterr()
+    assert C.steps(out / "checkpoints") == [1, 2, 3] and _rows(out) == _rows(ref)[:2]
+    assert cli.main(args) == 0
+    _same_as(out, ref)
+
+
+def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capsys):
+    """Step 4 truncated, step 3 with 64 flipped bytes (same size): the loader says so in one line and
+    uses step 2 (the same arrays as the intact copy's); --resume sets 3 and 4 aside and ends
+    identical to the uninterrupted run."""
+    ref = smoke_run[0]
+    out = tmp_path / "damaged"
+    shutil.copytree(ref / "checkpoints", out / "checkpoints")
+    f = _largest(out / "checkpoints" / "4")
+    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+    f = _largest(out / "checkpoints" / "3")
+    data = bytearray(f.read_bytes())
+    data[len(data) // 2: len(data) // 2 + 64] = bytes(b ^ 0xFF for b in data[len(data) // 2: len(data) // 2 + 64])
+    f.write_bytes(bytes(data))
+
+    cfg, rs, meta = runner.load_run(out)
+    line = _one_line(capsys.readouterr().err)
+    assert "step 4 is" in line and "and 1 newer damaged steps" in line and "using step 2" in line, line
+    intact = C.restore(ref / "checkpoints", runner.Runner(cfg, 2).template(), 2)
+    for x, y in zip(jax.tree.leaves(rs), jax.tree.leaves(intact)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    with pytest.raises(C.Damaged, match="does not match its checksum"):
+        C.restore(out / "checkpoints", runner.Runner(cfg, 2).template(), 3)
+
+    assert cli.main(ARGS + ["--out", str(out), "--resume"]) == 0
+    assert "using step 2" in capsys.readouterr().err
+    assert sorted(p.name for p in (out / "checkpoints-damaged").iterdir()) == ["3", "4"]
+    _same_as(out, ref)
+
+
+def test_damaged_meta_is_found_and_no_intact_step_is_one_line(smoke_run, tmp_path):
+    """A changed value in a step's JSON (still valid JSON) fails its checksum, and the config comes
+    from the newest intact step; with every step damaged, loading is refused in one line."""
+    ref = smoke_run[0]
+    out = tmp_path / "meta"
+    shutil.copytree(ref / "checkpoints", out / "checkpoints")
+    for s in (4, 3, 2, 1):
+        f = next(p for p in (out / "checkpoints" / str(s) / "meta").iterdir() if "commit" not in p.name)
+        f.write_text(f.read_text().replace('"episode": 0', '"episode": 7', 1))
+        with pytest.raises(C.Damaged, match="metadata does not match its checksum"):
+            C.load_meta(out / "checkpoints", s)
+        if s > 1:
+            assert C.load_meta(out / "checkpoints")[0] == s - 1
+    with pytest.raises(C.CheckpointError) as e:
+        runner.load_run(out)
+    assert "\n" not in str(e.value) and "no intact checkpoint" in str(e.value)
+
+
+def test_a_second_writer_to_a_run_folder_is_refused(tmp_path, capsys):
+    """While a run holds its folder (here: this test, through a second open file, which flock treats
+    as another owner), `train` into it is refused in one line and writes nothing there."""
+    out = tmp_path / "o"
+    with results.exclusive(out):
+        assert cli.main(ARGS + ["--out", str(out)]) == 2
+        assert "being written by another run" in _one_line(capsys.readouterr().err)
+    assert [p.name for p in out.iterdir()] == [".lock"]
