@@ -12,10 +12,14 @@ with one line (`Damaged`); `load` then falls back to the newest intact step and 
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
+import os
 import shutil
 import sys
+import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
 
@@ -166,7 +170,8 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
         one = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=one), template)
         try:
-            tree = _ocp_restore(mngr, step, state=_ocp().args.StandardRestore(abstract))["state"]
+            with _quiet_on_failure():
+                tree = _ocp_restore(mngr, step, state=_ocp().args.StandardRestore(abstract))["state"]
         except Exception as e:
             raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
     finally:
@@ -178,6 +183,49 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
             more = f" (and {len(bad) - 1} more arrays)" if len(bad) > 1 else ""
             raise Damaged(f"checkpoint {directory} step {step} is damaged: {bad[0]}{more} does not match its checksum")
     return tree
+
+
+@contextlib.contextmanager
+def _quiet_on_failure():
+    """Orbax reads arrays concurrently under asyncio: when one read fails (a truncated file), the
+    event loop closes while TensorStore still completes the others, and each completion prints a
+    traceback ("Event loop is closed") from its thread; each abandoned read coroutine prints
+    another when it is freed ("Exception ignored in"). Hold what is written to stderr (the file
+    descriptor: the threads write there) while the restore runs and pass it on if it succeeds; if it
+    fails, wait for the stragglers, drop their noise, and from then on drop the abandoned reads'."""
+    sys.stderr.flush()
+    held, saved = tempfile.TemporaryFile(), os.dup(2)
+    os.dup2(held.fileno(), 2)
+    failed = False
+    try:
+        yield
+    except BaseException:
+        failed = True
+        raise
+    finally:
+        if failed:
+            size, still = -1, 0
+            while still < 3:  # until 30 ms pass with nothing new written
+                time.sleep(0.01)
+                now = os.fstat(held.fileno()).st_size
+                still, size = (still + 1 if now == size else 0), now
+            if not getattr(sys.unraisablehook, "drops_orbax_reads", False):
+                sys.unraisablehook = _dropping_orbax_reads(sys.unraisablehook)
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        if not failed:
+            held.seek(0)
+            sys.stderr.write(held.read().decode(errors="replace"))
+        held.close()
+
+
+def _dropping_orbax_reads(hook):
+    def drop(unraisable):
+        if getattr(unraisable.object, "__qualname__", "") != "_read_array_index_and_device_put":
+            hook(unraisable)
+    drop.drops_orbax_reads = True
+    return drop
 
 
 class Loaded(NamedTuple):
@@ -204,7 +252,8 @@ def load(directory, template_for: Callable[[int, Config, dict], Any], cfg: Confi
             also = f" (and {len(damaged) - 1} newer damaged steps)" if len(damaged) > 1 else ""
             print(f"mjx-mbrl: {damaged[0]}{also}; using step {step}, the newest intact one", file=sys.stderr)
         return Loaded(step, saved_cfg, meta, tree)
-    raise CheckpointError(f"no intact checkpoint in {directory}: {damaged[-1]}" if damaged else
+    raise CheckpointError(f"no intact checkpoint in {directory}: all {len(damaged)} steps are damaged (the newest: "
+                          f"{str(damaged[0]).replace(f'checkpoint {directory} ', '')})" if damaged else
                           f"no complete checkpoint in {directory}")
 
 
@@ -293,7 +342,7 @@ def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
 
 
 def _brief(e: Exception) -> str:
-    text = str(e).strip().splitlines()
+    text = str(e).split(". See full TensorStore details")[0].strip().splitlines()
     return f"{type(e).__name__}: {text[0][:160]}" if text else type(e).__name__
 
 

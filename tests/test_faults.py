@@ -3,6 +3,7 @@ files, flipped bytes, a second writer. Each ends in results identical to the uni
 (metrics and every checkpoint's checksums) or in a one-line refusal with nothing lost."""
 
 import errno
+import gc
 import json
 import os
 import shutil
@@ -88,7 +89,7 @@ def test_a_full_disk_fails_in_one_line_and_loses_nothing(smoke_run, tmp_path, ca
     _same_as(out, ref)
 
 
-def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capsys):
+def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capfd):
     """Step 4 truncated, step 3 with 64 flipped bytes (same size): the loader says so in one line and
     uses step 2 (the same arrays as the intact copy's); --resume sets 3 and 4 aside and ends
     identical to the uninterrupted run."""
@@ -102,8 +103,9 @@ def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capsys):
     data[len(data) // 2: len(data) // 2 + 64] = bytes(b ^ 0xFF for b in data[len(data) // 2: len(data) // 2 + 64])
     f.write_bytes(bytes(data))
 
-    cfg, rs, meta = runner.load_run(out)
-    line = _one_line(capsys.readouterr().err)
+    cfg, rs, _ = runner.load_run(out)
+    gc.collect()  # the truncated step's abandoned reads: freed quietly
+    line = _one_line(capfd.readouterr().err)  # at the file descriptor: TensorStore's threads write there
     assert "step 4 is" in line and "and 1 newer damaged steps" in line and "using step 2" in line, line
     intact = C.restore(ref / "checkpoints", runner.Runner(cfg, 2).template(), 2)
     for x, y in zip(jax.tree.leaves(rs), jax.tree.leaves(intact)):
@@ -112,7 +114,7 @@ def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capsys):
         C.restore(out / "checkpoints", runner.Runner(cfg, 2).template(), 3)
 
     assert cli.main(ARGS + ["--out", str(out), "--resume"]) == 0
-    assert "using step 2" in capsys.readouterr().err
+    assert "using step 2" in capfd.readouterr().err
     assert sorted(p.name for p in (out / "checkpoints-damaged").iterdir()) == ["3", "4"]
     _same_as(out, ref)
 

@@ -1,4 +1,4 @@
-"""Videos written by the package read back with the pinned mediapy."""
+"""Videos written by the package read back with the pinned mediapy; `render` takes only rollouts."""
 
 import numpy as np
 
@@ -18,3 +18,16 @@ def test_written_video_reads_back(tmp_path):
     assert back.shape == frames.shape
     np.testing.assert_allclose(back.reshape(12, -1).mean(1), frames.reshape(12, -1).mean(1), atol=3)
     assert read_video(path).shape == frames.shape
+
+
+def test_render_refuses_what_is_not_a_rollout(smoke_run, tmp_path, capsys):
+    """A run's other files (JSON lines, a PNG, an npz without episodes) are refused in one line."""
+    from mjx_mbrl import cli
+
+    out = smoke_run[0]
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    for f in (out / "metrics.jsonl", out / "gait.png", tmp_path / "other.npz"):
+        assert cli.main(["render", str(f), "--out", str(tmp_path / "x.mp4")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "is not a saved rollout" in err[0], err
+    assert not (tmp_path / "x.mp4").exists()
