@@ -51,7 +51,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     key = jax.random.PRNGKey(args.seed)
     t0 = time.perf_counter()
-    episodes = jax.jit(jax.vmap(lambda k: loop.explore_episode(robot, cfg, k)))(
+    episodes = jax.jit(jax.vmap(lambda k: loop.explore_episode(robot, cfg, k, loop.knobs(cfg))))(
         jax.random.split(key, args.episodes + args.test_episodes))
     print(f"collected {args.episodes + args.test_episodes} episodes in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     buf = B.empty(args.episodes, cfg.episode_steps, 18, 12)
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
         model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
         state = D.init_train_state(model, mcfg, jax.random.fold_in(key, 1))
         t0 = time.perf_counter()
-        state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k))(state, buf, jax.random.fold_in(key, 2))
+        state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.fold_in(key, 2))
         pred = jax.vmap(lambda h, a: D.open_loop(model, state.best, h, a))(hist0, acts)
         err = np.asarray(jax.vmap(lambda p, t: D.open_loop_error(model, p, t))(pred, true)).mean(0)
         preds[f"n = {n}"] = np.asarray(pred[0, :, 0])

@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     robot = Robot(cfg.robot, cfg.tg)
     ctrl = controllers.oracle_controller(cfg, robot)
     t0 = time.perf_counter()
-    eps, _ = jax.jit(jax.vmap(lambda k: loop.mpc_episode(robot, cfg, ctrl, k)))(
+    eps, _ = jax.jit(jax.vmap(lambda k: loop.mpc_episode(robot, cfg, ctrl, k, loop.knobs(cfg))))(
         jax.random.split(jax.random.PRNGKey(0), args.seeds))
     jax.block_until_ready(eps)
     wall = time.perf_counter() - t0

@@ -22,7 +22,7 @@ def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
     actions = jnp.tile(tg.nominal_action(cfg.tg), (steps, envs, 1))
     step = jax.vmap(robot.step)
     run = jax.jit(lambda s, a: rollout(step, s, a, lambda s, a: s.done)[0].data.qpos)
-    state = jax.jit(jax.vmap(robot.reset))(keys)
+    state = jax.jit(jax.vmap(lambda k: robot.reset(k, True)))(keys)
     t0 = time.perf_counter()
     compiled = run.lower(state, actions).compile()
     compile_s = time.perf_counter() - t0
@@ -71,7 +71,7 @@ def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int
     buf = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, O.DIM)), actions=jax.random.normal(key, (36, steps, 12)),
                    length=jnp.full((36,), steps, jnp.int32), count=jnp.array(36, jnp.int32))
     state = D.init_train_state(model, mcfg, key)
-    run = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k)[0].params.net)
+    run = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, n)[0].params.net)
     t0 = time.perf_counter()
     compiled = run.lower(state, buf, key).compile()
     compile_s = time.perf_counter() - t0
@@ -103,8 +103,10 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
     start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
 
+    kn = cem.knobs(cfg.cem)
+
     def one(key):
-        return cem.plan(cfg.cem, ctrl.step, ctrl.reward, start, mean, key, ctrl.low, ctrl.high).mean
+        return ctrl.planner.plan(ctrl.planner.init(mean, key), start, kn)[1].mean
 
     fn = jax.jit(jax.vmap(one)) if seeds > 1 else jax.jit(one)
     keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)

@@ -1,7 +1,7 @@
 """Cross-entropy method with time-correlated sampling noise (paper Sec. 3.2, Eq. 3-4).
 
-The planner knows nothing of the robot: it takes a step function, a reward function and an
-initial state.
+The planner knows nothing of the robot: `CEM` takes a step function, a reward function and action
+bounds; `CEM.plan` a start state, a `PlannerState` (warm start, spread, key) and the knobs.
 
 Sweeps vary gamma, the horizon and the iteration count inside one compiled graph: `Knobs` carries
 them as traced values, while CEMConfig.horizon and CEMConfig.iterations fix the array sizes. A
@@ -32,8 +32,9 @@ class Knobs:
     iterations: jax.Array  # () int32 <= CEMConfig.iterations
 
 
-def knobs(cfg: CEMConfig) -> Knobs:
-    return Knobs(jnp.float32(cfg.gamma), jnp.int32(cfg.horizon), jnp.int32(cfg.iterations))
+def knobs(ccfg: CEMConfig) -> Knobs:
+    """The config's own values (built once at the top: runner, sweep, tests)."""
+    return Knobs(jnp.float32(ccfg.gamma), jnp.int32(ccfg.horizon), jnp.int32(ccfg.iterations))
 
 
 def correlated_noise(key, shape, gamma):
@@ -70,39 +71,81 @@ def sequence_return(step: Callable, reward: Callable, state, actions, unroll: in
     return jnp.sum(jnp.where(jnp.arange(r.shape[0]) < horizon, r, 0.0))
 
 
-def plan(cfg: CEMConfig, step: Callable, reward: Callable, state, mean, key, low, high,
-         kn: Knobs | None = None) -> CEMResult:
-    """Maximise the return of an H-step action sequence from `state` by CEM.
+@struct.dataclass
+class PlannerState:
+    """Where the next plan starts: the sampling distribution and the planner's own key stream."""
 
-    step(state, action) -> state and reward(state, action) -> () define the problem; `mean` (H, A)
-    is the warm start; samples a_t = mu_t + sigma_t n_t with time-correlated n (Eq. 3-4), clipped
-    to [low, high]. `kn` (default: cfg's values) sets gamma, the rewarded horizon and the
-    iterations run; iteration i draws its key as split(key, cfg.iterations)[i]."""
-    kn = knobs(cfg) if kn is None else kn
-    half = 0.5 * (high - low)
-    std0 = jnp.broadcast_to(cfg.init_std * half, mean.shape)
-    floor = cfg.min_std * half
-    evaluate = jax.vmap(lambda a: sequence_return(step, reward, state, a, cfg.unroll, kn.horizon))
+    mean: jax.Array  # (H, A) warm start
+    std: jax.Array  # (H, A)
+    key: jax.Array  # plan c draws its key as fold_in(key, c)
+    count: jax.Array  # () int32 plans made so far
 
-    def iteration(carry, x):
-        i, k = x
-        mu, sigma, best, best_r = carry
-        noise = correlated_noise(k, (cfg.population,) + mu.shape, kn.gamma)
-        samples = jnp.clip(mu + sigma * noise, low, high)
-        returns = evaluate(samples)
-        top, idx = jax.lax.top_k(returns, cfg.elites)
-        elite = samples[idx]
-        better = top[0] > best_r
-        new = (elite.mean(0), jnp.maximum(elite.std(0), floor), jnp.where(better, elite[0], best),
-               jnp.where(better, top[0], best_r))
-        active = i < kn.iterations
-        carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
-        return carry, jnp.where(active, jnp.mean(top), jnp.nan)
 
-    (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
-        iteration, (mean, std0, mean, -jnp.inf),
-        (jnp.arange(cfg.iterations), jax.random.split(key, cfg.iterations)))
-    return CEMResult(mu, sigma, best, best_r, elite_returns)
+@struct.dataclass
+class CEM:
+    """The planner, in the style of Hydrax's controllers: sizes as attributes, a pytree state,
+    `init` / `plan`. `step(state, action) -> state` and `reward(state, action) -> ()` define the
+    problem; actions are clipped to [low, high]."""
+
+    config: CEMConfig = struct.field(pytree_node=False)
+    step: Callable = struct.field(pytree_node=False)
+    reward: Callable = struct.field(pytree_node=False)
+    low: jax.Array = None  # (A,)
+    high: jax.Array = None
+
+    @property
+    def horizon(self) -> int:
+        return self.config.horizon
+
+    @property
+    def population(self) -> int:
+        return self.config.population
+
+    @property
+    def iterations(self) -> int:
+        return self.config.iterations
+
+    def _std0(self, mean):
+        return jnp.broadcast_to(self.config.init_std * (0.5 * (self.high - self.low)), mean.shape)
+
+    def init(self, mean, key) -> PlannerState:
+        """The first plan's start: warm start `mean` (H, A), the initial spread, `key`."""
+        return PlannerState(mean, self._std0(mean), key, jnp.zeros((), jnp.int32))
+
+    def plan(self, ps: PlannerState, state, kn: Knobs) -> tuple[PlannerState, CEMResult]:
+        """Maximise the return of an H-step action sequence from `state`: samples
+        a_t = mu_t + sigma_t n_t with time-correlated n (Eq. 3-4), clipped to the bounds; `kn` sets
+        gamma, the rewarded horizon and the iterations run; iteration i of this plan draws its key
+        as split(fold_in(ps.key, ps.count), iterations)[i]. Returns the state after it (the plan
+        as its mean) and the result."""
+        c, low, high = self.config, self.low, self.high
+        floor = c.min_std * (0.5 * (high - low))
+        evaluate = jax.vmap(lambda a: sequence_return(self.step, self.reward, state, a, c.unroll, kn.horizon))
+
+        def iteration(carry, x):
+            i, k = x
+            mu, sigma, best, best_r = carry
+            noise = correlated_noise(k, (c.population,) + mu.shape, kn.gamma)
+            samples = jnp.clip(mu + sigma * noise, low, high)
+            returns = evaluate(samples)
+            top, idx = jax.lax.top_k(returns, c.elites)
+            elite = samples[idx]
+            better = top[0] > best_r
+            new = (elite.mean(0), jnp.maximum(elite.std(0), floor), jnp.where(better, elite[0], best),
+                   jnp.where(better, top[0], best_r))
+            active = i < kn.iterations
+            carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
+            return carry, jnp.where(active, jnp.mean(top), jnp.nan)
+
+        key = jax.random.fold_in(ps.key, ps.count)
+        (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
+            iteration, (ps.mean, ps.std, ps.mean, -jnp.inf),
+            (jnp.arange(c.iterations), jax.random.split(key, c.iterations)))
+        return ps.replace(mean=mu, std=sigma, count=ps.count + 1), CEMResult(mu, sigma, best, best_r, elite_returns)
+
+    def warm_start(self, ps: PlannerState, k: int, horizon) -> PlannerState:
+        """The next plan's start, k steps later: the plan shifted (`shift`), the spread reset."""
+        return ps.replace(mean=shift(ps.mean, k, horizon), std=self._std0(ps.mean))
 
 
 def shift(mean, k: int, horizon=None):

@@ -35,7 +35,17 @@ def build_parser() -> argparse.ArgumentParser:
         prog="mjx-mbrl",
         description="Model-based RL for the Minitaur quadruped (Yang et al., CoRL 2019) on MuJoCo MJX.")
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
+    _demo_args(sub)
+    _train_args(sub)
+    _zero_shot_args(sub)
+    _baseline_args(sub)
+    _sweep_args(sub)
+    _render_args(sub)
+    _bench_args(sub)
+    return p
 
+
+def _demo_args(sub) -> None:
     d = sub.add_parser(
         "demo", help="open-loop TG gait: MP4 and extension-vs-time plot (paper Fig. 3b)",
         description="Run the open-loop trajectory generators (zero residuals, nominal phase rate) "
@@ -47,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
     d.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
 
+
+def _train_args(sub) -> None:
     t = sub.add_parser(
         "train", help="learn to walk from scratch: explore, then alternate MPC collection and retraining",
         description="The paper's learning loop: initial exploration episodes, then rounds of MPC "
@@ -64,6 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a config field, e.g. --set cem.horizon=50 (repeatable)")
 
+
+def _zero_shot_args(sub) -> None:
     z = sub.add_parser(
         "zero-shot", help="plan for a new reward through a trained model (no new data, no training)",
         description="Load the model and normaliser from a `train` checkpoint and run the MPC "
@@ -83,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a field of the checkpoint's config that leaves the model's shape "
                         "alone, e.g. --set task.yaw_rate=10 or --set cem.population=200 (repeatable)")
 
+
+def _baseline_args(sub) -> None:
     bl = sub.add_parser(
         "baseline", help="model-free baselines on the same robot: Brax PPO or SAC (paper Fig. 7)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -109,6 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a config field, e.g. --set ppo.num_envs=2048 or --set tg.enabled=false "
                          "(the raw-motor variant: 8 leg-pose commands, no TG) (repeatable)")
 
+
+def _sweep_args(sub) -> None:
     w = sub.add_parser(
         "sweep", help="ablation sweeps: settings x seeds in one vmapped graph (paper Table 1, Fig. 6)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -147,6 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+
+def _render_args(sub) -> None:
     r = sub.add_parser(
         "render", help="render a saved rollout to MP4 (optionally two side by side)",
         description="Render one episode of a saved rollout (rollout_latest.npz from train, zero-shot or "
@@ -163,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--episode", type=int, default=-1, help="episode index within the file (default: last)")
     r.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path (default: rollout.mp4)")
 
+
+def _bench_args(sub) -> None:
     b = sub.add_parser("bench", help="speed measurements", description="Speed measurements.")
     bsub = b.add_subparsers(dest="what", required=True, metavar="WHAT")
     bs = bsub.add_parser(
@@ -202,7 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     bc.add_argument("--dir", type=Path, default=Path("bench_checkpoint"),
                     help="scratch folder, removed afterwards (default: ./bench_checkpoint)")
     bc.add_argument("--json", action="store_true", help="print one JSON object per seed count")
-    return p
+
 
 
 def _out_problem(path: Path, folder: bool) -> str | None:

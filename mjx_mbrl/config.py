@@ -1,7 +1,8 @@
 """Frozen configuration with presets: `paper()` carries the paper's numbers, `smoke()` is for tests.
 
-Every field that can be wrong is checked by `validate()`, which raises `ConfigError` with a one-line
-message naming the field, before anything is compiled.
+Every field that can be wrong is checked by `validate()` (each section's `check()`, then the
+ranges across sections), which raises `ConfigError` with a one-line message naming the field,
+before anything is compiled. Serialising and `--set` overrides: overrides.py.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mjx_mbrl import tasks
+from mjx_mbrl import overrides, tasks
 from mjx_mbrl.errors import ConfigError  # noqa: F401  (re-exported: callers import it from here)
 
 
@@ -46,6 +47,12 @@ class TGConfig:
     def nominal_rate(self) -> float:
         return 2.0 * math.pi * self.frequency
 
+    def check(self) -> None:
+        if not 0.0 < self.stance_phase < 2.0 * math.pi:
+            raise ConfigError(f"tg.stance_phase must lie in (0, 2 pi), got {self.stance_phase}")
+        if len(self.phase_offsets) != 4:
+            raise ConfigError(f"tg.phase_offsets needs 4 values (fl, bl, fr, br), got {len(self.phase_offsets)}")
+
 
 @dataclass(frozen=True)
 class RobotConfig:
@@ -72,6 +79,15 @@ class RobotConfig:
     fall_angle: float = 0.8  # |roll| or |pitch| above this (rad)
     fall_height: float = 0.09  # base height below this (m)
 
+    def check(self) -> None:
+        for name in ("control_dt", "history", "swing_limit", "max_phase_rate", "fall_angle"):
+            _positive(f"robot.{name}", getattr(self, name))
+        if not self.extension_min < self.extension_max:
+            raise ConfigError(f"robot.extension_min ({self.extension_min}) must be below robot.extension_max "
+                              f"({self.extension_max})")
+        if not Path(self.xml_path).is_file():
+            raise ConfigError(f"robot.xml_path: no such file: {self.xml_path}")
+
 
 @dataclass(frozen=True)
 class TaskConfig:
@@ -85,6 +101,11 @@ class TaskConfig:
     yaw_rate: float = 15.0  # deg/s, the turning tasks' target magnitude
     yaw_rate_weight: float = 0.001  # per deg/s of yaw-rate error (paper Sec. 5.3)
     heading_weight: float = 0.005  # per deg of heading error (the *_heading turning tasks)
+
+    def check(self) -> None:
+        tasks.get(self.name)  # raises ConfigError naming task.name
+        _positive("task.episode_time", self.episode_time)
+        _positive("task.ramp_time", self.ramp_time)
 
 
 @dataclass(frozen=True)
@@ -102,6 +123,15 @@ class ModelConfig:
     val_windows: int = 512  # validation windows drawn per epoch (fixed draw)
     grad_clip: float = 10.0
 
+    def check(self) -> None:
+        if not all(isinstance(h, int) and h > 0 for h in self.hidden):
+            raise ConfigError(f"model.hidden must be positive integers, got {self.hidden}")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"model.activation: unknown {self.activation!r}; known: {', '.join(ACTIVATIONS)}")
+        for name in ("multi_step", "learning_rate", "batch_size", "epochs", "steps_per_epoch", "val_every",
+                     "val_windows", "grad_clip"):
+            _positive(f"model.{name}", getattr(self, name))
+
 
 @dataclass(frozen=True)
 class ExploreConfig:
@@ -112,6 +142,14 @@ class ExploreConfig:
     extension_std: float = 0.15
     rate_std: float = 3.0  # rad/s around the TG's nominal rate
     gamma: float = 0.95  # time correlation of the noise (Eq. 3 with a slow filter)
+
+    def check(self) -> None:
+        _positive("explore.episodes", self.episodes)
+        for name in ("swing_std", "extension_std", "rate_std"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"explore.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"explore.gamma must lie in [0, 1), got {self.gamma}")
 
 
 @dataclass(frozen=True)
@@ -127,6 +165,14 @@ class CEMConfig:
     min_std: float = 0.02  # std floor, same units
     unroll: int = 1  # scan unrolling of the planning rollouts (a speed knob; results unchanged)
 
+    def check(self) -> None:
+        for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll"):
+            _positive(f"cem.{name}", getattr(self, name))
+        if self.elites > self.population:
+            raise ConfigError(f"cem.elites ({self.elites}) exceeds cem.population ({self.population})")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"cem.gamma must lie in [0, 1), got {self.gamma}")
+
 
 @dataclass(frozen=True)
 class MPCConfig:
@@ -136,6 +182,14 @@ class MPCConfig:
     replan_every: int = 12  # control steps (72 ms)
     latency: int = 10  # control steps the planner takes (under 60 ms)
 
+    def check(self) -> None:
+        if self.mode not in MPC_MODES:
+            raise ConfigError(f"mpc.mode: unknown {self.mode!r}; known: {', '.join(MPC_MODES)}")
+        _positive("mpc.replan_every", self.replan_every)
+        if not 0 <= self.latency <= self.replan_every:
+            raise ConfigError(f"mpc.latency ({self.latency}) must lie in [0, mpc.replan_every = "
+                              f"{self.replan_every}]")
+
 
 @dataclass(frozen=True)
 class LoopConfig:
@@ -144,12 +198,19 @@ class LoopConfig:
     total_episodes: int = 36  # exploration episodes included (45,000 control steps)
     episodes_per_round: int = 3  # MPC episodes collected with one model (retrain every 3)
 
+    def check(self) -> None:
+        _positive("loop.total_episodes", self.total_episodes)
+        _positive("loop.episodes_per_round", self.episodes_per_round)
+
 
 @dataclass(frozen=True)
 class BufferConfig:
     """On-device replay buffer: whole episodes, fixed capacity."""
 
     capacity: int = 36  # episodes; the paper protocol collects 36 (45,000 transitions)
+
+    def check(self) -> None:
+        _positive("buffer.capacity", self.capacity)
 
 
 @dataclass(frozen=True)
@@ -180,6 +241,12 @@ class PPOConfig:
         """Environment steps of one PPO training step."""
         return self.batch_size * self.unroll_length * self.num_minibatches
 
+    def check(self) -> None:
+        _check_learner("ppo", self)
+        if (self.batch_size * self.num_minibatches) % self.num_envs:
+            raise ConfigError(f"ppo.batch_size x ppo.num_minibatches ({self.batch_size * self.num_minibatches}) "
+                              f"must be a multiple of ppo.num_envs ({self.num_envs})")
+
 
 @dataclass(frozen=True)
 class SACConfig:
@@ -198,6 +265,12 @@ class SACConfig:
     hidden: tuple[int, ...] = (256, 256)
     num_evals: int = 20
     num_eval_envs: int = 128
+
+    def check(self) -> None:
+        _check_learner("sac", self)
+        if self.min_replay_size >= self.max_replay_size:
+            raise ConfigError(f"sac.min_replay_size ({self.min_replay_size}) must be below "
+                              f"sac.max_replay_size ({self.max_replay_size})")
 
 
 @dataclass(frozen=True)
@@ -251,159 +324,74 @@ class Config:
         return dataclasses.replace(self, **changes)
 
     def validate(self) -> "Config":
+        """Every number finite, each section's own ranges, then what ties sections together."""
         _finite(self)
-        r, tg, task = self.robot, self.tg, self.task
-        _positive("robot.control_dt", r.control_dt)
-        _positive("robot.history", r.history)
-        _positive("robot.swing_limit", r.swing_limit)
-        _positive("robot.max_phase_rate", r.max_phase_rate)
-        _positive("robot.fall_angle", r.fall_angle)
-        if not r.extension_min < r.extension_max:
-            raise ConfigError(
-                f"robot.extension_min ({r.extension_min}) must be below robot.extension_max "
-                f"({r.extension_max})")
-        if not Path(r.xml_path).is_file():
-            raise ConfigError(f"robot.xml_path: no such file: {r.xml_path}")
-        if not 0.0 < tg.stance_phase < 2.0 * math.pi:
-            raise ConfigError(f"tg.stance_phase must lie in (0, 2 pi), got {tg.stance_phase}")
-        if len(tg.phase_offsets) != 4:
-            raise ConfigError(f"tg.phase_offsets needs 4 values (fl, bl, fr, br), got {len(tg.phase_offsets)}")
-        if not 0.0 <= tg.nominal_rate <= r.max_phase_rate:
-            raise ConfigError(
-                f"tg.frequency ({tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
-        tasks.get(task.name)  # raises ConfigError naming task.name
-        _positive("task.episode_time", task.episode_time)
-        _positive("task.ramp_time", task.ramp_time)
-        if task.episode_time < r.control_dt:
-            raise ConfigError("task.episode_time is shorter than one robot.control_dt")
-        md = self.model
-        if not all(isinstance(h, int) and h > 0 for h in md.hidden):
-            raise ConfigError(f"model.hidden must be positive integers, got {md.hidden}")
-        if md.activation not in ACTIVATIONS:
-            raise ConfigError(f"model.activation: unknown {md.activation!r}; known: {', '.join(ACTIVATIONS)}")
-        _positive("model.multi_step", md.multi_step)
-        if md.multi_step > self.episode_steps:
-            raise ConfigError(f"model.multi_step ({md.multi_step}) is longer than an episode "
-                              f"({self.episode_steps} steps)")
-        for name in ("learning_rate", "batch_size", "epochs", "steps_per_epoch", "val_every",
-                     "val_windows", "grad_clip"):
-            _positive(f"model.{name}", getattr(md, name))
-        _positive("buffer.capacity", self.buffer.capacity)
-        c, mpc = self.cem, self.mpc
-        for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll"):
-            _positive(f"cem.{name}", getattr(c, name))
-        if c.elites > c.population:
-            raise ConfigError(f"cem.elites ({c.elites}) exceeds cem.population ({c.population})")
-        if not 0.0 <= c.gamma < 1.0:
-            raise ConfigError(f"cem.gamma must lie in [0, 1), got {c.gamma}")
-        if mpc.mode not in MPC_MODES:
-            raise ConfigError(f"mpc.mode: unknown {mpc.mode!r}; known: {', '.join(MPC_MODES)}")
-        _positive("mpc.replan_every", mpc.replan_every)
-        if mpc.replan_every > c.horizon:
-            raise ConfigError(f"mpc.replan_every ({mpc.replan_every}) is longer than cem.horizon ({c.horizon})")
-        if not 0 <= mpc.latency <= mpc.replan_every:
-            raise ConfigError(f"mpc.latency ({mpc.latency}) must lie in [0, mpc.replan_every = {mpc.replan_every}]")
-        if mpc.latency + mpc.replan_every > c.horizon:
-            raise ConfigError(f"mpc.latency + mpc.replan_every ({mpc.latency + mpc.replan_every}) exceeds "
-                              f"cem.horizon ({c.horizon}): a plan would run out before the next one lands")
-        lp, ex = self.loop, self.explore
-        _positive("loop.total_episodes", lp.total_episodes)
-        _positive("loop.episodes_per_round", lp.episodes_per_round)
-        _positive("explore.episodes", ex.episodes)
-        if ex.episodes > lp.total_episodes or (lp.total_episodes - ex.episodes) % lp.episodes_per_round:
-            raise ConfigError(
-                f"loop.total_episodes ({lp.total_episodes}) minus explore.episodes ({ex.episodes}) must be "
-                f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
-        if self.buffer.capacity < lp.total_episodes:
-            raise ConfigError(f"buffer.capacity ({self.buffer.capacity}) must hold loop.total_episodes "
-                              f"({lp.total_episodes})")
-        for name in ("swing_std", "extension_std", "rate_std"):
-            if getattr(ex, name) < 0:
-                raise ConfigError(f"explore.{name} must be >= 0, got {getattr(ex, name)}")
-        if not 0.0 <= ex.gamma < 1.0:
-            raise ConfigError(f"explore.gamma must lie in [0, 1), got {ex.gamma}")
-        for section in ("ppo", "sac"):
-            sub = getattr(self, section)
-            for f in dataclasses.fields(sub):
-                value = getattr(sub, f.name)
-                if isinstance(value, tuple):
-                    if not value or not all(isinstance(h, int) and h > 0 for h in value):
-                        raise ConfigError(f"{section}.{f.name} must be positive integers, got {value}")
-                elif f.name != "min_replay_size" or value < 0:
-                    _positive(f"{section}.{f.name}", value)
-            if not sub.discounting < 1.0:
-                raise ConfigError(f"{section}.discounting must lie in (0, 1), got {sub.discounting}")
-        p = self.ppo
-        if (p.batch_size * p.num_minibatches) % p.num_envs:
-            raise ConfigError(f"ppo.batch_size x ppo.num_minibatches ({p.batch_size * p.num_minibatches}) must be "
-                              f"a multiple of ppo.num_envs ({p.num_envs})")
-        if self.sac.min_replay_size >= self.sac.max_replay_size:
-            raise ConfigError(f"sac.min_replay_size ({self.sac.min_replay_size}) must be below "
-                              f"sac.max_replay_size ({self.sac.max_replay_size})")
+        for sec in dataclasses.fields(self):
+            getattr(self, sec.name).check()
+        _check_across(self)
         return self
 
+    # serialising and --set overrides: mjx_mbrl/overrides.py
     def override(self, assignments: list[str]) -> "Config":
         """Apply "section.field=value" strings (e.g. "cem.horizon=50", "model.hidden=128,128")."""
-        cfg = self
-        for text in assignments:
-            if "=" not in text:
-                raise ConfigError(f"--set expects section.field=value, got {text!r}")
-            path, value = text.split("=", 1)
-            section, _, name = path.partition(".")
-            sub = getattr(cfg, section, None) if section else None
-            if not dataclasses.is_dataclass(sub) or not name or not hasattr(sub, name):
-                known = ", ".join(f.name for f in dataclasses.fields(Config))
-                raise ConfigError(f"--set: unknown field {path!r} (sections: {known})")
-            current = getattr(sub, name)
-            try:
-                if isinstance(current, bool):
-                    if value.lower() not in ("true", "false", "1", "0"):
-                        raise ValueError
-                    new = value.lower() in ("true", "1")
-                elif isinstance(current, tuple):
-                    new = tuple(type(current[0] if current else 0.0)(v) for v in value.split(",") if v)
-                else:
-                    new = type(current)(value)
-            except ValueError:
-                raise ConfigError(f"{path}: cannot read {value!r} as {type(current).__name__}") from None
-            cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sub, **{name: new})})
-        return cfg
+        return overrides.apply(self, assignments)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     def portable_dict(self) -> dict:
         """to_dict without machine-specific paths: for comparing configs across machines."""
-        d = self.to_dict()
-        d["robot"].pop("xml_path")
-        return d
+        return overrides.portable(self)
 
     def differences(self, other: "Config") -> list[str]:
         """'section.field' of every (portable) field where the two configs differ."""
-        a, b = self.portable_dict(), other.portable_dict()
-        return [f"{s}.{f}" for s in a for f in a[s] if a[s][f] != b.get(s, {}).get(f)]
+        return overrides.differences(self, other)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
         """Inverse of to_dict (JSON round trip: lists become tuples again)."""
-        return _from_dict(cls, d)
+        return overrides.from_dict(cls, d)
 
 
 ACTIVATIONS = ("tanh", "relu", "swish")
 MPC_MODES = ("ideal", "sync", "async")
 
 
-def _from_dict(cls, d):
-    defaults, kwargs = cls(), {}
-    for key, value in d.items():
-        if not hasattr(defaults, key):
-            raise ConfigError(f"unknown config field {cls.__name__}.{key}")
-        sub = type(getattr(defaults, key))
-        if dataclasses.is_dataclass(sub):
-            kwargs[key] = _from_dict(sub, value)
-        else:
-            kwargs[key] = tuple(value) if isinstance(value, list) else value
-    return cls(**kwargs)
+def _check_across(cfg: Config) -> None:
+    """The ranges that tie one section to another."""
+    r, c, mpc, lp, ex = cfg.robot, cfg.cem, cfg.mpc, cfg.loop, cfg.explore
+    if not 0.0 <= cfg.tg.nominal_rate <= r.max_phase_rate:
+        raise ConfigError(f"tg.frequency ({cfg.tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
+    if cfg.task.episode_time < r.control_dt:
+        raise ConfigError("task.episode_time is shorter than one robot.control_dt")
+    if cfg.model.multi_step > cfg.episode_steps:
+        raise ConfigError(f"model.multi_step ({cfg.model.multi_step}) is longer than an episode "
+                          f"({cfg.episode_steps} steps)")
+    if mpc.replan_every > c.horizon:
+        raise ConfigError(f"mpc.replan_every ({mpc.replan_every}) is longer than cem.horizon ({c.horizon})")
+    if mpc.latency + mpc.replan_every > c.horizon:
+        raise ConfigError(f"mpc.latency + mpc.replan_every ({mpc.latency + mpc.replan_every}) exceeds "
+                          f"cem.horizon ({c.horizon}): a plan would run out before the next one lands")
+    if ex.episodes > lp.total_episodes or (lp.total_episodes - ex.episodes) % lp.episodes_per_round:
+        raise ConfigError(
+            f"loop.total_episodes ({lp.total_episodes}) minus explore.episodes ({ex.episodes}) must be "
+            f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
+    if cfg.buffer.capacity < lp.total_episodes:
+        raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
+                          f"({lp.total_episodes})")
+
+
+def _check_learner(section: str, sub) -> None:
+    """A Brax learner's section: positive sizes and rates, discounting in (0, 1)."""
+    for f in dataclasses.fields(sub):
+        value = getattr(sub, f.name)
+        if isinstance(value, tuple):
+            if not value or not all(isinstance(h, int) and h > 0 for h in value):
+                raise ConfigError(f"{section}.{f.name} must be positive integers, got {value}")
+        elif f.name != "min_replay_size" or value < 0:
+            _positive(f"{section}.{f.name}", value)
+    if not sub.discounting < 1.0:
+        raise ConfigError(f"{section}.discounting must lie in (0, 1), got {sub.discounting}")
 
 
 def _finite(cfg: "Config") -> None:

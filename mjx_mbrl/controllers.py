@@ -10,6 +10,7 @@ from flax import struct
 
 from mjx_mbrl import tasks
 from mjx_mbrl.config import Config
+from mjx_mbrl.cem import CEM
 from mjx_mbrl.mpc import Controller
 
 
@@ -29,13 +30,12 @@ def task_reward(cfg: Config) -> Callable:
 
 def model_controller(cfg: Config, model, params, low, high) -> Controller:
     """Plan through the learned dynamics model (the paper's controller)."""
-    return Controller(
-        observe=lambda rs: ModelState(rs.history, rs.t),
-        step=lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1),
-        reward=task_reward(cfg), low=low, high=high)
+    step = lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1)
+    return Controller(observe=lambda rs: ModelState(rs.history, rs.t),
+                      planner=CEM(cfg.cem, step, task_reward(cfg), low, high))
 
 
 def oracle_controller(cfg: Config, robot) -> Controller:
     """Plan through the true MJX simulator: an upper bound on what a learned model can give."""
-    return Controller(observe=lambda rs: rs, step=robot.step, reward=task_reward(cfg),
-                      low=robot.action_low, high=robot.action_high)
+    return Controller(observe=lambda rs: rs,
+                      planner=CEM(cfg.cem, robot.step, task_reward(cfg), robot.action_low, robot.action_high))

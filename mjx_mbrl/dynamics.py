@@ -257,17 +257,17 @@ def init_train_state(model: Dynamics, mcfg: ModelConfig, key) -> TrainState:
     return TrainState(mp, mp, make_optimizer(mcfg).init(mp.net), jnp.zeros((), jnp.int32))
 
 
-def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step=None):
+def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step):
     """One training phase on everything in the buffer: refit the normaliser, then `epochs` epochs
     of `steps_per_epoch` Adam updates on uniformly drawn n-step windows; keep the epoch with the
     lowest loss on the held-out episodes (the training loss if none is held out yet).
-    `multi_step` (traced, <= mcfg.multi_step; default mcfg.multi_step) is the loss's n, computed
+    `multi_step` (a knob, traced, <= mcfg.multi_step) is the loss's n, computed
     inside windows padded to mcfg.multi_step so that one compile serves several n.
     Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
     opt = make_optimizer(mcfg)
     hist_len = model.spec.history
     n = mcfg.multi_step  # the windows' (padded) length
-    m = n if multi_step is None else multi_step  # the loss's n
+    m = multi_step  # the loss's n
     train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
     val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
     has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0

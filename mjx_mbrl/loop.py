@@ -23,11 +23,11 @@ class Knobs:
     plan: cem.Knobs
     mode: jax.Array  # () int32 index into config.MPC_MODES
     multi_step: jax.Array  # () int32 the loss's n, <= model.multi_step
-    tg: jax.Array  # () bool
+    use_tg: jax.Array  # () bool: the TG on (False: the planner commands leg poses directly)
 
 
 def knobs(cfg: Config) -> Knobs:
-    """The config's own values."""
+    """The config's own values, built once at the top (runner, sweep, zero-shot) and passed down."""
     return Knobs(cem.knobs(cfg.cem), mpc.mode_index(cfg.mpc.mode), jnp.int32(cfg.model.multi_step),
                  jnp.asarray(cfg.tg.enabled))
 
@@ -42,7 +42,7 @@ class Episode:
     command: jax.Array  # (T, 8) the motor angles commanded at each step
 
 
-def exploration_actions(key, cfg: Config, steps: int, use_tg=True):
+def exploration_actions(key, cfg: Config, steps: int, use_tg):
     """(steps, 12): the nominal TG action plus smooth noise on residuals and phase rates, clipped
     to the action bounds (without the TG: noise around the standing pose, rates fixed)."""
     ex = cfg.explore
@@ -69,25 +69,22 @@ def run_episode(robot: Robot, state0, actions) -> Episode:
     return assemble_episode(state0, actions, *rec)
 
 
-def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs | None = None) -> Episode:
-    kn = knobs(cfg) if kn is None else kn
+def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs) -> Episode:
     k_reset, k_act = jax.random.split(key)
-    return run_episode(robot, robot.reset(k_reset, kn.tg),
-                       exploration_actions(k_act, cfg, cfg.episode_steps, kn.tg))
+    return run_episode(robot, robot.reset(k_reset, kn.use_tg),
+                       exploration_actions(k_act, cfg, cfg.episode_steps, kn.use_tg))
 
 
-def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, mean0=None, kn: Knobs | None = None):
+def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, kn: Knobs):
     """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
     is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
-    kn = knobs(cfg) if kn is None else kn
     k_reset, k_plan = jax.random.split(key)
-    state0 = robot.reset(k_reset, kn.tg)
+    state0 = robot.reset(k_reset, kn.use_tg)
     nominal = tg.nominal_action(cfg.tg)
-    if mean0 is None:
-        mean0 = jnp.tile(nominal, (cfg.cem.horizon, 1))
+    ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
     initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
-    res = mpc.episode(cfg.mpc, cfg.cem, ctrl, robot.step, state0, k_plan, cfg.episode_steps, initial, mean0,
-                      record=_record, mode=kn.mode, plan_knobs=kn.plan)
+    res = mpc.episode(cfg.mpc, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, kn.plan, kn.mode,
+                      record=_record)
     return assemble_episode(state0, res.actions, *res.record), res
 
 
@@ -110,10 +107,9 @@ def phases(cfg: Config) -> list[str]:
     return ["explore"] + ["train", "collect"] * rounds + ["train"]
 
 
-def init_run(cfg: Config, model, key, kn: Knobs | None = None) -> RunState:
+def init_run(cfg: Config, model, key, kn: Knobs) -> RunState:
     from mjx_mbrl import buffer, dynamics
 
-    kn = knobs(cfg) if kn is None else kn
     k_model, k_run = jax.random.split(key)
     spec = model.spec
     return RunState(
@@ -152,10 +148,9 @@ def train_phase(model, cfg: Config, rs: RunState):
     return rs.replace(train=train), metrics
 
 
-def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs | None = None):
+def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs):
     """MPC episodes (vmapped over keys) planned through the learned model with `params`."""
-    kn = knobs(cfg) if kn is None else kn
-    ctrl = controllers.model_controller(cfg, model, params, *robot.bounds(kn.tg))
+    ctrl = controllers.model_controller(cfg, model, params, *robot.bounds(kn.use_tg))
     return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k, kn=kn))(keys)
 
 

@@ -24,19 +24,17 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl import cem
-from mjx_mbrl.config import MPC_MODES, CEMConfig, MPCConfig
+from mjx_mbrl.config import MPC_MODES, MPCConfig
 from mjx_mbrl.rollout import rollout
 
 
 @struct.dataclass
 class Controller:
-    """The planner's side: what it plans through and for."""
+    """The planner's side: how it sees the environment, and the planner (which holds what it plans
+    through, cem.CEM.step, and for, cem.CEM.reward)."""
 
     observe: Callable = struct.field(pytree_node=False)  # env state -> planner state
-    step: Callable = struct.field(pytree_node=False)  # planner state, action -> planner state
-    reward: Callable = struct.field(pytree_node=False)  # planner state (after the step), action -> ()
-    low: jax.Array = None  # (A,) action bounds
-    high: jax.Array = None
+    planner: cem.CEM = None
 
 
 @struct.dataclass
@@ -53,35 +51,33 @@ def mode_index(name: str) -> jax.Array:
 IDEAL, SYNC, ASYNC = (MPC_MODES.index(m) for m in ("ideal", "sync", "async"))
 
 
-def episode(mpc: MPCConfig, cfg: CEMConfig, ctrl: Controller, env_step: Callable, env0, key,
-            steps: int, initial_actions, mean0, record: Callable = lambda s, a: None,
-            mode=None, plan_knobs: cem.Knobs | None = None) -> EpisodeResult:
+def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: cem.PlannerState, steps: int,
+            initial_actions, kn: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
     """Run `steps` control steps of MPC on the environment.
 
-    initial_actions (L, A) execute while the first plan is computed (ideal mode: never); mean0
-    (H, A) is the first warm start. mode (default mpc.mode) is an index into MPC_MODES, plan_knobs
-    (default cfg's) the CEM knobs. Cycle c draws its CEM key as fold_in(key, c)."""
-    K, L = mpc.replan_every, mpc.latency
+    initial_actions (L, A) execute while the first plan is computed (ideal mode: never); ps0 is the
+    first plan's start (warm start and key: cycle c plans with fold_in(ps0.key, c)); kn the CEM
+    knobs; mode an index into MPC_MODES (traced)."""
+    K, L = timing.replan_every, timing.latency
     cycles = math.ceil(steps / K)
-    mode = mode_index(mpc.mode) if mode is None else mode
-    kn = cem.knobs(cfg) if plan_knobs is None else plan_knobs
+    planner = ctrl.planner
 
     def cycle(carry, c):
-        env, queue, mean = carry
+        env, queue, ps = carry
         observed = ctrl.observe(env)
-        predicted = rollout(ctrl.step, observed, queue)[0]
+        predicted = rollout(planner.step, observed, queue)[0]
         start = jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
-        res = cem.plan(cfg, ctrl.step, ctrl.reward, start, mean, jax.random.fold_in(key, c), ctrl.low, ctrl.high, kn)
+        ps, res = planner.plan(ps, start, kn)
         plan = res.mean
         executed = jnp.where(mode == IDEAL, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
 
         def env_record(s, a):
-            return record(s, a), ctrl.reward(ctrl.observe(s), a)
+            return record(s, a), planner.reward(ctrl.observe(s), a)
 
         env, (rec, rew) = rollout(env_step, env, executed, env_record)
-        return (env, plan[K - L: K], cem.shift(plan, K, kn.horizon)), (rec, executed, rew)
+        return (env, plan[K - L: K], planner.warm_start(ps, K, kn.horizon)), (rec, executed, rew)
 
-    init = (env0, jnp.asarray(initial_actions)[:L], mean0)
+    init = (env0, jnp.asarray(initial_actions)[:L], ps0)
     _, (rec, acts, rew) = jax.lax.scan(cycle, init, jnp.arange(cycles))
     flat = lambda x: x.reshape((-1,) + x.shape[2:])[:steps]
     return EpisodeResult(record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew))

@@ -82,14 +82,13 @@ def plot_speed_tracking(path, cfg, obs, title="Speed tracking, last episode") ->
     plot_speed_profiles(path, cfg, {"forward speed": obs}, title)
 
 
-def plot_gait(path, cfg, obs, actions, seconds: float = 1.5, title="Gait, last episode") -> None:
+def plot_gait(path, cfg, obs, seconds: float = 1.5, title="Gait, last episode") -> None:
     """Swing angle of each leg with its stance phases shaded (paper Fig. 4c), over the last
-    `seconds` of an episode. obs: (T + 1, 18), actions: (T, 12)."""
+    `seconds` of an episode. obs: (T + 1, 18)."""
     import jax.numpy as jnp
 
     from mjx_mbrl import legs, tg
 
-    del actions
     plt = _plt()
     dt = cfg.robot.control_dt
     n = min(obs.shape[0] - 1, int(round(seconds / dt)))

@@ -40,7 +40,7 @@ class RobotState:
     fallen: jax.Array  # () bool
     nan: jax.Array  # () bool: the physics or the action produced a non-finite value
     done: jax.Array  # () bool: fallen or nan; a done state no longer changes
-    tg: jax.Array  # () bool: the TG shapes the leg commands (False: the "without TG" ablation)
+    use_tg: jax.Array  # () bool: the TG shapes the leg commands (False: the "without TG" ablation)
 
 
 def quat_to_rpy(q):
@@ -101,11 +101,11 @@ class Robot:
         qpos = qpos.at[self.motor_qpos].set(motors)
         return qpos.at[self.knee_qpos].set(jnp.stack([qa, qb], -1).reshape(8))
 
-    def reset(self, key, use_tg=None) -> RobotState:
+    def reset(self, key, use_tg) -> RobotState:
         """A standing robot at the TG's initial phases, with small random perturbations. use_tg
-        (default tg.enabled; may be traced) selects the action space for the whole episode."""
+        (a knob, may be traced) selects the action space for the whole episode."""
         c = self.cfg
-        use_tg = jnp.asarray(self.tg.enabled if use_tg is None else use_tg, bool)
+        use_tg = jnp.asarray(use_tg, bool)
         k_yaw, k_mot, k_ph, k_drop = jax.random.split(key, 4)
         u = lambda k, n, w: jax.random.uniform(k, n, minval=-w, maxval=w)
         phase = jnp.mod(tg.initial_phase(self.tg) + u(k_ph, (4,), c.init_phase), tg.TWO_PI)
@@ -119,20 +119,20 @@ class Robot:
         false = jnp.zeros((), bool)
         state = RobotState(
             data=data, phase=phase, obs=obs, history=jnp.tile(obs, (c.history, 1)),
-            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, tg=use_tg)
+            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, use_tg=use_tg)
         # Every leaf made to depend on the key (values unchanged): under vmap the whole state is then
         # batched from the start, and lax.scan's batching rule batches an episode's body once instead
         # of again for each carry that turns batched (halves tracing a vmapped episode of MJX).
         return jax.tree.map(lambda x: jnp.where(drop >= 0, x, x), state)
 
-    def bounds(self, use_tg=True):
+    def bounds(self, use_tg):
         """Action bounds (low (12,), high (12,)) with or without the TG."""
         return tg.bounds(self.cfg, self.tg, use_tg)
 
-    def clip_action(self, action, use_tg=True):
+    def clip_action(self, action, use_tg):
         return jnp.clip(action, *self.bounds(use_tg))
 
-    def motor_targets(self, phase, action, use_tg=True):
+    def motor_targets(self, phase, action, use_tg):
         """Desired motor angles (8,) for the TG phases (4,) and a clipped action (12,)."""
         swing, ext = tg.leg_command(phase, action, self.cfg, self.tg, use_tg)
         return legs.leg_to_motor(swing, ext)
@@ -140,8 +140,8 @@ class Robot:
     def step(self, state: RobotState, action) -> RobotState:
         """Advance one control step. Done states are returned unchanged."""
         bad_action = ~jnp.all(jnp.isfinite(action))
-        action = self.clip_action(jnp.nan_to_num(action), state.tg)
-        ctrl = self.motor_targets(state.phase, action, state.tg)
+        action = self.clip_action(jnp.nan_to_num(action), state.use_tg)
+        ctrl = self.motor_targets(state.phase, action, state.use_tg)
         data = state.data.replace(ctrl=ctrl)
         data = self._physics(data)
         phase = tg.advance(state.phase, action[8:12], self.cfg.control_dt)
@@ -154,7 +154,7 @@ class Robot:
         new = RobotState(
             data=data, phase=phase, obs=obs,
             history=jnp.concatenate([state.history[1:], obs[None]], 0),
-            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, tg=state.tg)
+            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, use_tg=state.use_tg)
         return jax.tree.map(lambda n, o: jnp.where(state.done, o, n), new, state)
 
     def observe(self, data: mjx.Data, phase) -> jax.Array:

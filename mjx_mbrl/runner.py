@@ -182,9 +182,9 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
 
     plots.plot_learning_curve(out / "learning_curve.png", rows)
     data = np.load(out / "rollout_latest.npz")
-    obs, qpos, actions = data["obs"][0, -1], data["qpos"][0, -1], data["actions"][0, -1]
+    obs, qpos = data["obs"][0, -1], data["qpos"][0, -1]
     plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs)
-    plots.plot_gait(out / "gait.png", cfg, obs, actions)
+    plots.plot_gait(out / "gait.png", cfg, obs)
     if video:
         render_or_warn(out / "last_episode.mp4", runner.robot.mj_model, qpos, cfg.robot.control_dt)
 

@@ -63,7 +63,7 @@ def direct_bounds(robot: RobotConfig, tg: TGConfig):
     return low, high
 
 
-def bounds(robot: RobotConfig, tg: TGConfig, enabled=True):
+def bounds(robot: RobotConfig, tg: TGConfig, enabled):
     """The action bounds with the TG (enabled, may be traced) or without it."""
     (lt, ht), (ld, hd) = action_bounds(robot), direct_bounds(robot, tg)
     return jnp.where(enabled, lt, ld), jnp.where(enabled, ht, hd)
@@ -80,7 +80,7 @@ def nominal_action(tg: TGConfig):
     return jnp.concatenate([jnp.zeros(8, jnp.float32), jnp.full(4, tg.nominal_rate, jnp.float32)])
 
 
-def leg_command(phase, action, robot: RobotConfig, tg: TGConfig, enabled=True):
+def leg_command(phase, action, robot: RobotConfig, tg: TGConfig, enabled):
     """Leg-space command for the current phases: (swing (..., 4), extension (..., 4)), clipped.
     Without the TG (enabled False, may be traced) the extension is c_e + residual."""
     swing = jnp.clip(action[..., 0:4], -robot.swing_limit, robot.swing_limit)

@@ -39,7 +39,8 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
         robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
         params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
         mj_model, what = robot.mj_model, "the trained model"
-        episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k)[0]))(
+        kn = loop.knobs(cfg)
+        episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k, kn)[0]))(
             params, keys)
     spec = tasks.get(task)
     print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "

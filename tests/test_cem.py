@@ -46,8 +46,9 @@ def test_cem_finds_the_closed_form_optimum():
     reward = lambda x, a: -jnp.sum((x - tj) ** 2) - r * jnp.sum(a**2)
     cfg = CEMConfig(iterations=40, population=1000, elites=50, horizon=H, gamma=0.0, init_std=0.5, min_std=1e-5)
     low, high = jnp.full(1, -10.0), jnp.full(1, 10.0)
-    res = jax.jit(lambda k: cem.plan(cfg, step, reward, jnp.asarray(x0, jnp.float32), jnp.zeros((H, 1)), k, low, high))(
-        jax.random.PRNGKey(0))
+    planner = cem.CEM(cfg, step, reward, low, high)
+    res = jax.jit(lambda k: planner.plan(planner.init(jnp.zeros((H, 1)), k), jnp.asarray(x0, jnp.float32),
+                                         cem.knobs(cfg))[1])(jax.random.PRNGKey(0))
     ret = float(cem.sequence_return(step, reward, jnp.asarray(x0, jnp.float32), res.mean))
     # the least-squares optimum, scored by the planner's own return on the true system
     assert np.isclose(float(cem.sequence_return(step, reward, jnp.asarray(x0, jnp.float32),

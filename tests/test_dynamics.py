@@ -158,7 +158,7 @@ def fit(buf, n, hidden, epochs=40, seed=0):
     mcfg = ModelConfig(hidden=hidden, multi_step=n, batch_size=64, epochs=epochs, steps_per_epoch=50,
                        learning_rate=3e-3, val_every=5, val_windows=128)
     state = D.init_train_state(model, mcfg, jax.random.PRNGKey(seed))
-    state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k))(state, buf, jax.random.PRNGKey(seed + 1))
+    state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.PRNGKey(seed + 1))
     return model, state, metrics
 
 

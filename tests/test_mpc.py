@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from mjx_mbrl import controllers, mpc
+from mjx_mbrl import cem, controllers, mpc
 from mjx_mbrl.config import CEMConfig, MPCConfig
 
 DT = 0.05
@@ -26,9 +26,8 @@ def toy_reward(s, a):
     return -(s.x[0] - 1.0) ** 2 - 0.01 * s.x[1] ** 2 - 0.001 * a[0] ** 2
 
 
-CTRL = mpc.Controller(observe=lambda s: s, step=toy_step, reward=toy_reward,
-                      low=jnp.full(1, -4.0), high=jnp.full(1, 4.0))
 CEM = CEMConfig(iterations=4, population=64, elites=8, horizon=30, gamma=0.5, init_std=0.5)
+CTRL = mpc.Controller(observe=lambda s: s, planner=cem.CEM(CEM, toy_step, toy_reward, jnp.full(1, -4.0), jnp.full(1, 4.0)))
 K, L, T = 10, 6, 120
 
 
@@ -36,8 +35,8 @@ def run(mode, steps=T):
     cfg = MPCConfig(mode=mode, replan_every=K, latency=L)
     s0 = Toy(jnp.zeros(2), jnp.zeros((), jnp.int32))  # at rest: zero actions keep it there
     return jax.jit(lambda k: mpc.episode(
-        cfg, CEM, CTRL, toy_step, s0, k, steps, jnp.zeros((L, 1)), jnp.zeros((CEM.horizon, 1)),
-        record=lambda s, a: s.x))(jax.random.PRNGKey(0))
+        cfg, CTRL, toy_step, s0, CTRL.planner.init(jnp.zeros((CEM.horizon, 1)), k), steps, jnp.zeros((L, 1)),
+        cem.knobs(CEM), mpc.mode_index(mode), record=lambda s, a: s.x))(jax.random.PRNGKey(0))
 
 
 def test_async_with_a_perfect_model_is_ideal_shifted_by_the_latency():
@@ -67,9 +66,9 @@ def test_oracle_planner_walks_the_minitaur_forward():
     cfg = Config.smoke().replace(task=TaskConfig(top_speed=0.5, ramp_time=0.01, episode_time=1.2)).validate()
     robot = Robot(cfg.robot, cfg.tg)
     ctrl = controllers.oracle_controller(cfg, robot)
-    ep, res = jax.jit(lambda k: loop.mpc_episode(robot, cfg, ctrl, k))(jax.random.PRNGKey(1))
+    ep, res = jax.jit(lambda k: loop.mpc_episode(robot, cfg, ctrl, k, loop.knobs(cfg)))(jax.random.PRNGKey(1))
     tg_ep = jax.jit(lambda k: loop.run_episode(
-        robot, robot.reset(jax.random.split(k)[0]), jnp.tile(tg.nominal_action(cfg.tg), (cfg.episode_steps, 1))))(
+        robot, robot.reset(jax.random.split(k)[0], True), jnp.tile(tg.nominal_action(cfg.tg), (cfg.episode_steps, 1))))(
         jax.random.PRNGKey(1))
     v_mpc, v_tg = float(ep.obs[1:, 0].mean()), float(tg_ep.obs[1:, 0].mean())
     assert not bool(ep.fell)

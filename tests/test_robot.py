@@ -13,7 +13,7 @@ from mjx_mbrl.obs import MOTORS, PHASES, RPY
 
 @pytest.fixture(scope="module")
 def state0(robot):
-    return jax.jit(robot.reset)(jax.random.PRNGKey(0))
+    return jax.jit(lambda k: robot.reset(k, True))(jax.random.PRNGKey(0))
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +36,7 @@ def test_stands_for_5s_and_matches_c_mujoco(robot, state0, stand):
     m = robot.mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = np.asarray(state0.data.qpos, np.float64)
-    d.ctrl[:] = np.asarray(robot.motor_targets(state0.phase, jnp.zeros(12)), np.float64)
+    d.ctrl[:] = np.asarray(robot.motor_targets(state0.phase, jnp.zeros(12), True), np.float64)
     ref = []
     for _ in range(STAND_STEPS):
         for _ in range(robot.substeps):
@@ -85,7 +85,7 @@ def vstep(robot):
 
 
 def test_vmap_seeds_differ_and_stay_finite(robot, vstep, cfg):
-    states = jax.jit(jax.vmap(robot.reset))(jax.random.split(jax.random.PRNGKey(3), 4))
+    states = jax.jit(jax.vmap(lambda k: robot.reset(k, True)))(jax.random.split(jax.random.PRNGKey(3), 4))
     obs0 = np.asarray(states.obs)
     assert np.isfinite(obs0).all()
     assert len({tuple(np.round(o, 6)) for o in obs0}) == 4

@@ -34,9 +34,10 @@ def test_padded_horizon_and_iterations_plan_equals_unpadded(gamma):
     big = CEMConfig(iterations=5, population=64, elites=8, horizon=75, gamma=0.9)
     key = jax.random.PRNGKey(4)
     warm = jnp.linspace(-1, 1, 75)[:, None]
-    ref = jax.jit(lambda k: cem.plan(small, step, reward, x0, warm[:50], k, low, high))(key)
+    p_small, p_big = cem.CEM(small, step, reward, low, high), cem.CEM(big, step, reward, low, high)
+    ref = jax.jit(lambda k: p_small.plan(p_small.init(warm[:50], k), x0, cem.knobs(small))[1])(key)
     kn = cem.Knobs(jnp.float32(gamma), jnp.int32(50), jnp.int32(3))
-    pad = jax.jit(lambda k, n: cem.plan(big, step, reward, x0, warm, k, low, high, n))(key, kn)
+    pad = jax.jit(lambda k, n: p_big.plan(p_big.init(warm, k), x0, n)[1])(key, kn)
     np.testing.assert_allclose(np.asarray(pad.mean[:50]), np.asarray(ref.mean), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(np.asarray(pad.std[:50]), np.asarray(ref.std), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(float(pad.best_return), float(ref.best_return), rtol=1e-6)
@@ -65,7 +66,7 @@ def test_padded_multi_step_training_equals_unpadded():
     m3, m8 = ModelConfig(multi_step=3, **kw), ModelConfig(multi_step=8, **kw)
     state = D.init_train_state(model, m3, jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(1)
-    ref, mref = jax.jit(lambda s: D.train(model, m3, s, buf, key))(state)
+    ref, mref = jax.jit(lambda s: D.train(model, m3, s, buf, key, 3))(state)
     pad, mpad = jax.jit(lambda s, n: D.train(model, m8, s, buf, key, n))(state, jnp.int32(3))
     np.testing.assert_allclose(np.asarray(mpad["val_loss"]), np.asarray(mref["val_loss"]), rtol=1e-5)
     for a, b in zip(jax.tree.leaves(pad.best), jax.tree.leaves(ref.best)):
@@ -106,7 +107,8 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     assert len(diagonal) == 2
     for i in diagonal:
         setting = grid.settings[i]
-        eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None])[0]))(params, keys)
+        kn = loop.knobs(setting)
+        eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], kn)[0]))(params, keys)
         for s in range(2):
             m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
             row = next(r for r in rows if r["setting"] == i and r["seed"] == s)

@@ -50,7 +50,7 @@ def test_action_layout_and_safe_bounds():
     # worst-case commands inside the bounds stay inside the leg limits and the motor joint range
     phases = jnp.linspace(0, 2 * math.pi, 64)[:, None] * jnp.ones(4)
     for corner in [low, high, jnp.concatenate([high[:4], low[4:8], high[8:]])]:
-        swing, ext = tg.leg_command(phases, jnp.broadcast_to(corner, (64, 12)), r, c)
+        swing, ext = tg.leg_command(phases, jnp.broadcast_to(corner, (64, 12)), r, c, True)
         assert float(jnp.abs(swing).max()) <= r.swing_limit + 1e-6
         assert r.extension_min - 1e-6 <= float(ext.min()) and float(ext.max()) <= r.extension_max + 1e-6
         from mjx_mbrl import legs
