@@ -166,3 +166,65 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3) -> di
             "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
             "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
             "checksum_share_of_restore": round(d / rs, 3)}
+
+
+def bench_protocol(cfg: Config, seeds: int, directory) -> dict:
+    """Where the time of one learning run (`train --preset ...`, `seeds` vmapped seeds) goes. Every
+    phase of the protocol runs as `train` runs it, device-synchronised and timed: a phase kind's
+    first call includes its compile. Host I/O (a checkpoint, the rollout archive, the metrics rows)
+    is timed once per phase. Inside a collect phase, the planner's and the simulator's shares are
+    measured alone at the same batch (seeds x episodes per round) and scaled to the phase's cycles."""
+    import math
+    import shutil
+    import statistics
+    from pathlib import Path
+
+    import numpy as np
+
+    from mjx_mbrl import checkpoint, loop, results
+    from mjx_mbrl.runner import Runner, seed_keys
+
+    directory = Path(directory)
+    shutil.rmtree(directory, ignore_errors=True)
+    directory.mkdir(parents=True)
+    t0 = time.perf_counter()
+    runner = Runner(cfg, seeds)
+    kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
+    rs = jax.block_until_ready(runner.init(seed_keys(0, seeds), kn))
+    setup = time.perf_counter() - t0
+    calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
+    io = []
+    for i, kind in enumerate(loop.phases(cfg)):
+        t0 = time.perf_counter()
+        rs, out = getattr(runner, kind)(rs)
+        jax.block_until_ready((rs, out))
+        calls[kind].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        if kind != "train":
+            rows = results.episode_rows(runner.metrics(out), out.length, 0, np.zeros(seeds), kind)
+            results.save_rollout(directory, out, 0, cfg.robot)
+            results.write_jsonl(directory / "metrics.jsonl", rows)
+        checkpoint.save(directory / "checkpoints", i + 1, rs, cfg, {})
+        io.append(time.perf_counter() - t0)
+    shutil.rmtree(directory, ignore_errors=True)
+
+    def phase(name):
+        c = calls[name]
+        later = statistics.median(c[1:]) if len(c) > 1 else None
+        return {"calls": len(c), "first_s": round(c[0], 2), "later_s": None if later is None else round(later, 3),
+                "total_s": round(sum(c), 2), "compile_s": None if later is None else round(c[0] - later, 2)}
+
+    batch = seeds * cfg.loop.episodes_per_round
+    cycles = math.ceil(cfg.episode_steps / cfg.mpc.replan_every)
+    plan = bench_plan(cfg, batch, repeats=5)
+    sim = bench_step(cfg, batch, cfg.mpc.replan_every * cycles, repeats=2)
+    collect_later = phase("collect")["later_s"]
+    plan_s = cycles * plan["median_ms"] / 1e3
+    return {"bench": "protocol", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "phases": len(loop.phases(cfg)), "setup_s": round(setup, 2),
+            "explore": phase("explore"), "train": phase("train"), "collect": phase("collect"),
+            "host_io_s": round(sum(io), 2), "host_io_per_phase_s": round(statistics.median(io), 3),
+            "wall_s": round(setup + sum(map(sum, calls.values())) + sum(io), 1),
+            "collect_split": {"plans_per_episode": cycles, "batch": batch, "plan_ms": plan["median_ms"],
+                              "planning_s": round(plan_s, 2), "simulation_s": sim["run_s"],
+                              "other_s": None if collect_later is None else round(collect_later - plan_s - sim["run_s"], 2)}}

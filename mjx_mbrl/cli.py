@@ -224,6 +224,17 @@ def _bench_args(sub) -> None:
     bc.add_argument("--dir", type=Path, default=Path("bench_checkpoint"),
                     help="scratch folder, removed afterwards (default: ./bench_checkpoint)")
     bc.add_argument("--json", action="store_true", help="print one JSON object per seed count")
+    bpr = bsub.add_parser(
+        "protocol", help="where the time of a learning run goes (compile, phases, host I/O, planning)",
+        description="Run the whole learning protocol of the preset (as `train` does, without its files) "
+                    "for each seed count, timing every phase device-synchronised (a phase kind's first "
+                    "call includes its compile) and the host I/O after it (checkpoint, rollout archive, "
+                    "metrics); then split a collect phase into planning and simulation, each measured "
+                    "alone at the same batch.")
+    bpr.add_argument("--seeds", type=_int_list, default=[5], help="seed counts (default: 5)")
+    bpr.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    bpr.add_argument("--dir", type=Path, default=Path("bench_protocol"),
+                     help="scratch folder, removed afterwards (default: ./bench_protocol)")
 
 
 
@@ -412,6 +423,12 @@ def _bench(args) -> int:
                   f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']}: median "
                   f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "
                   f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")
+        return 0
+    if args.what == "protocol":
+        from mjx_mbrl.bench import bench_protocol
+
+        for n in args.seeds:
+            print(_dumps(bench_protocol(cfg, n, args.dir)), flush=True)
         return 0
     if args.what == "checkpoint":
         from mjx_mbrl.bench import bench_checkpoint
