@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl import loop, results, runner
+from mjx_mbrl.devices import Batch
 from mjx_mbrl.config import Config, ConfigError
 
 ALIASES = {"n": "model.multi_step", "gamma": "cem.gamma", "horizon": "cem.horizon",
@@ -297,7 +298,7 @@ def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, 
             seed_of = jnp.array([lab["seed"] for lab in labels])
             params = jax.tree.map(lambda x: x[seed_of % n_train], rs.train.best)
             robot, model = Robot(static.robot, static.tg), dynamics.build(static)
-            episodes_fn = runner.Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
+            episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
             prepared[g] = (kn, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
         kn, labels, seed_of, params, episodes_fn, metrics_fn = prepared[g]
