@@ -30,6 +30,10 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _preset_arg(p) -> None:
+    p.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="mjx-mbrl",
@@ -54,7 +58,7 @@ def _demo_args(sub) -> None:
     d.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default: runs/demo)")
     d.add_argument("--seconds", type=_positive_float, default=3.0, help="rollout length (default: 3)")
     d.add_argument("--seed", type=int, default=0, help="PRNG seed of the initial state (default: 0)")
-    d.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    _preset_arg(d)
     d.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
 
 
@@ -193,7 +197,7 @@ def _bench_args(sub) -> None:
     bs.add_argument("--envs", type=_int_list, default=[1, 64, 1024],
                     help="comma-separated batch sizes (default: 1,64,1024)")
     bs.add_argument("--steps", type=int, default=100, help="control steps per timed run (default: 100)")
-    bs.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    _preset_arg(bs)
     bs.add_argument("--json", action="store_true", help="print one JSON object per batch size")
     bt = bsub.add_parser(
         "train", help="dynamics-model training throughput (windows/s)",
@@ -202,7 +206,7 @@ def _bench_args(sub) -> None:
     bt.add_argument("--multi-step", type=_int_list, default=[20], help="n values (default: 20)")
     bt.add_argument("--batch", type=_int_list, default=[256], help="batch sizes (default: 256)")
     bt.add_argument("--updates", type=int, default=50, help="updates per timed run (default: 50)")
-    bt.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    _preset_arg(bt)
     bt.add_argument("--json", action="store_true", help="print one JSON object per setting")
     bp = bsub.add_parser(
         "plan", help="wall time of one CEM plan and the latency it implies",
@@ -212,7 +216,7 @@ def _bench_args(sub) -> None:
                     "mpc.latency can be set from a measured number.")
     bp.add_argument("--seeds", type=_int_list, default=[1, 128], help="vmapped plans (default: 1,128)")
     bp.add_argument("--repeats", type=int, default=30, help="timed runs (default: 30)")
-    bp.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    _preset_arg(bp)
     bp.add_argument("--unroll", type=_int_list, default=[1], help="scan unroll values to try (default: 1)")
     bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
     bc = bsub.add_parser(
@@ -220,7 +224,7 @@ def _bench_args(sub) -> None:
         description="Save and restore a run state of the preset's sizes (random values) through orbax, "
                     "and time the SHA-256 checksums that each save writes and each restore verifies.")
     bc.add_argument("--seeds", type=_int_list, default=[1, 5], help="runs in the state (default: 1,5)")
-    bc.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    _preset_arg(bc)
     bc.add_argument("--dir", type=Path, default=Path("bench_checkpoint"),
                     help="scratch folder, removed afterwards (default: ./bench_checkpoint)")
     bc.add_argument("--json", action="store_true", help="print one JSON object per seed count")
@@ -232,7 +236,7 @@ def _bench_args(sub) -> None:
                     "metrics); then split a collect phase into planning and simulation, each measured "
                     "alone at the same batch.")
     bpr.add_argument("--seeds", type=_int_list, default=[5], help="seed counts (default: 5)")
-    bpr.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+    _preset_arg(bpr)
     bpr.add_argument("--dir", type=Path, default=Path("bench_protocol"),
                      help="scratch folder, removed afterwards (default: ./bench_protocol)")
 
