@@ -163,9 +163,12 @@ def policy_episode(env, policy, key) -> loop.Episode:
 
 
 def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:
-    """Episodes (seeds, E) of each seed's deterministic policy (stacked params, keys (seeds, E, 2))."""
-    return jax.jit(jax.vmap(lambda p, ks: jax.vmap(
-        lambda k: policy_episode(env, make_policy(cfg, algo, env, p), k))(ks)))(stacked, keys)
+    """Episodes (seeds, E) of each seed's deterministic policy (stacked params, keys (seeds, E, 2)).
+    One seed at a time through one compiled function, so that any number of seeds (a resumed run
+    with one more) reuses the same compile."""
+    one = jax.jit(jax.vmap(lambda p, k: policy_episode(env, make_policy(cfg, algo, env, p), k), in_axes=(None, 0)))
+    eps = [one(jax.tree.map(lambda x, s=s: x[s], stacked), keys[s]) for s in range(keys.shape[0])]
+    return jax.tree.map(lambda *x: jnp.stack(x), *eps)
 
 
 def fall_return(cfg: Config, ret, length, fell):
