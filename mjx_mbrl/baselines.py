@@ -209,7 +209,7 @@ def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool 
                 raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
                                                  f"or choose another --out")
             def template_for(step, saved_cfg, meta):
-                _policy_meta(ckpt, meta)
+                _refuse_unless_policy(ckpt, meta)
                 changed = saved_cfg.differences(cfg) + [f"--{k.rstrip('0')}" for k in labels
                                                         if meta["policy"].get(k) != labels[k]]
                 if changed:
@@ -280,7 +280,7 @@ def is_policy(path) -> bool:
     return "policy" in checkpoint.load_meta(checkpoint.checkpoint_dir(path))[2]
 
 
-def _policy_meta(ckpt: Path, meta: dict) -> None:
+def _refuse_unless_policy(ckpt: Path, meta: dict) -> None:
     """Refuses a model checkpoint."""
     if "policy" not in meta:
         raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
@@ -294,7 +294,7 @@ def load_policy(path, overrides=()):
     ckpt = checkpoint.checkpoint_dir(path)
 
     def template_for(step, trained, meta):
-        _policy_meta(ckpt, meta)
+        _refuse_unless_policy(ckpt, meta)
         return _stack_template(params_template(trained, meta["policy"]["algo"], make_env(trained)), step)
 
     _, trained, meta, params = checkpoint.load(ckpt, template_for)

@@ -182,15 +182,14 @@ def bench_protocol(cfg: Config, seeds: int, directory) -> dict:
     import numpy as np
 
     from mjx_mbrl import checkpoint, loop, results
-    from mjx_mbrl.runner import Runner, seed_keys
+    from mjx_mbrl.runner import Runner, seed_keys, seed_knobs
 
     directory = Path(directory)
     shutil.rmtree(directory, ignore_errors=True)
     directory.mkdir(parents=True)
     t0 = time.perf_counter()
     runner = Runner(cfg, seeds)
-    kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
-    rs = jax.block_until_ready(runner.init(seed_keys(0, seeds), kn))
+    rs = jax.block_until_ready(runner.init(seed_keys(0, seeds), seed_knobs(cfg, seeds)))
     setup = time.perf_counter() - t0
     calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
     io = []

@@ -82,12 +82,8 @@ def save(directory, step: int, tree: Any, cfg: Config, meta: dict | None = None)
 
 
 def latest_step(directory) -> int | None:
-    if not Path(directory).is_dir():
-        return None
-    mngr = _manager(directory, create=False)
-    step = mngr.latest_step()
-    mngr.close()
-    return step
+    found = steps(directory)
+    return found[-1] if found else None
 
 
 def steps(directory) -> list[int]:
@@ -257,11 +253,10 @@ def load(directory, template_for: Callable[[int, Config, dict], Any], cfg: Confi
                           f"no complete checkpoint in {directory}")
 
 
-def set_aside(directory, after: int) -> list[Path]:
+def set_aside(directory, after: int) -> None:
     """Move the steps newer than `after` (damaged ones that `load` skipped) out of the way, into
-    <directory>-damaged/, so that the run can write those steps again; returns where they went."""
+    <directory>-damaged/ (kept for a look), so that the run can write those steps again."""
     directory = Path(directory)
-    moved = []
     for step in [s for s in _resolve_steps(directory) if s > after]:
         target = directory.with_name(directory.name + "-damaged") / str(step)
         n = 1
@@ -269,8 +264,6 @@ def set_aside(directory, after: int) -> list[Path]:
             target, n = target.with_name(f"{step}.{n}"), n + 1
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(directory / str(step)), str(target))
-        moved.append(target)
-    return moved
 
 
 def _resolve_steps(directory: Path) -> list[int]:

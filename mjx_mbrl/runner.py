@@ -61,11 +61,16 @@ def seed_keys(seed0: int, seeds: int):
     return jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed0), s))(jnp.arange(seeds))
 
 
+def seed_knobs(cfg: Config, seeds: int) -> loop.Knobs:
+    """The config's knobs for a batch of `seeds` runs of one setting: (seeds, ...)."""
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
+
+
 def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool = True, video: bool = True,
         seed0: int = 0, on_saved=None) -> list[dict]:
     """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl).
     on_saved(phases done), if given, is called after each phase's checkpoint and metrics are written."""
-    kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
+    kn = seed_knobs(cfg, seeds)
     labels = [{"seed": s} for s in range(seeds)]
     with results.exclusive(out):
         runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
@@ -157,7 +162,7 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
 # -- loading a trained run -------------------------------------------------------------------------------
 
 
-def _model_meta(ckpt: Path, meta: dict) -> None:
+def _refuse_unless_model(ckpt: Path, meta: dict) -> None:
     """Refuses a policy checkpoint or one without a seed count."""
     if "policy" in meta:
         raise checkpoint.CheckpointError(
@@ -173,7 +178,7 @@ def load_run(path):
     ckpt = checkpoint.checkpoint_dir(path)
 
     def template_for(step, cfg, meta):
-        _model_meta(ckpt, meta)
+        _refuse_unless_model(ckpt, meta)
         return Runner(cfg, meta["seeds"]).template()
 
     _, cfg, meta, rs = checkpoint.load(ckpt, template_for)
@@ -185,7 +190,7 @@ def trained_config(path, overrides=()) -> Config:
     the model's shape must stay as trained."""
     ckpt = checkpoint.checkpoint_dir(path)
     _, trained, meta = checkpoint.load_meta(ckpt)
-    _model_meta(ckpt, meta)
+    _refuse_unless_model(ckpt, meta)
     cfg = trained.override(list(overrides)).validate()
     if dynamics.build(cfg) != dynamics.build(trained):
         raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
