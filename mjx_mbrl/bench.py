@@ -125,7 +125,7 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
     c = cfg.cem
     return {"bench": "plan", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "iterations": c.iterations, "population": c.population, "horizon": c.horizon,
-            "unroll": c.unroll,
+            "unroll": c.unroll, "rollout": c.rollout, "fused_dtype": c.fused_dtype, "fused_block": c.fused_block,
             "hidden": list(cfg.model.hidden), "compile_s": round(compile_s, 2), "median_ms": round(1e3 * med, 3),
             "min_ms": round(1e3 * min(times), 3), "latency_steps": int(-(-med // dt)),
             "control_dt_ms": round(1e3 * dt, 3)}

@@ -40,17 +40,18 @@ def knobs(ccfg: CEMConfig) -> Knobs:
 def correlated_noise(key, shape, gamma):
     """Samples (..., H, A) with n_1 = u_1, n_t = gamma n_{t-1} + sqrt(1 - gamma^2) u_t, u ~ N(0, 1):
     each marginal is N(0, 1) and the lag-1 autocorrelation is gamma (Eq. 3). The draw is made time
-    first, so its first h steps do not depend on H."""
+    first, so its first h steps do not depend on H. The recursion is applied in closed form,
+    n_t = sum_s L[t, s] u_s with L[t, s] = gamma^(t - s) (sqrt(1 - gamma^2) for s > 0), as one
+    matrix product rather than H dependent steps (one kernel on a GPU instead of H)."""
     shape = tuple(shape)
-    u = jax.random.normal(key, (shape[-2],) + shape[:-2] + shape[-1:])  # time first for the scan
-    scale = jnp.sqrt(1.0 - gamma**2)
-
-    def body(prev, u_t):
-        n_t = gamma * prev + scale * u_t
-        return n_t, n_t
-
-    _, rest = jax.lax.scan(body, u[0], u[1:])
-    return jnp.moveaxis(jnp.concatenate([u[:1], rest], 0), 0, -2)
+    h = shape[-2]
+    u = jax.random.normal(key, (h,) + shape[:-2] + shape[-1:])  # time first
+    t, s = jnp.arange(h)[:, None], jnp.arange(h)[None, :]
+    lag = jnp.maximum(t - s, 0)
+    mix = jnp.where(s <= t, gamma ** lag.astype(jnp.float32), 0.0)
+    mix = mix * jnp.where(s == 0, 1.0, jnp.sqrt(1.0 - gamma**2))
+    n = jnp.einsum("ts,s...->t...", mix, u, precision=jax.lax.Precision.HIGHEST)
+    return jnp.moveaxis(n, 0, -2)
 
 
 @struct.dataclass
@@ -85,13 +86,16 @@ class PlannerState:
 class CEM:
     """The planner, in the style of Hydrax's controllers: sizes as attributes, a pytree state,
     `init` / `plan`. `step(state, action) -> state` and `reward(state, action) -> ()` define the
-    problem; actions are clipped to [low, high]."""
+    problem; actions are clipped to [low, high]. `batch_rollout(state, samples (P, H, A))`, if
+    given, replaces the P scans of `step` by one call returning the states after each step (leaves
+    (P, H, ...)), e.g. the fused model rollout of `fused.model_rollout`."""
 
     config: CEMConfig = struct.field(pytree_node=False)
     step: Callable = struct.field(pytree_node=False)
     reward: Callable = struct.field(pytree_node=False)
     low: jax.Array = None  # (A,)
     high: jax.Array = None
+    batch_rollout: Callable | None = struct.field(pytree_node=False, default=None)
 
     @property
     def horizon(self) -> int:
@@ -121,6 +125,10 @@ class CEM:
         c, low, high = self.config, self.low, self.high
         floor = c.min_std * (0.5 * (high - low))
         evaluate = jax.vmap(lambda a: sequence_return(self.step, self.reward, state, a, c.unroll, kn.horizon))
+        if self.batch_rollout is not None:
+            def evaluate(samples):
+                r = jax.vmap(jax.vmap(self.reward))(self.batch_rollout(state, samples), samples)
+                return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < kn.horizon, r, 0.0), axis=1)
 
         def iteration(carry, x):
             i, k = x

@@ -20,6 +20,14 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
+def _rollout_list(text: str) -> list[str]:
+    values = [v for v in text.split(",") if v]
+    bad = [v for v in values if v not in ("xla", "fused", "fused-bf16")]
+    if not values or bad:
+        raise argparse.ArgumentTypeError(f"expected some of xla,fused,fused-bf16, got {text!r}")
+    return values
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -32,6 +40,12 @@ def _positive_float(text: str) -> float:
 
 def _preset_arg(p) -> None:
     p.add_argument("--preset", choices=sorted(PRESETS), default="paper", help="config preset (default: paper)")
+
+
+def _bench_config_args(p) -> None:
+    _preset_arg(p)
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a config field (repeatable), as in train")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -197,7 +211,7 @@ def _bench_args(sub) -> None:
     bs.add_argument("--envs", type=_int_list, default=[1, 64, 1024],
                     help="comma-separated batch sizes (default: 1,64,1024)")
     bs.add_argument("--steps", type=int, default=100, help="control steps per timed run (default: 100)")
-    _preset_arg(bs)
+    _bench_config_args(bs)
     bs.add_argument("--json", action="store_true", help="print one JSON object per batch size")
     bt = bsub.add_parser(
         "train", help="dynamics-model training throughput (windows/s)",
@@ -206,7 +220,7 @@ def _bench_args(sub) -> None:
     bt.add_argument("--multi-step", type=_int_list, default=[20], help="n values (default: 20)")
     bt.add_argument("--batch", type=_int_list, default=[256], help="batch sizes (default: 256)")
     bt.add_argument("--updates", type=int, default=50, help="updates per timed run (default: 50)")
-    _preset_arg(bt)
+    _bench_config_args(bt)
     bt.add_argument("--json", action="store_true", help="print one JSON object per setting")
     bp = bsub.add_parser(
         "plan", help="wall time of one CEM plan and the latency it implies",
@@ -216,15 +230,18 @@ def _bench_args(sub) -> None:
                     "mpc.latency can be set from a measured number.")
     bp.add_argument("--seeds", type=_int_list, default=[1, 128], help="vmapped plans (default: 1,128)")
     bp.add_argument("--repeats", type=int, default=30, help="timed runs (default: 30)")
-    _preset_arg(bp)
+    _bench_config_args(bp)
     bp.add_argument("--unroll", type=_int_list, default=[1], help="scan unroll values to try (default: 1)")
+    bp.add_argument("--rollout", type=_rollout_list, default=["xla", "fused"],
+                    help="planner rollouts to time side by side: xla, fused, fused-bf16 "
+                         "(fused with bfloat16 products) (default: xla,fused)")
     bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
     bc = bsub.add_parser(
         "checkpoint", help="checkpoint save/restore time and what the checksums cost",
         description="Save and restore a run state of the preset's sizes (random values) through orbax, "
                     "and time the SHA-256 checksums that each save writes and each restore verifies.")
     bc.add_argument("--seeds", type=_int_list, default=[1, 5], help="runs in the state (default: 1,5)")
-    _preset_arg(bc)
+    _bench_config_args(bc)
     bc.add_argument("--dir", type=Path, default=Path("bench_checkpoint"),
                     help="scratch folder, removed afterwards (default: ./bench_checkpoint)")
     bc.add_argument("--json", action="store_true", help="print one JSON object per seed count")
@@ -236,7 +253,7 @@ def _bench_args(sub) -> None:
                     "metrics); then split a collect phase into planning and simulation, each measured "
                     "alone at the same batch.")
     bpr.add_argument("--seeds", type=_int_list, default=[5], help="seed counts (default: 5)")
-    _preset_arg(bpr)
+    _bench_config_args(bpr)
     bpr.add_argument("--dir", type=Path, default=Path("bench_protocol"),
                      help="scratch folder, removed afterwards (default: ./bench_protocol)")
 
@@ -412,7 +429,7 @@ def _bench(args) -> int:
     from mjx_mbrl.bench import bench_step, bench_train, print_table
     from mjx_mbrl.config import preset
 
-    cfg = preset(args.preset)
+    cfg = preset(args.preset).override(args.set).validate()
     if args.what == "plan":
         if args.repeats < 1:
             print("mjx-mbrl: --repeats must be positive", file=sys.stderr)
@@ -421,10 +438,12 @@ def _bench(args) -> int:
 
         import dataclasses
 
-        for n, u in [(n, u) for u in args.unroll for n in args.seeds]:
-            row = bench_plan(cfg.replace(cem=dataclasses.replace(cfg.cem, unroll=u)).validate(), n, args.repeats)
+        for n, u, r in [(n, u, r) for r in args.rollout for u in args.unroll for n in args.seeds]:
+            c = dataclasses.replace(cfg.cem, unroll=u, rollout=r.split("-")[0],
+                                    fused_dtype="bfloat16" if r == "fused-bf16" else cfg.cem.fused_dtype)
+            row = bench_plan(cfg.replace(cem=c).validate(), n, args.repeats)
             print(_dumps(row) if args.json else
-                  f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']}: median "
+                  f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']} ({r}): median "
                   f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "
                   f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")
         return 0

@@ -6,9 +6,10 @@ from __future__ import annotations
 from typing import Callable
 
 import jax
+import jax.numpy as jnp
 from flax import struct
 
-from mjx_mbrl import tasks
+from mjx_mbrl import fused, tasks
 from mjx_mbrl.config import Config
 from mjx_mbrl.cem import CEM
 from mjx_mbrl.mpc import Controller
@@ -29,10 +30,15 @@ def task_reward(cfg: Config) -> Callable:
 
 
 def model_controller(cfg: Config, model, params, low, high) -> Controller:
-    """Plan through the learned dynamics model (the paper's controller)."""
+    """Plan through the learned dynamics model (the paper's controller); with cem.rollout=fused
+    the planner's rollouts run fused (a Pallas kernel on a GPU, see mjx_mbrl.fused)."""
     step = lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1)
+    batch = None
+    if cfg.cem.rollout == "fused":
+        kernel = "pallas" if jax.default_backend() == "gpu" else "scan"
+        batch = fused.model_rollout(model, params, kernel, jnp.dtype(cfg.cem.fused_dtype), cfg.cem.fused_block)
     return Controller(observe=lambda rs: ModelState(rs.history, rs.t),
-                      planner=CEM(cfg.cem, step, task_reward(cfg), low, high))
+                      planner=CEM(cfg.cem, step, task_reward(cfg), low, high, batch))
 
 
 def oracle_controller(cfg: Config, robot) -> Controller:
