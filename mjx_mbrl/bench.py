@@ -168,12 +168,13 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3) -> di
             "checksum_share_of_restore": round(d / rs, 3)}
 
 
-def bench_protocol(cfg: Config, seeds: int, directory) -> dict:
+def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> dict:
     """Where the time of one learning run (`train --preset ...`, `seeds` vmapped seeds) goes. Every
     phase of the protocol runs as `train` runs it, device-synchronised and timed: a phase kind's
     first call includes its compile. Host I/O (a checkpoint, the rollout archive, the metrics rows)
     is timed once per phase. Inside a collect phase, the planner's and the simulator's shares are
-    measured alone at the same batch (seeds x episodes per round) and scaled to the phase's cycles."""
+    measured alone at the same batch (seeds x episodes per round) and scaled to the phase's cycles.
+    ahead: compile the train and collect phases during exploration, as `train` does."""
     import math
     import shutil
     import statistics
@@ -190,9 +191,11 @@ def bench_protocol(cfg: Config, seeds: int, directory) -> dict:
     t0 = time.perf_counter()
     runner = Runner(cfg, seeds)
     rs = jax.block_until_ready(runner.init(seed_keys(0, seeds), seed_knobs(cfg, seeds)))
+    if ahead:
+        runner.compile_ahead(rs)
     setup = time.perf_counter() - t0
     calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
-    io = []
+    io, rows = [], []
     for i, kind in enumerate(loop.phases(cfg)):
         t0 = time.perf_counter()
         rs, out = getattr(runner, kind)(rs)
@@ -219,11 +222,14 @@ def bench_protocol(cfg: Config, seeds: int, directory) -> dict:
     sim = bench_step(cfg, batch, cfg.mpc.replan_every * cycles, repeats=2)
     collect_later = phase("collect")["later_s"]
     plan_s = cycles * plan["median_ms"] / 1e3
+    last = [r for r in rows if r["episode"] == rows[-1]["episode"]]  # the last phase's last episode
     return {"bench": "protocol", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
-            "seeds": seeds, "phases": len(loop.phases(cfg)), "setup_s": round(setup, 2),
+            "seeds": seeds, "phases": len(loop.phases(cfg)), "compile_ahead": ahead,
+            "rollout": cfg.cem.rollout, "setup_s": round(setup, 2),
             "explore": phase("explore"), "train": phase("train"), "collect": phase("collect"),
             "host_io_s": round(sum(io), 2), "host_io_per_phase_s": round(statistics.median(io), 3),
             "wall_s": round(setup + sum(map(sum, calls.values())) + sum(io), 1),
             "collect_split": {"plans_per_episode": cycles, "batch": batch, "plan_ms": plan["median_ms"],
                               "planning_s": round(plan_s, 2), "simulation_s": sim["run_s"],
-                              "other_s": None if collect_later is None else round(collect_later - plan_s - sim["run_s"], 2)}}
+                              "other_s": None if collect_later is None else round(collect_later - plan_s - sim["run_s"], 2)},
+            "last_episode": {"speed": [r["mean_speed_const"] for r in last], "fell": [r["fell"] for r in last]}}

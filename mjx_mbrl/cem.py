@@ -40,18 +40,17 @@ def knobs(ccfg: CEMConfig) -> Knobs:
 def correlated_noise(key, shape, gamma):
     """Samples (..., H, A) with n_1 = u_1, n_t = gamma n_{t-1} + sqrt(1 - gamma^2) u_t, u ~ N(0, 1):
     each marginal is N(0, 1) and the lag-1 autocorrelation is gamma (Eq. 3). The draw is made time
-    first, so its first h steps do not depend on H. The recursion is applied in closed form,
-    n_t = sum_s L[t, s] u_s with L[t, s] = gamma^(t - s) (sqrt(1 - gamma^2) for s > 0), as one
-    matrix product rather than H dependent steps (one kernel on a GPU instead of H)."""
+    first, so its first h steps do not depend on H."""
     shape = tuple(shape)
-    h = shape[-2]
-    u = jax.random.normal(key, (h,) + shape[:-2] + shape[-1:])  # time first
-    t, s = jnp.arange(h)[:, None], jnp.arange(h)[None, :]
-    lag = jnp.maximum(t - s, 0)
-    mix = jnp.where(s <= t, gamma ** lag.astype(jnp.float32), 0.0)
-    mix = mix * jnp.where(s == 0, 1.0, jnp.sqrt(1.0 - gamma**2))
-    n = jnp.einsum("ts,s...->t...", mix, u, precision=jax.lax.Precision.HIGHEST)
-    return jnp.moveaxis(n, 0, -2)
+    u = jax.random.normal(key, (shape[-2],) + shape[:-2] + shape[-1:])  # time first for the scan
+    scale = jnp.sqrt(1.0 - gamma**2)
+
+    def body(prev, u_t):
+        n_t = gamma * prev + scale * u_t
+        return n_t, n_t
+
+    _, rest = jax.lax.scan(body, u[0], u[1:])
+    return jnp.moveaxis(jnp.concatenate([u[:1], rest], 0), 0, -2)
 
 
 @struct.dataclass
@@ -131,9 +130,8 @@ class CEM:
                 return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < kn.horizon, r, 0.0), axis=1)
 
         def iteration(carry, x):
-            i, k = x
+            i, noise = x
             mu, sigma, best, best_r = carry
-            noise = correlated_noise(k, (c.population,) + mu.shape, kn.gamma)
             samples = jnp.clip(mu + sigma * noise, low, high)
             returns = evaluate(samples)
             top, idx = jax.lax.top_k(returns, c.elites)
@@ -145,10 +143,12 @@ class CEM:
             carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
             return carry, jnp.where(active, jnp.mean(top), jnp.nan)
 
-        key = jax.random.fold_in(ps.key, ps.count)
+        # every iteration's noise in one scan over time (elementwise, so each draw is what it would
+        # be alone): H dependent steps per plan, not per iteration
+        keys = jax.random.split(jax.random.fold_in(ps.key, ps.count), c.iterations)
+        noise = jax.vmap(lambda k: correlated_noise(k, (c.population,) + ps.mean.shape, kn.gamma))(keys)
         (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
-            iteration, (ps.mean, ps.std, ps.mean, -jnp.inf),
-            (jnp.arange(c.iterations), jax.random.split(key, c.iterations)))
+            iteration, (ps.mean, ps.std, ps.mean, -jnp.inf), (jnp.arange(c.iterations), noise))
         return ps.replace(mean=mu, std=sigma, count=ps.count + 1), CEMResult(mu, sigma, best, best_r, elite_returns)
 
     def warm_start(self, ps: PlannerState, k: int, horizon) -> PlannerState:

@@ -254,6 +254,8 @@ def _bench_args(sub) -> None:
                     "alone at the same batch.")
     bpr.add_argument("--seeds", type=_int_list, default=[5], help="seed counts (default: 5)")
     _bench_config_args(bpr)
+    bpr.add_argument("--no-compile-ahead", action="store_true",
+                     help="compile each phase at its first call, not during exploration")
     bpr.add_argument("--dir", type=Path, default=Path("bench_protocol"),
                      help="scratch folder, removed afterwards (default: ./bench_protocol)")
 
@@ -451,7 +453,7 @@ def _bench(args) -> int:
         from mjx_mbrl.bench import bench_protocol
 
         for n in args.seeds:
-            print(_dumps(bench_protocol(cfg, n, args.dir)), flush=True)
+            print(_dumps(bench_protocol(cfg, n, args.dir, not args.no_compile_ahead)), flush=True)
         return 0
     if args.what == "checkpoint":
         from mjx_mbrl.bench import bench_checkpoint

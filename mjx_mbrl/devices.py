@@ -28,10 +28,9 @@ class Batch:
         self.sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
         self.padded = -(-size // self.mesh.size) * self.mesh.size
 
-    def jit(self, fn):
+    def jit(self, fn) -> "Phase":
         """fn(*args) on one element -> a function of batched args returning batched results."""
-        f = jax.jit(jax.vmap(fn), in_shardings=self.sharding, out_shardings=self.sharding)
-        return lambda *args: jax.tree.map(lambda x: x[: self.size], f(*self.place(args)))
+        return Phase(self, jax.jit(jax.vmap(fn), in_shardings=self.sharding, out_shardings=self.sharding))
 
     def place(self, tree):
         """Pad the batch axis to the device multiple and shard it."""
@@ -41,3 +40,22 @@ class Batch:
             x = jnp.asarray(x)
             return jnp.concatenate([x, jnp.repeat(x[-1:], extra, 0)]) if extra else x
         return jax.device_put(jax.tree.map(pad, tree), self.sharding)
+
+
+class Phase:
+    """A jitted batched function that can be compiled ahead, in a background thread, while
+    another runs on the device (XLA compiles outside the GIL): `compile_ahead(pool, *args)` with
+    arguments of the shapes it will get, then call it as usual."""
+
+    def __init__(self, batch: Batch, f):
+        self.batch, self.f, self.ahead = batch, f, None
+
+    def compile_ahead(self, pool, *args) -> None:
+        specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding),
+                             self.batch.place(args))
+        self.ahead = pool.submit(lambda: self.f.lower(*specs).compile())
+
+    def __call__(self, *args):
+        placed = self.batch.place(args)
+        out = self.ahead.result()(*placed) if self.ahead is not None else self.f(*placed)
+        return jax.tree.map(lambda x: x[: self.batch.size], out)

@@ -46,6 +46,17 @@ class Runner:
         a resumed or repeated run in the same process compiles nothing again."""
         return Runner(cfg, size)
 
+    def compile_ahead(self, rs) -> None:
+        """Compile the train and collect phases in background threads now (rs: a batch of
+        RunStates of the shapes they will get), so that their compiles overlap exploration."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(2, thread_name_prefix="compile")
+        for phase in (self.train, self.collect):
+            if phase.ahead is None:
+                phase.compile_ahead(pool, rs)
+        pool.shutdown(wait=False)
+
     def init(self, keys, kn: loop.Knobs):
         """RunStates for a batch of keys (size,) and knobs (size, ...)."""
         return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, kn)
@@ -115,6 +126,7 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
     else:
         rs = runner.init(keys, kn)
     out.mkdir(parents=True, exist_ok=True)
+    runner.compile_ahead(rs)
     bar = results.progress_bar(len(plan), start, progress)
     for i in range(start, len(plan)):
         kind = plan[i]

@@ -1,0 +1,86 @@
+"""The fused planner rollout (mjx_mbrl.fused) against the reference: `Dynamics.step` scanned per
+sample (the XLA path of cem.CEM). Pallas runs in interpret mode here (no GPU), which executes the
+kernel's own code (its tiles, masks, folded normaliser and loop) with XLA on the CPU.
+
+Tolerance: the fused step folds the normaliser into the weights and sums the first layer per
+frame, so float32 rounding differs from the reference by ~1e-7 relative per step; over a 24-step
+rollout of a contracting random model that stays below 1e-5 (measured ~2e-6); 1e-4 is asserted."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_mbrl import cem, controllers, fused, tg
+from mjx_mbrl import dynamics as D
+from mjx_mbrl import obs as O
+from mjx_mbrl.config import ConfigError
+
+H, P = 24, 50  # P not a multiple of the block: padding is exercised
+
+
+@pytest.fixture(scope="module")
+def problem(cfg):
+    """A model with a non-trivial normaliser, a start history whose yaw crosses +-pi, and samples."""
+    model = D.build(cfg)
+    k = jax.random.split(jax.random.PRNGKey(0), 8)
+    mp = model.init(k[0])
+    dx, dy = model.in_dim, model.spec.delta_dim
+    mp = mp.replace(norm=D.Normalizer(0.3 * jax.random.normal(k[1], (dx,)), jnp.exp(0.3 * jax.random.normal(k[2], (dx,))),
+                                      0.01 * jax.random.normal(k[3], (dy,)), 0.05 * jnp.exp(0.3 * jax.random.normal(k[4], (dy,)))))
+    hist = jnp.concatenate([0.5 * jax.random.normal(k[5], (4, 14)), 2 * jnp.pi * jax.random.uniform(k[6], (4, 4))], 1)
+    hist = hist.at[:, O.YAW].set(jnp.array([3.13, 3.139, -3.14, -3.135]))
+    low, high = tg.action_bounds(cfg.robot)
+    samples = low + (high - low) * jax.random.uniform(k[7], (P, H, 12))
+    return model, mp, controllers.ModelState(hist, jnp.int32(7)), samples, (low, high)
+
+
+def _reference(model, mp, state, samples):
+    step = lambda s, a: controllers.ModelState(model.step(mp, s.history, a), s.t + 1)
+    return jax.vmap(lambda a: jax.lax.scan(lambda s, x: (step(s, x),) * 2, state, a)[1])(samples)
+
+
+@pytest.mark.parametrize("kernel", ["scan", "pallas"])
+def test_fused_rollout_equals_the_model_step(problem, kernel):
+    model, mp, state, samples, _ = problem
+    ref = _reference(model, mp, state, samples)
+    out = jax.jit(fused.model_rollout(model, mp, kernel, block=16))(state, samples)
+    assert out.history.shape == ref.history.shape == (P, H, 4, O.DIM)
+    np.testing.assert_array_equal(out.t, ref.t)
+    np.testing.assert_allclose(out.history, ref.history, atol=1e-4, rtol=0)
+    # the wraps happened on both sides: yaw crossed +-pi, phases wrapped past 2 pi
+    assert np.ptp(np.asarray(ref.history[..., O.YAW])) > 6.0
+    assert np.asarray(ref.history[..., O.PHASES]).max() < 2 * np.pi
+
+
+def test_fused_plan_has_the_same_elites_on_the_same_noise(problem, cfg):
+    """A whole CEM plan (3 iterations) through the fused Pallas rollout and through the reference,
+    same key: each iteration's elite set is the same, so the plans agree to rounding."""
+    import dataclasses
+
+    model, mp, state, samples, (low, high) = problem
+    c = dataclasses.replace(cfg.cem, horizon=H, population=P, elites=8, iterations=3)
+    reward = controllers.task_reward(cfg)
+    step = lambda s, a: controllers.ModelState(model.step(mp, s.history, a), s.t + 1)
+    ref = cem.CEM(c, step, reward, low, high)
+    fast = cem.CEM(c, step, reward, low, high, fused.model_rollout(model, mp, "pallas", block=16))
+    kn = cem.knobs(c)
+    ps = ref.init(jnp.tile(tg.nominal_action(cfg.tg), (H, 1)), jax.random.PRNGKey(3))
+    (_, a), (_, b) = jax.jit(ref.plan)(ps, state, kn), jax.jit(fast.plan)(ps, state, kn)
+    np.testing.assert_allclose(b.elite_returns, a.elite_returns, rtol=1e-5)
+    np.testing.assert_allclose(b.mean, a.mean, atol=1e-5)
+    np.testing.assert_allclose(b.std, a.std, atol=1e-5)
+    # and the returns of one batch of samples rank alike
+    ra = jax.vmap(lambda x: cem.sequence_return(step, reward, state, x))(samples)
+    r = jax.vmap(jax.vmap(reward))(fused.model_rollout(model, mp, "pallas", block=16)(state, samples), samples)
+    np.testing.assert_allclose(r.sum(1), ra, rtol=1e-5)
+    assert set(np.argsort(-np.asarray(ra))[:8]) == set(np.argsort(-np.asarray(r.sum(1)))[:8])
+
+
+def test_fused_config_is_checked(cfg):
+    with pytest.raises(ConfigError, match="one hidden layer"):
+        cfg.override(["cem.rollout=fused", "model.hidden=32,32"]).validate()
+    with pytest.raises(ConfigError, match="fused_block"):
+        cfg.override(["cem.fused_block=24"]).validate()
+    with pytest.raises(ConfigError, match="cem.rollout"):
+        cfg.override(["cem.rollout=triton"]).validate()
