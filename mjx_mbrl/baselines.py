@@ -155,11 +155,11 @@ def policy_episode(env, policy, key) -> loop.Episode:
 
     def record(carry, k):
         rs = carry[0].pipeline_state
-        return rs.obs, rs.data.qpos, rs.done, rs.data.ctrl, carry[1]
+        return rs.obs, rs.true_obs, rs.data.qpos, rs.done, rs.data.ctrl, carry[1]
 
     carry0 = (s0, jnp.zeros(12, jnp.float32))
-    _, (obs, qpos, done, ctrl, actions) = rollout(step, carry0, jax.random.split(k_act, env.episode_steps), record)
-    return loop.assemble_episode(s0.pipeline_state, actions, obs, qpos, done, ctrl)
+    *rec, actions = rollout(step, carry0, jax.random.split(k_act, env.episode_steps), record)[1]
+    return loop.assemble_episode(s0.pipeline_state, actions, *rec)
 
 
 def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:

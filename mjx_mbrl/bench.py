@@ -17,7 +17,7 @@ from mjx_mbrl.rollout import rollout
 
 def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
     """Time `steps` control steps of `envs` vmapped robots under the nominal TG action."""
-    robot = Robot(cfg.robot, cfg.tg)
+    robot = Robot(cfg.robot, cfg.tg, cfg.sim)
     keys = jax.random.split(jax.random.PRNGKey(0), envs)
     actions = jnp.tile(tg.nominal_action(cfg.tg), (steps, envs, 1))
     step = jax.vmap(robot.step)

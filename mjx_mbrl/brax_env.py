@@ -32,7 +32,7 @@ from brax.envs.base import Env, State  # noqa: E402
 class MinitaurEnv(Env):
     def __init__(self, cfg: Config, robot: Robot | None = None):
         self.cfg = cfg
-        self.robot = robot or Robot(cfg.robot, cfg.tg)
+        self.robot = robot or Robot(cfg.robot, cfg.tg, cfg.sim)
         self.use_tg = bool(cfg.tg.enabled)
         self.dt = cfg.robot.control_dt
         self.episode_steps = cfg.episode_steps

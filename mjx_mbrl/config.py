@@ -153,6 +153,43 @@ class ExploreConfig:
 
 
 @dataclass(frozen=True)
+class SimConfig:
+    """A rougher simulator than the ideal MJX robot (issue 16; mjx_mbrl/realism.py): all off by
+    default. Ranges are (low, high) multipliers drawn uniformly per episode."""
+
+    noise_vel: float = 0.0  # m/s: std of Gaussian noise on each base-velocity component
+    noise_rpy: float = 0.0  # rad: on roll, pitch and yaw
+    noise_motor: float = 0.0  # rad: on each motor angle
+    obs_delay: int = 0  # control steps the observation lags the state (sweeps pad to the largest)
+    motor_model: bool = False  # DC-motor torque-speed limits on the PD torque, at the physics rate
+    voltage: float = 16.0  # V, the motors' supply (PyBullet's motor.py)
+    resistance: float = 0.186  # ohm, winding
+    torque_constant: float = 0.0954  # N m / A (also the back-EMF constant, V s / rad)
+    friction: tuple[float, ...] = (1.0, 1.0)  # toe-floor friction multiplier
+    base_mass: tuple[float, ...] = (1.0, 1.0)  # base (chassis) mass multiplier
+    base_inertia: tuple[float, ...] = (1.0, 1.0)  # base inertia multiplier
+    motor_strength: tuple[float, ...] = (1.0, 1.0)  # per-motor torque multiplier
+
+    @property
+    def enabled(self) -> bool:
+        """Any option on: the robot then takes the rough path (realism.py)."""
+        ranges = (self.friction, self.base_mass, self.base_inertia, self.motor_strength)
+        return bool(self.noise_vel or self.noise_rpy or self.noise_motor or self.obs_delay or self.motor_model
+                    or any(tuple(r) != (1.0, 1.0) for r in ranges))
+
+    def check(self) -> None:
+        for name in ("noise_vel", "noise_rpy", "noise_motor", "obs_delay"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"sim.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("voltage", "resistance", "torque_constant"):
+            _positive(f"sim.{name}", getattr(self, name))
+        for name in ("friction", "base_mass", "base_inertia", "motor_strength"):
+            r = getattr(self, name)
+            if len(r) != 2 or not 0.0 < r[0] <= r[1]:
+                raise ConfigError(f"sim.{name} must be a range LOW,HIGH with 0 < LOW <= HIGH, got {r}")
+
+
+@dataclass(frozen=True)
 class CEMConfig:
     """Cross-entropy planner (paper Sec. 3.2)."""
 
@@ -298,6 +335,7 @@ class Config:
     loop: LoopConfig = field(default_factory=LoopConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     sac: SACConfig = field(default_factory=SACConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
 
     @property
     def episode_steps(self) -> int:
@@ -315,6 +353,19 @@ class Config:
         timing and latency as in the paper. Walks at ~0.55 m/s in ~4 minutes (docs/RESULTS.md)."""
         return cls(model=ModelConfig(multi_step=10, batch_size=128, epochs=10, steps_per_epoch=50),
                    cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50))
+
+    @classmethod
+    def paper_sim(cls) -> "Config":
+        """The paper preset on a simulator as rough as PyBullet's Minitaur envs of the paper's group
+        (minitaur_reactive_env / minitaur_trotting_env defaults, and minitaur_env_randomizer):
+        their 20 ms control latency as 3 control steps (18 ms), their accurate motor model (the DC
+        motor's torque-speed limits), friction 0.8-1.5x, base mass 0.8-1.2x (inertia with it), and
+        motor strength 0.92-1.05x (their battery 14.8-16.8 V against the 16 V nominal). PyBullet
+        adds no sensor noise by default; the small noise here (2 cm/s, 0.005 rad, 0.002 rad) stands
+        for motion capture, IMU and encoders."""
+        return cls(sim=SimConfig(noise_vel=0.02, noise_rpy=0.005, noise_motor=0.002, obs_delay=3, motor_model=True,
+                                 friction=(0.8, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.8, 1.2),
+                                 motor_strength=(0.92, 1.05)))
 
     @classmethod
     def smoke(cls) -> "Config":
@@ -424,7 +475,7 @@ def _positive(name: str, value) -> None:
         raise ConfigError(f"{name} must be positive, got {value}")
 
 
-PRESETS = {"paper": Config.paper, "laptop": Config.laptop, "smoke": Config.smoke}
+PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop, "smoke": Config.smoke}
 
 
 def preset(name: str) -> Config:

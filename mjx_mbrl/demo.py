@@ -22,7 +22,7 @@ def tg_episode(robot: Robot, key, steps: int) -> loop.Episode:
 
 def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool = True) -> dict:
     cfg = preset(preset_name)
-    robot = Robot(cfg.robot, cfg.tg)
+    robot = Robot(cfg.robot, cfg.tg, cfg.sim)
     dt = cfg.robot.control_dt
     steps = int(round(seconds / dt))
     out.mkdir(parents=True, exist_ok=True)

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mjx_mbrl import cem, controllers, mpc, tg
+from mjx_mbrl import cem, controllers, mpc, realism, tg
 from mjx_mbrl.config import Config
 from mjx_mbrl.robot import Robot
 from mjx_mbrl.rollout import rollout
@@ -24,17 +24,19 @@ class Knobs:
     mode: jax.Array  # () int32 index into config.MPC_MODES
     multi_step: jax.Array  # () int32 the loss's n, <= model.multi_step
     use_tg: jax.Array  # () bool: the TG on (False: the planner commands leg poses directly)
+    sim: realism.Knobs  # the rough simulator's noise, delay and ranges (unused on the ideal robot)
 
 
 def knobs(cfg: Config) -> Knobs:
     """The config's own values, built once at the top (runner, sweep, zero-shot) and passed down."""
     return Knobs(cem.knobs(cfg.cem), mpc.mode_index(cfg.mpc.mode), jnp.int32(cfg.model.multi_step),
-                 jnp.asarray(cfg.tg.enabled))
+                 jnp.asarray(cfg.tg.enabled), realism.knobs(cfg.sim))
 
 
 @struct.dataclass
 class Episode:
-    obs: jax.Array  # (T + 1, 18): the reset observation, then one per step
+    obs: jax.Array  # (T + 1, 18): the reset observation, then one per step (as the controller saw it)
+    true_obs: jax.Array  # (T + 1, 18): the same of the true state (== obs on the ideal robot)
     actions: jax.Array  # (T, 12) as executed (inside the action bounds)
     length: jax.Array  # () valid transitions: T, or the step of the fall
     fell: jax.Array  # () bool
@@ -51,16 +53,17 @@ def exploration_actions(key, cfg: Config, steps: int, use_tg):
     return jnp.clip(tg.nominal_action(cfg.tg) + std * noise, *tg.bounds(cfg.robot, cfg.tg, use_tg))
 
 
-def assemble_episode(state0, actions, obs, qpos, done, command) -> Episode:
+def assemble_episode(state0, actions, obs, true_obs, qpos, done, command) -> Episode:
     """Assemble an Episode from per-step records; frozen steps after a fall are kept but
     excluded from `length`."""
     length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, actions.shape[0])
-    return Episode(obs=jnp.concatenate([state0.obs[None], obs]), actions=actions, length=length,
+    return Episode(obs=jnp.concatenate([state0.obs[None], obs]),
+                   true_obs=jnp.concatenate([state0.true_obs[None], true_obs]), actions=actions, length=length,
                    fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]), command=command)
 
 
 def _record(s, a):
-    return s.obs, s.data.qpos, s.done, s.data.ctrl
+    return s.obs, s.true_obs, s.data.qpos, s.done, s.data.ctrl
 
 
 def run_episode(robot: Robot, state0, actions) -> Episode:
@@ -71,7 +74,7 @@ def run_episode(robot: Robot, state0, actions) -> Episode:
 
 def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs) -> Episode:
     k_reset, k_act = jax.random.split(key)
-    return run_episode(robot, robot.reset(k_reset, kn.use_tg),
+    return run_episode(robot, robot.reset(k_reset, kn.use_tg, kn.sim),
                        exploration_actions(k_act, cfg, cfg.episode_steps, kn.use_tg))
 
 
@@ -79,7 +82,7 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, kn: Knobs)
     """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
     is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
     k_reset, k_plan = jax.random.split(key)
-    state0 = robot.reset(k_reset, kn.use_tg)
+    state0 = robot.reset(k_reset, kn.use_tg, kn.sim)
     nominal = tg.nominal_action(cfg.tg)
     ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
     initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
@@ -170,9 +173,9 @@ def episode_metrics(cfg: Config, ep: Episode) -> dict:
     dt = cfg.robot.control_dt
     t = jnp.arange(1, T + 1)
     valid = t <= ep.length
-    hist = jax.vmap(lambda k: buffer.history_at(ep.obs, k, cfg.robot.history))(t)
+    hist = jax.vmap(lambda k: buffer.history_at(ep.true_obs, k, cfg.robot.history))(t)
     rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task, dt)[0])(hist, ep.actions, t)
-    v = ep.obs[1:, 0]
+    v = ep.true_obs[1:, 0]
     v_des = tasks.desired_speed(t * dt, cfg.task)
     const = valid & (t * dt >= cfg.task.ramp_time)
     mean = lambda x, m: jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)

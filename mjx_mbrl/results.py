@@ -83,7 +83,7 @@ def save_rollout(out: Path, eps, first: int, robot: RobotConfig, name: str = "ro
     """Episodes (runs, episodes, ...), e.g. the latest phase's: what plots, videos and `render` read
     (with the robot's control step and MJCF file)."""
     tmp = out / (name + ".tmp.npz")
-    np.savez_compressed(tmp, obs=np.asarray(eps.obs), actions=np.asarray(eps.actions), qpos=np.asarray(eps.qpos),
+    np.savez_compressed(tmp, obs=np.asarray(eps.obs), true_obs=np.asarray(eps.true_obs), actions=np.asarray(eps.actions), qpos=np.asarray(eps.qpos),
                         length=np.asarray(eps.length), first_episode=first, control_dt=robot.control_dt,
                         xml_path=robot.xml_path)
     tmp.replace(out / name)

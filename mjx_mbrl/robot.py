@@ -21,9 +21,9 @@ import jax.numpy as jnp
 import mujoco
 from flax import struct
 
-from mjx_mbrl import legs, tg
-from mjx_mbrl.obs import RPY
-from mjx_mbrl.config import RobotConfig, TGConfig
+from mjx_mbrl import legs, realism, tg
+from mjx_mbrl.obs import PHASES, RPY
+from mjx_mbrl.config import RobotConfig, SimConfig, TGConfig
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints a notice when the optional warp is absent
     from mujoco import mjx
@@ -41,6 +41,8 @@ class RobotState:
     nan: jax.Array  # () bool: the physics or the action produced a non-finite value
     done: jax.Array  # () bool: fallen or nan; a done state no longer changes
     use_tg: jax.Array  # () bool: the TG shapes the leg commands (False: the "without TG" ablation)
+    true_obs: jax.Array  # (18,) the true state's observation (== obs on the ideal robot)
+    sim: realism.State | None  # the rough robot's own state (None on the ideal robot)
 
 
 def quat_to_rpy(q):
@@ -68,11 +70,37 @@ def _simulator(xml_path: str, control_dt: float):
     return mj_model, model, substeps, physics, jax.jit(lambda d: mjx.forward(model, d))
 
 
+@functools.lru_cache(maxsize=8)
+def _torque_model(xml_path: str):
+    """The MJCF with its position actuators turned into plain torque inputs (ctrl = N m): the rough
+    robot computes PD, strength and motor limits itself at every physics step (realism.py)."""
+    mj = mujoco.MjModel.from_xml_path(xml_path)
+    kp, kv = mj.actuator_gainprm[:, 0].copy(), -mj.actuator_biasprm[:, 2].copy()
+    saturation = float(mj.actuator_forcerange[0, 1])
+    mj.actuator_gainprm[:, 0] = 1.0
+    mj.actuator_biasprm[:] = 0.0
+    mj.actuator_ctrllimited[:] = 0
+    mj.actuator_forcelimited[:] = 0
+    return mjx.put_model(mj), jnp.asarray(kp), jnp.asarray(kv), saturation
+
+
+@functools.partial(jax.jit, static_argnames=("cfg", "saturation", "substeps"))
+def _rough_physics(model, data, target, strength, motor_model, kp, kv, qpos_idx, qvel_idx, cfg, saturation, substeps):
+    """One control step of the rough robot: at every physics step the PD torque towards `target`
+    (8,), scaled and limited (realism.motor_torque), drives the torque-input model. ctrl is left
+    holding the targets, as on the ideal robot."""
+    def sub(_, d):
+        tau = realism.motor_torque(target, d.qpos[qpos_idx], d.qvel[qvel_idx], kp, kv, strength, cfg, saturation,
+                                   motor_model)
+        return mjx.step(model, d.replace(ctrl=tau))
+    return jax.lax.fori_loop(0, substeps, sub, data).replace(ctrl=target)
+
+
 class Robot:
     """Holds the (static) model; its methods are pure functions of their arguments."""
 
-    def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig):
-        self.cfg, self.tg = cfg, tg_cfg
+    def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig, sim: SimConfig = SimConfig()):
+        self.cfg, self.tg, self.sim = cfg, tg_cfg, sim
         self.mj_model, self.model, self.substeps, self._physics, self._forward = _simulator(
             cfg.xml_path, cfg.control_dt)
         m = self.mj_model
@@ -85,6 +113,11 @@ class Robot:
         self.toe_radius = float(m.geom("toe_fl").size[0])
         self.action_low, self.action_high = tg.action_bounds(cfg)
         self._data0 = mjx.make_data(self.model)
+        if sim.enabled:
+            self.base_body = m.body("base").id
+            tm, self.kp, self.kv, self.saturation = _torque_model(cfg.xml_path)
+            self._torque_model = tm
+            self._nominal = (tm.pair_friction, tm.body_mass, tm.body_inertia)
 
     # -- pure functions ------------------------------------------------------------------------
 
@@ -101,9 +134,11 @@ class Robot:
         qpos = qpos.at[self.motor_qpos].set(motors)
         return qpos.at[self.knee_qpos].set(jnp.stack([qa, qb], -1).reshape(8))
 
-    def reset(self, key, use_tg) -> RobotState:
+    def reset(self, key, use_tg, sim: realism.Knobs | None = None) -> RobotState:
         """A standing robot at the TG's initial phases, with small random perturbations. use_tg
-        (a knob, may be traced) selects the action space for the whole episode."""
+        (a knob, may be traced) selects the action space for the whole episode; `sim` (knobs) the
+        rough robot's noise, delay and physics ranges (default: the robot's SimConfig; unused on
+        the ideal robot)."""
         c = self.cfg
         use_tg = jnp.asarray(use_tg, bool)
         k_yaw, k_mot, k_ph, k_drop = jax.random.split(key, 4)
@@ -115,11 +150,16 @@ class Robot:
         drop = jax.random.uniform(k_drop, (), maxval=c.init_drop)
         data = self._data0.replace(qpos=qpos.at[2].add(drop), ctrl=motors)
         data = self._forward(data)
-        obs = self.observe(data, phase)
+        true = self.observe(data, phase)
+        obs, rough = true, None
+        if self.sim.enabled:
+            kn = realism.knobs(self.sim) if sim is None else sim
+            rough, obs = realism.observe(realism.init(jax.random.fold_in(key, 1), kn, self.sim, true), true, 0)
+            obs = obs.at[PHASES].set(phase)
         false = jnp.zeros((), bool)
         state = RobotState(
             data=data, phase=phase, obs=obs, history=jnp.tile(obs, (c.history, 1)),
-            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, use_tg=use_tg)
+            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, use_tg=use_tg, true_obs=true, sim=rough)
         # Every leaf made to depend on the key (values unchanged): under vmap the whole state is then
         # batched from the start, and lax.scan's batching rule batches an episode's body once instead
         # of again for each carry that turns batched (halves tracing a vmapped episode of MJX).
@@ -142,19 +182,29 @@ class Robot:
         bad_action = ~jnp.all(jnp.isfinite(action))
         action = self.clip_action(jnp.nan_to_num(action), state.use_tg)
         ctrl = self.motor_targets(state.phase, action, state.use_tg)
-        data = state.data.replace(ctrl=ctrl)
-        data = self._physics(data)
+        if self.sim.enabled:
+            ph = state.sim.physics
+            model = realism.model_for(self._torque_model, ph, self.base_body, self._nominal)
+            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, ph.motor_model, self.kp, self.kv,
+                                  self.motor_qpos, self.motor_qvel, self.sim, self.saturation, self.substeps)
+        else:
+            data = self._physics(state.data.replace(ctrl=ctrl))
         phase = tg.advance(state.phase, action[8:12], self.cfg.control_dt)
         nan = bad_action | ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # Keep the last finite physics state so that nothing downstream sees NaN; the flag says why.
         data = jax.tree.map(lambda new, old: jnp.where(nan, old, new), data, state.data)
-        obs = self.observe(data, phase)
-        rpy = obs[RPY]
+        true = self.observe(data, phase)
+        obs, rough = true, None
+        if self.sim.enabled:
+            rough, obs = realism.observe(state.sim, true, state.t + 1)
+            obs = obs.at[PHASES].set(phase)  # the TG phases are the controller's own, never stale
+        rpy = true[RPY]
         fallen = (jnp.max(jnp.abs(rpy[:2])) > self.cfg.fall_angle) | (data.qpos[2] < self.cfg.fall_height)
         new = RobotState(
             data=data, phase=phase, obs=obs,
             history=jnp.concatenate([state.history[1:], obs[None]], 0),
-            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, use_tg=state.use_tg)
+            t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, use_tg=state.use_tg, true_obs=true,
+            sim=rough)
         return jax.tree.map(lambda n, o: jnp.where(state.done, o, n), new, state)
 
     def observe(self, data: mjx.Data, phase) -> jax.Array:

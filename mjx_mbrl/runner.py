@@ -30,7 +30,7 @@ class Runner:
 
     def __init__(self, cfg: Config, size: int):
         self.cfg, self.size = cfg, size
-        self.robot = Robot(cfg.robot, cfg.tg)
+        self.robot = Robot(cfg.robot, cfg.tg, cfg.sim)
         self.model = dynamics.build(cfg)
         self.batch = Batch(size)
         r, m = self.robot, self.model
@@ -164,7 +164,7 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
 
     plots.plot_learning_curve(out / "learning_curve.png", rows)
     data = np.load(out / "rollout_latest.npz")
-    obs, qpos = data["obs"][0, -1], data["qpos"][0, -1]
+    obs, qpos = data["true_obs"][0, -1], data["qpos"][0, -1]
     plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs)
     plots.plot_gait(out / "gait.png", cfg, obs)
     if video:

@@ -36,7 +36,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
         _, rs, meta = runner.load_run(path)
         cfg = runner.trained_config(path, list(overrides) + [f"task.name={task}"])
         n_train = meta["seeds"]
-        robot, model = Robot(cfg.robot, cfg.tg), dynamics.build(cfg)
+        robot, model = Robot(cfg.robot, cfg.tg, cfg.sim), dynamics.build(cfg)
         params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
         mj_model, what = robot.mj_model, "the trained model"
         kn = loop.knobs(cfg)
@@ -56,7 +56,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
             r["model_seed"] = r["seed"] % n_train
         results.write_jsonl(out / "metrics.jsonl", rows)
         results.save_rollout(out, eps, 0, cfg.robot)
-        obs0 = np.asarray(eps.obs[0, 0])
+        obs0 = np.asarray(eps.true_obs[0, 0])
         plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs0, title=f"{task}: speed, seed 0 episode 0")
         plots.plot_xy(out / "xy.png", np.asarray(eps.qpos[:, 0, :, :2]), np.asarray(eps.length[:, 0]),
                       title=f"{task}: base trajectory, episode 0 of each seed")

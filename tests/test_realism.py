@@ -1,0 +1,145 @@
+"""The rough simulator (mjx_mbrl/realism.py): delay as an exact shift, noise statistics, the motor
+limits against the DC motor's analytic curve, randomized physics inside its ranges, and the rough
+path with every option neutral against MuJoCo's own position actuators (the ideal robot)."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjx_mbrl import loop, realism, tg
+from mjx_mbrl import obs as O
+from mjx_mbrl.config import Config, ConfigError, SimConfig
+from mjx_mbrl.robot import Robot
+
+STEPS = 120
+# the size-giving config: everything the tests vary is a knob of this one compile
+SIZE = SimConfig(obs_delay=3, motor_model=True)
+
+
+@pytest.fixture(scope="module")
+def rough(cfg):
+    robot = Robot(cfg.robot, cfg.tg, SIZE)
+    actions = jnp.tile(tg.nominal_action(cfg.tg), (STEPS, 1))
+
+    @jax.jit
+    @jax.vmap
+    def episodes(key, kn):
+        return loop.run_episode(robot, robot.reset(key, True, kn), actions)
+    return robot, episodes
+
+
+def _knobs(**kw):
+    neutral = SimConfig(obs_delay=SIZE.obs_delay, **{k: v for k, v in kw.items() if k != "delay"})
+    kn = realism.knobs(neutral)
+    return kn.replace(delay=jnp.int32(kw.get("delay", 0)), motor_model=jnp.asarray(kw.get("motor_model", False)))
+
+
+def _stack(kns):
+    return jax.tree.map(lambda *x: jnp.stack(x), *kns)
+
+
+@pytest.fixture(scope="module")
+def runs(rough):
+    """Four settings in one vmapped compile: neutral, delay 2, noise only, randomized + motor model."""
+    _, episodes = rough
+    kns = [_knobs(), _knobs(delay=2), _knobs(noise_vel=0.05, noise_rpy=0.01, noise_motor=0.003),
+           _knobs(friction=(0.5, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.8, 1.2), motor_strength=(0.8, 1.1),
+                  motor_model=True)]
+    keys = jnp.stack([jax.random.PRNGKey(0)] * 4)
+    return jax.device_get(episodes(keys, _stack(kns)))
+
+
+def test_neutral_rough_path_matches_mujocos_position_actuators(cfg, robot, runs):
+    """Torque-input model + PD computed here (no noise, no delay, no motor limit, unit ranges) vs
+    the ideal robot, whose PD is MuJoCo's own position actuator: same trot to float rounding."""
+    ideal = jax.jit(lambda k: loop.run_episode(robot, robot.reset(k, True, realism.knobs(SimConfig())),
+                                               jnp.tile(tg.nominal_action(cfg.tg), (STEPS, 1))))(jax.random.PRNGKey(0))
+    neutral = jax.tree.map(lambda x: x[0], runs)
+    assert not bool(ideal.fell) and not bool(neutral.fell)
+    np.testing.assert_allclose(neutral.true_obs, ideal.true_obs, atol=2e-3)
+    np.testing.assert_array_equal(neutral.obs, neutral.true_obs)  # nothing added to what is seen
+    assert np.abs(np.asarray(ideal.true_obs[-1, :2]) - np.asarray(ideal.true_obs[0, :2])).max() > 0.01  # it moved
+
+
+def test_delay_is_an_exact_shift(runs):
+    ep = jax.tree.map(lambda x: x[1], runs)
+    obs, true = np.asarray(ep.obs), np.asarray(ep.true_obs)
+    np.testing.assert_array_equal(obs[2:, : O.PHASES.start], true[:-2, : O.PHASES.start])
+    np.testing.assert_array_equal(obs[:2, : O.PHASES.start], np.tile(true[0, : O.PHASES.start], (2, 1)))
+    np.testing.assert_array_equal(obs[:, O.PHASES], true[:, O.PHASES])  # the TG's own phases are current
+
+
+def test_noise_statistics(runs):
+    ep = jax.tree.map(lambda x: x[2], runs)
+    err = np.asarray(ep.obs, np.float64) - np.asarray(ep.true_obs, np.float64)
+    n = err.shape[0]
+    for sl, std in ((O.VEL, 0.05), (O.RPY, 0.01), (O.MOTORS, 0.003)):
+        e = err[:, sl].reshape(-1)
+        m = e.size
+        assert abs(e.mean()) < 5 * std / np.sqrt(m)
+        assert abs(e.std() / std - 1) < 5 / np.sqrt(2 * m)
+    np.testing.assert_array_equal(err[:, O.PHASES], 0.0)
+    # independent across steps: lag-1 correlation of each component ~ N(0, 1/n)
+    for j in range(O.PHASES.start):
+        r = np.corrcoef(err[1:, j], err[:-1, j])[0, 1]
+        assert abs(r) < 5 / np.sqrt(n)
+
+
+def test_motor_limits_follow_the_dc_motor_curve():
+    """A DC motor on V volts through R ohms with constant kt: current (v - kt w) / R for |v| <= V,
+    torque kt i; so at speed w the torque lies in kt (+-V - kt w) / R, and within the saturation."""
+    c, sat = SimConfig(), 3.5
+    kt, r, v = c.torque_constant, c.resistance, c.voltage
+    w = np.linspace(-250, 250, 101)
+    hi = np.minimum(sat, kt * (v - kt * w) / r)
+    lo = np.maximum(-sat, kt * (-v - kt * w) / r)
+    low, high = realism.torque_limits(jnp.asarray(w, jnp.float32), c, sat)
+    np.testing.assert_allclose(high, hi, atol=1e-4)
+    np.testing.assert_allclose(low, lo, atol=1e-4)
+    assert abs(v / kt - 167.7) < 0.1 and float(realism.torque_limits(jnp.float32(v / kt), c, sat)[1]) < 1e-4
+    # a demand beyond the curve gets the curve; a small one passes; without the model only the saturation
+    kp, kv = jnp.float32(8.0), jnp.float32(0.3)
+    big = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), kp, kv, 1.0, c, sat, True)
+    assert abs(float(big) - kt * (v - kt * 120.0) / r) < 1e-4
+    small = realism.motor_torque(jnp.float32(0.1), jnp.float32(0.0), jnp.float32(1.0), kp, kv, 1.0, c, sat, True)
+    assert abs(float(small) - (8.0 * 0.1 - 0.3)) < 1e-6
+    free = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), kp, kv, 1.0, c, sat, False)
+    assert abs(float(free) - sat) < 1e-6
+
+
+def test_randomized_physics_inside_ranges_and_per_seed(rough):
+    robot, _ = rough
+    kn = _knobs(friction=(0.5, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.7, 1.3), motor_strength=(0.8, 1.1))
+    states = jax.jit(jax.vmap(lambda k: robot.reset(k, True, kn)))(jax.random.split(jax.random.PRNGKey(4), 64))
+    ph = jax.device_get(states.sim.physics)
+    for x, (lo, hi) in ((ph.friction, (0.5, 1.5)), (ph.base_mass, (0.8, 1.2)), (ph.base_inertia, (0.7, 1.3)),
+                        (ph.motor_strength, (0.8, 1.1))):
+        assert lo <= x.min() and x.max() <= hi
+        assert x.max() - x.min() > 0.5 * (hi - lo)  # spread over the range, not one value
+        assert len(np.unique(x)) == x.size
+    # the episode's MuJoCo model carries them: mass of the base scaled, friction of the toe pairs
+    m = realism.model_for(robot._torque_model, jax.tree.map(lambda x: x[0], states.sim.physics), robot.base_body,
+                          robot._nominal)
+    assert np.isclose(float(m.body_mass[robot.base_body]), float(robot.mj_model.body_mass[robot.base_body]) * ph.base_mass[0])
+    np.testing.assert_allclose(m.pair_friction[:, 0], robot.mj_model.pair_friction[:, 0] * ph.friction[0], rtol=1e-6)
+
+
+def test_randomized_motor_model_episode_differs_and_stands(runs):
+    ep = jax.tree.map(lambda x: x[3], runs)
+    neutral = jax.tree.map(lambda x: x[0], runs)
+    assert not bool(ep.fell)
+    assert np.abs(np.asarray(ep.true_obs) - np.asarray(neutral.true_obs)).max() > 1e-3
+
+
+def test_sim_config_checks_and_preset():
+    with pytest.raises(ConfigError, match="sim.friction"):
+        Config().override(["sim.friction=1.2,0.8"]).validate()
+    with pytest.raises(ConfigError, match="sim.noise_vel"):
+        Config().override(["sim.noise_vel=-1"]).validate()
+    assert not Config.paper().sim.enabled
+    sim = Config.paper_sim().validate().sim
+    assert sim.enabled and sim.motor_model and sim.obs_delay == 3
+    assert dataclasses.replace(sim, noise_vel=0.0).enabled
