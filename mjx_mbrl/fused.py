@@ -3,7 +3,7 @@
 A CEM iteration rolls P action sequences of H steps through the learned model. Run as XLA ops,
 each of the H steps is a handful of small kernels (features, two matrix products, the next
 observation), so on a GPU one plan (5 x 75 dependent steps) costs launches, not arithmetic. Here
-the model is re-laid out once per plan (`pack`) so that one step is five small matrix products on
+the model is re-laid out once per plan (`pack`) so that one step is six small matrix products on
 fixed-width tiles, and the whole H-step loop runs inside one Pallas kernel per block of samples
 (`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). `rollout_scan` is the same
 packed step in the package's one rollout primitive (XLA, any device).
@@ -191,8 +191,8 @@ def _triton_params(num_warps: int):
 
 def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 64):
     """A batched rollout for `cem.CEM(..., rollout=...)`: (ModelState, samples (P, H, A)) -> the
-    model states after each step, leaves (P, H, ...), as `Dynamics.step` would give them."""
-    from mjx_mbrl.controllers import ModelState
+    model states after each step, leaves (P, H, ...), as `Dynamics.step` would give them (the
+    state: anything with .history (F, 18) and .t, such as controllers.ModelState)."""
     from mjx_mbrl.dynamics import _ACT
 
     why = supports(model)
@@ -210,6 +210,6 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
         f, horizon = state.history.shape[0], samples.shape[1]
         windows = seq[:, jnp.arange(horizon)[:, None] + 1 + jnp.arange(f)[None]]  # (P, H, F, 18)
         t = state.t + 1 + jnp.arange(horizon)
-        return ModelState(windows, jnp.broadcast_to(t, windows.shape[:2]))
+        return state.replace(history=windows, t=jnp.broadcast_to(t, windows.shape[:2]))
 
     return batch
