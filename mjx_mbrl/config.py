@@ -101,9 +101,14 @@ class TaskConfig:
     yaw_rate: float = 15.0  # deg/s, the turning tasks' target magnitude
     yaw_rate_weight: float = 0.001  # per deg/s of yaw-rate error (paper Sec. 5.3)
     heading_weight: float = 0.005  # per deg of heading error (the *_heading turning tasks)
+    # the unit of yaw in the forward/backward reward's -0.001 |yaw| term: the paper does not say;
+    # rad here (the observation's unit), deg as its turning reward's yaw rate is in deg/s
+    yaw_unit: str = "rad"
 
     def check(self) -> None:
         tasks.get(self.name)  # raises ConfigError naming task.name
+        if self.yaw_unit not in ("rad", "deg"):
+            raise ConfigError(f"task.yaw_unit must be rad or deg, got {self.yaw_unit!r}")
         _positive("task.episode_time", self.episode_time)
         _positive("task.ramp_time", self.ramp_time)
 

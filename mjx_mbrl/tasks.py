@@ -67,7 +67,7 @@ def get(name: str) -> Task:
             v = math.nan
         if not math.isfinite(v):
             raise ConfigError(f"task.name: cannot read a finite speed from {name!r}; use e.g. speed:0.4")
-        return Task(name, lambda h, a, t, c, dt: tracking_terms(h, v + 0.0 * t), lambda t, c: v + 0.0 * t)
+        return Task(name, lambda h, a, t, c, dt: tracking_terms(h, v + 0.0 * t, c.yaw_unit), lambda t, c: v + 0.0 * t)
     if name not in _REGISTRY:
         raise ConfigError(f"task.name: unknown task {name!r}; known: {', '.join(names())}")
     return _REGISTRY[name]
@@ -93,11 +93,11 @@ def _tilt(obs):
     return -0.01 * (rpy[..., 0] ** 2 + rpy[..., 1] ** 2)
 
 
-def tracking_terms(history, v_des) -> dict:
-    """Speed tracking with the heading held: the forward task's three terms."""
+def tracking_terms(history, v_des, yaw_unit: str) -> dict:
+    """Speed tracking with the heading held: the forward task's three terms (yaw in `yaw_unit`)."""
     obs = history[..., -1, :]
-    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des),
-            "yaw": -0.001 * jnp.abs(obs[..., RPY][..., 2]), "tilt": _tilt(obs)}
+    yaw = obs[..., RPY][..., 2] * (180.0 / math.pi if yaw_unit == "deg" else 1.0)
+    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des), "yaw": -0.001 * jnp.abs(yaw), "tilt": _tilt(obs)}
 
 
 def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float) -> dict:
@@ -121,8 +121,8 @@ def _backward_speed(t, c: TaskConfig):
     return ramp(t, c.backward_speed, c.ramp_time)
 
 
-register("forward", lambda h, a, t, c, dt: tracking_terms(h, _forward_speed(t, c)), _forward_speed)
-register("backward", lambda h, a, t, c, dt: tracking_terms(h, _backward_speed(t, c)), _backward_speed)
+register("forward", lambda h, a, t, c, dt: tracking_terms(h, _forward_speed(t, c), c.yaw_unit), _forward_speed)
+register("backward", lambda h, a, t, c, dt: tracking_terms(h, _backward_speed(t, c), c.yaw_unit), _backward_speed)
 for _name, _sign in (("turn_left", 1.0), ("turn_right", -1.0)):
     register(_name,
              lambda h, a, t, c, dt, s=_sign: turning_terms(h, _forward_speed(t, c), s * c.yaw_rate,

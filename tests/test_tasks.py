@@ -68,3 +68,13 @@ def test_registering_a_task_and_unknown_names():
         tasks.get("moonwalk")
     with pytest.raises(ConfigError, match="speed:0.4"):
         tasks.get("speed:fast")
+
+
+def test_yaw_in_degrees_weighs_the_heading_term_as_the_paper_might():
+    """task.yaw_unit=deg: the forward reward's -0.001 |yaw| reads yaw in degrees (180/pi heavier)."""
+    hist = np.zeros((4, 18), np.float32)
+    hist[:, 5] = 0.3
+    r = {u: tasks.reward(jnp.asarray(hist), jnp.zeros(12), 5.0, TaskConfig(yaw_unit=u), DT)[1]["yaw"] for u in ("rad", "deg")}
+    assert np.isclose(float(r["rad"]), -0.001 * 0.3) and np.isclose(float(r["deg"]), -0.001 * math.degrees(0.3))
+    with pytest.raises(ConfigError, match="task.yaw_unit"):
+        TaskConfig(yaw_unit="grad").check()
