@@ -32,7 +32,7 @@ from brax.envs.base import Env, State  # noqa: E402
 class MinitaurEnv(Env):
     def __init__(self, cfg: Config, robot: Robot | None = None):
         self.cfg = cfg
-        self.robot = robot or Robot(cfg.robot, cfg.tg, cfg.sim)
+        self.robot = robot or Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
         self.use_tg = bool(cfg.tg.enabled)
         self.dt = cfg.robot.control_dt
         self.episode_steps = cfg.episode_steps
@@ -58,7 +58,8 @@ class MinitaurEnv(Env):
         return self._low + 0.5 * (jnp.clip(u, -1.0, 1.0) + 1.0) * (self._high - self._low)
 
     def observation(self, rs):
-        return jnp.concatenate([rs.history.reshape(-1), (rs.t * self.dt)[None].astype(jnp.float32)])
+        recent = rs.history[-self.cfg.robot.history:]
+        return jnp.concatenate([recent.reshape(-1), (rs.t * self.dt)[None].astype(jnp.float32)])
 
     def _metrics(self, rs, task_return, fell):
         const = (rs.t * self.dt >= self.cfg.task.ramp_time).astype(jnp.float32)

@@ -104,9 +104,13 @@ class TaskConfig:
     # the unit of yaw in the forward/backward reward's -0.001 |yaw| term: the paper does not say;
     # rad here (the observation's unit), deg as its turning reward's yaw rate is in deg/s
     yaw_unit: str = "rad"
+    # the turning reward's yaw rate by finite difference over this many control steps (the paper
+    # does not say over what interval); 1: the last two observations; 83 (~0.5 s): one gait cycle at 2 Hz
+    yaw_rate_window: int = 1
 
     def check(self) -> None:
         tasks.get(self.name)  # raises ConfigError naming task.name
+        _positive("task.yaw_rate_window", self.yaw_rate_window)
         if self.yaw_unit not in ("rad", "deg"):
             raise ConfigError(f"task.yaw_unit must be rad or deg, got {self.yaw_unit!r}")
         _positive("task.episode_time", self.episode_time)
@@ -341,6 +345,12 @@ class Config:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     sac: SACConfig = field(default_factory=SACConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+
+    @property
+    def state_frames(self) -> int:
+        """Observations the robot's state keeps: the model's history, or more when the task's
+        yaw-rate window reaches further back."""
+        return max(self.robot.history, self.task.yaw_rate_window + 1)
 
     @property
     def episode_steps(self) -> int:

@@ -32,7 +32,11 @@ def task_reward(cfg: Config) -> Callable:
 def model_controller(cfg: Config, model, params, low, high) -> Controller:
     """Plan through the learned dynamics model (the paper's controller); with cem.rollout=fused
     the planner's rollouts run fused (a Pallas kernel on a GPU, see mjx_mbrl.fused)."""
-    step = lambda s, a: ModelState(model.step(params, s.history, a), s.t + 1)
+    f = model.spec.history  # the model sees the newest f observations; the state may keep more
+
+    def step(s, a):
+        new = model.step(params, s.history[-f:], a)[-1]
+        return ModelState(jnp.concatenate([s.history[1:], new[None]], 0), s.t + 1)
     batch = None
     if cfg.cem.rollout == "fused":
         kernel = "pallas" if jax.default_backend() == "gpu" else "scan"

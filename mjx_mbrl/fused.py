@@ -204,7 +204,8 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
 
     def batch(state, samples):
         a, inc = action_tiles(model.spec, jnp.swapaxes(samples, 0, 1))
-        out = run(pk, frame_tiles(state.history), a, inc, act, dtype=dtype)[..., : O.DIM]
+        f_model = model.spec.history  # the state's history may keep more observations than the model sees
+        out = run(pk, frame_tiles(state.history[-f_model:]), a, inc, act, dtype=dtype)[..., : O.DIM]
         seq = jnp.concatenate([jnp.broadcast_to(state.history, (out.shape[1],) + state.history.shape),
                                jnp.swapaxes(out, 0, 1)], 1)  # (P, F + H, 18)
         f, horizon = state.history.shape[0], samples.shape[1]

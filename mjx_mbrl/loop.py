@@ -173,7 +173,7 @@ def episode_metrics(cfg: Config, ep: Episode) -> dict:
     dt = cfg.robot.control_dt
     t = jnp.arange(1, T + 1)
     valid = t <= ep.length
-    hist = jax.vmap(lambda k: buffer.history_at(ep.true_obs, k, cfg.robot.history))(t)
+    hist = jax.vmap(lambda k: buffer.history_at(ep.true_obs, k, cfg.state_frames))(t)
     rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task, dt)[0])(hist, ep.actions, t)
     v = ep.true_obs[1:, 0]
     v_des = tasks.desired_speed(t * dt, cfg.task)

@@ -99,8 +99,11 @@ def _rough_physics(model, data, target, strength, motor_model, kp, kv, qpos_idx,
 class Robot:
     """Holds the (static) model; its methods are pure functions of their arguments."""
 
-    def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig, sim: SimConfig = SimConfig()):
+    def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig, sim: SimConfig = SimConfig(), frames: int | None = None):
+        """frames: observations the state's history keeps (default cfg.history; Config.state_frames
+        when a task looks further back)."""
         self.cfg, self.tg, self.sim = cfg, tg_cfg, sim
+        self.frames = cfg.history if frames is None else frames
         self.mj_model, self.model, self.substeps, self._physics, self._forward = _simulator(
             cfg.xml_path, cfg.control_dt)
         m = self.mj_model
@@ -158,7 +161,7 @@ class Robot:
             obs = obs.at[PHASES].set(phase)
         false = jnp.zeros((), bool)
         state = RobotState(
-            data=data, phase=phase, obs=obs, history=jnp.tile(obs, (c.history, 1)),
+            data=data, phase=phase, obs=obs, history=jnp.tile(obs, (self.frames, 1)),
             t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, use_tg=use_tg, true_obs=true, sim=rough)
         # Every leaf made to depend on the key (values unchanged): under vmap the whole state is then
         # batched from the start, and lax.scan's batching rule batches an episode's body once instead

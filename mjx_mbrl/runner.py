@@ -30,7 +30,7 @@ class Runner:
 
     def __init__(self, cfg: Config, size: int):
         self.cfg, self.size = cfg, size
-        self.robot = Robot(cfg.robot, cfg.tg, cfg.sim)
+        self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
         self.model = dynamics.build(cfg)
         self.batch = Batch(size)
         r, m = self.robot, self.model

@@ -297,7 +297,7 @@ def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, 
             kn, _, labels = _batch(grid, idx, seeds, seed0)
             seed_of = jnp.array([lab["seed"] for lab in labels])
             params = jax.tree.map(lambda x: x[seed_of % n_train], rs.train.best)
-            robot, model = Robot(static.robot, static.tg, static.sim), dynamics.build(static)
+            robot, model = Robot(static.robot, static.tg, static.sim, static.state_frames), dynamics.build(static)
             episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
             prepared[g] = (kn, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))

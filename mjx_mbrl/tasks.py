@@ -82,10 +82,11 @@ def desired_speed(t, task: TaskConfig):
     return get(task.name).speed(t, task)
 
 
-def yaw_rate_deg(history, dt: float):
-    """Yaw rate (deg/s) by finite difference of the last two observations (yaw wrapped)."""
-    d = history[..., -1, RPY][..., 2] - history[..., -2, RPY][..., 2]
-    return jnp.degrees(jnp.mod(d + math.pi, 2 * math.pi) - math.pi) / dt
+def yaw_rate_deg(history, dt: float, window: int = 1):
+    """Yaw rate (deg/s) by finite difference of the newest observation and the one `window`
+    control steps before it (yaw wrapped; the history must hold window + 1 observations)."""
+    d = history[..., -1, RPY][..., 2] - history[..., -1 - window, RPY][..., 2]
+    return jnp.degrees(jnp.mod(d + math.pi, 2 * math.pi) - math.pi) / (window * dt)
 
 
 def _tilt(obs):
@@ -100,10 +101,10 @@ def tracking_terms(history, v_des, yaw_unit: str) -> dict:
     return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des), "yaw": -0.001 * jnp.abs(yaw), "tilt": _tilt(obs)}
 
 
-def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float) -> dict:
+def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float, window: int) -> dict:
     obs = history[..., -1, :]
     return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des),
-            "yaw_rate": -weight * jnp.abs(yaw_rate_deg(history, dt) - yaw_rate_des), "tilt": _tilt(obs)}
+            "yaw_rate": -weight * jnp.abs(yaw_rate_deg(history, dt, window) - yaw_rate_des), "tilt": _tilt(obs)}
 
 
 def heading_terms(history, v_des, yaw_des_deg, weight: float) -> dict:
@@ -126,7 +127,7 @@ register("backward", lambda h, a, t, c, dt: tracking_terms(h, _backward_speed(t,
 for _name, _sign in (("turn_left", 1.0), ("turn_right", -1.0)):
     register(_name,
              lambda h, a, t, c, dt, s=_sign: turning_terms(h, _forward_speed(t, c), s * c.yaw_rate,
-                                                          c.yaw_rate_weight, dt),
+                                                          c.yaw_rate_weight, dt, c.yaw_rate_window),
              _forward_speed, lambda t, c, s=_sign: s * c.yaw_rate + 0.0 * t)
     register(_name + "_heading",
              lambda h, a, t, c, dt, s=_sign: heading_terms(h, _forward_speed(t, c), s * c.yaw_rate * t,

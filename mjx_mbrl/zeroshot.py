@@ -36,7 +36,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
         _, rs, meta = runner.load_run(path)
         cfg = runner.trained_config(path, list(overrides) + [f"task.name={task}"])
         n_train = meta["seeds"]
-        robot, model = Robot(cfg.robot, cfg.tg, cfg.sim), dynamics.build(cfg)
+        robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames), dynamics.build(cfg)
         params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
         mj_model, what = robot.mj_model, "the trained model"
         kn = loop.knobs(cfg)

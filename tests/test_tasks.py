@@ -78,3 +78,22 @@ def test_yaw_in_degrees_weighs_the_heading_term_as_the_paper_might():
     assert np.isclose(float(r["rad"]), -0.001 * 0.3) and np.isclose(float(r["deg"]), -0.001 * math.degrees(0.3))
     with pytest.raises(ConfigError, match="task.yaw_unit"):
         TaskConfig(yaw_unit="grad").check()
+
+
+def test_yaw_rate_over_a_gait_cycle_removes_the_gait_oscillation():
+    """yaw(t) = w t + A sin(2 pi t / T) (a turn with the trot's sway): over a window of one period
+    T the finite difference is exactly w; over one step it swings by ~A 2 pi / T around w."""
+    w, a, period = math.radians(15.0), math.radians(3.0), 80
+    t = np.arange(period + 40) * DT
+    yaw = (w * t + a * np.sin(2 * math.pi * t / (period * DT)) + math.pi) % (2 * math.pi) - math.pi
+    hist = np.zeros((t.size, 18), np.float32)
+    hist[:, 5] = yaw
+    windows = np.stack([hist[k - period: k + 1] for k in range(period, t.size)])  # (N, period + 1, 18)
+    long = np.asarray(tasks.yaw_rate_deg(jnp.asarray(windows), DT, period))
+    np.testing.assert_allclose(long, 15.0, atol=1e-2)
+    short = np.asarray(tasks.yaw_rate_deg(jnp.asarray(windows), DT, 1))
+    assert np.ptp(short) > 0.9 * 2 * math.degrees(a) * 2 * math.pi / (period * DT)
+    # and the turning reward reads it: at the target rate the yaw-rate term is ~0
+    cfg = TaskConfig(name="turn_left", yaw_rate_window=period)
+    _, terms = tasks.reward(jnp.asarray(windows), jnp.zeros(12), 5.0, cfg, DT)
+    assert np.abs(np.asarray(terms["yaw_rate"])).max() < 1e-4

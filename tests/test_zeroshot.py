@@ -26,7 +26,10 @@ def zero_shot_run(smoke_run, tmp_path_factory):
     _, before, _ = runner.load_run(out_run)
     digest = _digest(out_run / "checkpoints")
     out = tmp_path_factory.mktemp("zs") / "turn"
-    summary = zeroshot.zero_shot(out_run, "turn_left", episodes=2, seeds=3, out=out)
+    # a yaw-rate window longer than the model's history: the robot's and the planner's states
+    # keep 11 observations, the model sees the newest 4
+    summary = zeroshot.zero_shot(out_run, "turn_left", episodes=2, seeds=3, out=out,
+                                 overrides=["task.yaw_rate_window=10"])
     return out_run, before, digest, out, summary
 
 
