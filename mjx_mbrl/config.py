@@ -178,12 +178,13 @@ class SimConfig:
     base_mass: tuple[float, ...] = (1.0, 1.0)  # base (chassis) mass multiplier
     base_inertia: tuple[float, ...] = (1.0, 1.0)  # base inertia multiplier
     motor_strength: tuple[float, ...] = (1.0, 1.0)  # per-motor torque multiplier
+    rough: bool = False  # take the rough path even with every option neutral (sweeps that vary them)
 
     @property
     def enabled(self) -> bool:
         """Any option on: the robot then takes the rough path (realism.py)."""
         ranges = (self.friction, self.base_mass, self.base_inertia, self.motor_strength)
-        return bool(self.noise_vel or self.noise_rpy or self.noise_motor or self.obs_delay or self.motor_model
+        return bool(self.rough or self.noise_vel or self.noise_rpy or self.noise_motor or self.obs_delay or self.motor_model
                     or any(tuple(r) != (1.0, 1.0) for r in ranges))
 
     def check(self) -> None:

@@ -8,6 +8,11 @@ Sweepable fields (alias = config field):
   iterations = cem.iterations
   mode = mpc.mode        ideal | sync | async
   tg = tg.enabled        true | false (false: the planner commands the leg pose directly)  learning only
+  obs_delay = sim.obs_delay      observation delay, control steps (the rough simulator, realism.py)
+  motor_model = sim.motor_model  true | false: the DC motor's torque-speed limits
+  noise_vel = sim.noise_vel      observation noise std, m/s
+  noise_rpy = sim.noise_rpy      rad
+  noise_motor = sim.noise_motor  rad
 Each setting is a traced `loop.Knobs`; values that change array shapes (horizon, iterations, n)
 run padded to the grid's largest and masked, so one compile serves the whole grid (`pad=False`
 instead compiles once per distinct shape, to measure what padding costs).
@@ -41,10 +46,12 @@ from mjx_mbrl.devices import Batch
 from mjx_mbrl.config import Config, ConfigError
 
 ALIASES = {"n": "model.multi_step", "gamma": "cem.gamma", "horizon": "cem.horizon",
-           "iterations": "cem.iterations", "mode": "mpc.mode", "tg": "tg.enabled"}
+           "iterations": "cem.iterations", "mode": "mpc.mode", "tg": "tg.enabled",
+           "obs_delay": "sim.obs_delay", "motor_model": "sim.motor_model", "noise_vel": "sim.noise_vel",
+           "noise_rpy": "sim.noise_rpy", "noise_motor": "sim.noise_motor"}
 SWEEPABLE = tuple(ALIASES.values())
 ALIAS_OF = {f: a for a, f in ALIASES.items()}
-SHAPED = ("cem.horizon", "cem.iterations", "model.multi_step")
+SHAPED = ("cem.horizon", "cem.iterations", "model.multi_step", "sim.obs_delay")
 LEARNING_ONLY = ("model.multi_step", "tg.enabled")
 KINDS = ("planner", "learning")
 METRICS = ("return", "mean_speed_const", "tracking_error", "smoothness")
@@ -122,8 +129,10 @@ def parse_grid(base: Config, specs: list[str], kind: str, each: bool = False) ->
 def groups(grid: Grid, pad: bool = True) -> list[tuple[Config, list[int]]]:
     """(static config, setting indices) per compiled graph: one padded to the grid's largest shapes,
     or (pad=False) one per distinct (horizon, iterations, n)."""
+    rough = any(s.sim.enabled for s in grid.settings)  # then every setting runs the rough path
+
     def sized(cfg: Config, shape) -> Config:
-        return cfg.override([f"{f}={v}" for f, v in zip(SHAPED, shape)])
+        return cfg.override([f"{f}={v}" for f, v in zip(SHAPED, shape)] + (["sim.rough=true"] if rough else []))
 
     shape = lambda s: tuple(field_value(s, f) for f in SHAPED)
     if pad:

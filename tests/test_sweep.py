@@ -238,3 +238,15 @@ def test_grid_errors_are_one_line(capsys):
     text = capsys.readouterr().out
     for alias, field in sweep.ALIASES.items():
         assert f"{alias} = {field}" in text
+
+
+def test_a_grid_over_the_rough_simulator_runs_it_padded_in_one_graph():
+    """obs_delay 0 and 2 x motor model off/on: one static config (delay buffer 2, rough path on),
+    each setting's own values as knobs."""
+    grid = sweep.parse_grid(Config.smoke().validate(), ["obs_delay=0,2", "motor_model=false,true"], "planner")
+    (static, idx), = sweep.groups(grid)
+    assert static.sim.obs_delay == 2 and static.sim.enabled and idx == [0, 1, 2, 3]
+    kn = [loop.knobs(grid.settings[i]).sim for i in idx]
+    assert [int(k.delay) for k in kn] == [0, 0, 2, 2] and [bool(k.motor_model) for k in kn] == [False, True] * 2
+    (plain, _), = sweep.groups(sweep.parse_grid(Config.smoke().validate(), ["gamma=0.2,0.5"], "planner"))
+    assert not plain.sim.enabled
