@@ -1,0 +1,103 @@
+"""The host-side asynchronous controller (mjx_mbrl/realtime.py): on a virtual clock it applies
+exactly the actions the async scheme prescribes (a fake system and a planner that labels its
+plans), and equals the in-graph mpc.episode on the MJX robot; on the wall clock, a planner of
+known injected delay lands in time when the latency covers it and is counted late when not."""
+
+import time
+
+import jax
+import numpy as np
+import pytest
+
+from mjx_mbrl import dynamics as D
+from mjx_mbrl import loop, realtime, runner
+from mjx_mbrl.hostenv import MjxMinitaur
+
+K, L, H = 4, 2, 10
+
+
+class FakeEnv:
+    """Records what it is given; observations count the steps."""
+
+    def __init__(self):
+        self.applied = []
+
+    def reset(self, seed=None, options=None):
+        self.applied = []
+        return np.zeros(18), {}
+
+    def step(self, action):
+        self.applied.append(np.asarray(action))
+        return np.full(18, float(len(self.applied))), 0.0, False, False, {}
+
+
+class LabelPlanner:
+    """plan[j] = 1000 (t + 1) + j, all 12 entries alike; sleeps `delay` s; records its inputs."""
+
+    def __init__(self, delay=0.0):
+        self.nominal, self.delay, self.calls = np.full(12, -1.0), delay, []
+
+    def replan(self, history, t, queue):
+        self.calls.append((t, np.asarray(history)[-1, 0], np.asarray(queue)[:, 0].copy()))
+        if self.delay:
+            time.sleep(self.delay)
+        return np.tile(1000.0 * (t + 1) + np.arange(H)[:, None], (1, 12))
+
+
+def expected_action(s):
+    """The async scheme: the plan made at cycle start t applies from t + L; before the first
+    lands, the nominal action."""
+    t = ((s - L) // K) * K  # the cycle whose plan covers step s
+    return -1.0 if s < L else 1000.0 * (t + 1) + (s - t - L)
+
+
+def test_virtual_clock_applies_what_the_async_scheme_prescribes():
+    env, planner = FakeEnv(), LabelPlanner()
+    log = realtime.run_virtual(env, planner, K, L, 17, frames=4)
+    applied = np.asarray(env.applied)[:, 0]
+    np.testing.assert_array_equal(applied, [expected_action(s) for s in range(17)])
+    for t, newest, queue in planner.calls:
+        assert newest == t  # planned from step t's observation (the t-th step's result)
+        np.testing.assert_array_equal(queue, [expected_action(s) for s in range(t, t + L)])
+    assert log.plan_start_step == list(range(0, 17, K))
+
+
+def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg):
+    """Same model, keys and timing: the host loop's actions equal the in-graph async episode's
+    (to float rounding: one jitted step at a time vs a scan of them)."""
+    model = D.build(cfg)
+    params = model.init(jax.random.PRNGKey(3))
+    kn = loop.knobs(cfg)
+    key = jax.random.PRNGKey(11)
+    robot = runner.Runner.cached(cfg, 1).robot
+    steps = 3 * cfg.mpc.replan_every
+    c = cfg.override([f"task.episode_time={steps * cfg.robot.control_dt}"]).validate()
+    eps, _ = jax.jit(lambda k: loop.model_episodes(robot, model, c, params, k[None], kn))(key)
+    k_reset, k_plan = jax.random.split(key)
+    env = MjxMinitaur(c)
+    planner = realtime.Planner(c, model, params, key=k_plan)
+    log = realtime.run_virtual(env, planner, c.mpc.replan_every, c.mpc.latency, steps, c.state_frames,
+                               options={"key": k_reset})
+    np.testing.assert_allclose(np.asarray(log.actions), np.asarray(eps.actions[0]), atol=1e-4)
+    np.testing.assert_allclose(np.asarray(log.obs), np.asarray(eps.obs[0, 1:]), atol=1e-4)
+
+
+@pytest.mark.parametrize("delay_steps, latency, late", [(1.0, 3, False), (4.0, 2, True)])
+def test_wall_clock_with_an_injected_planner_delay(delay_steps, latency, late):
+    dt = 0.05
+    env, planner = FakeEnv(), LabelPlanner(delay=delay_steps * dt)
+    log = realtime.run_realtime(env, planner, 5, latency, 30, frames=4, dt=dt)
+    assert len(env.applied) == 30
+    if not late:
+        # every plan landed before its first step: the scheme exactly, nothing dropped or repeated
+        assert log.late_entries == 0 and log.steps_without_plan == 0
+        applied = np.asarray(env.applied)[:, 0]
+        for t, L_used in zip(log.plan_start_step, log.plan_latency_steps):
+            s = t + L_used
+            if s < 30 and (t + 5 >= 30 or s < t + 5 + L_used):
+                assert applied[s] == 1000.0 * (t + 1)
+    else:
+        # the first plan (L = 2 < 4 steps of delay) is late; later plans use the measured latency
+        assert log.late_entries > 0
+        assert max(log.plan_latency_steps[1:]) >= 4
+    assert log.summary()["plans"] == len(log.plan_latency_s)
