@@ -4,9 +4,13 @@ for the real-time controller (realtime.py) and for anything else that drives a r
 `MjxMinitaur`: the project's MJX robot (jitted reset and step). Observation (18,) as in obs.py (as
 the robot observes it: with cfg.sim's noise and delay), action (12,) the TG action; reward the
 configured task's on the observed history; terminated on a fall, truncated at the episode's end.
+`PyBulletMinitaur`: PyBullet's Minitaur behind the same observation and action (optional extra).
 """
 
 from __future__ import annotations
+
+import math
+import time
 
 import gymnasium as gym
 import jax
@@ -50,3 +54,139 @@ class MjxMinitaur(gym.Env):
         s = self.state
         return (np.asarray(s.obs), float(reward), bool(s.done), int(s.t) >= self.cfg.episode_steps,
                 {"true_obs": np.asarray(s.true_obs)})
+
+
+# -- PyBullet's Minitaur (the paper's simulator) ------------------------------------------------------
+
+PYBULLET_EXTRA = "pip install 'mjx_mbrl[pybullet]' (pybullet 3.2.7 has wheels for Python 3.10 and 3.11 only)"
+
+
+def _pybullet_minitaur_module():
+    """PyBullet's own `pybullet_envs/bullet/minitaur.py` (the Minitaur class and its motor model),
+    loaded from the installed package without running `pybullet_envs/__init__.py`, which imports
+    the old `gym`."""
+    import importlib.util
+    import os
+    import sys
+    import types
+
+    try:
+        spec = importlib.util.find_spec("pybullet_envs")
+    except ImportError:
+        spec = None
+    if spec is None or importlib.util.find_spec("pybullet") is None:
+        raise ImportError(f"PyBullet is not installed: {PYBULLET_EXTRA}")
+    if "_mjx_mbrl_pybullet.minitaur" in sys.modules:
+        return sys.modules["_mjx_mbrl_pybullet.minitaur"]
+    folder = os.path.join(os.path.dirname(spec.origin), "bullet")
+    pkg = types.ModuleType("_mjx_mbrl_pybullet")
+    pkg.__path__ = [folder]  # so that its `from . import motor` finds motor.py beside it
+    sys.modules["_mjx_mbrl_pybullet"] = pkg
+    mspec = importlib.util.spec_from_file_location("_mjx_mbrl_pybullet.minitaur", os.path.join(folder, "minitaur.py"))
+    mod = importlib.util.module_from_spec(mspec)
+    sys.modules[mspec.name] = mod
+    mspec.loader.exec_module(mod)
+    return mod
+
+
+def to_pybullet_leg_model(swing, extension):
+    """The project's leg command (swing, extension) (..., 4) -> PyBullet's `ConvertFromLegModel`
+    input (..., 8): [swing x 4, 1 - extension x 4]. PyBullet measures its motor angles from the
+    upward vertical (ours from the downward one), so its "+1.5" term takes 1 - e; its swing term
+    turns the toe forward for positive swing, as ours does (tests/test_pybullet.py)."""
+    return np.concatenate([np.asarray(swing), 1.0 - np.asarray(extension)], -1)
+
+
+def from_pybullet_motors(angles):
+    """PyBullet's 8 motor angles (GetMotorAngles: direction-adjusted, legs fl, bl, fr, br, L then R)
+    -> (swing (4,), extension (4,)) of the project's leg model, inverting ConvertFromLegModel."""
+    a = np.asarray(angles).reshape(4, 2)
+    common = 0.5 * (a[:, 0] + a[:, 1])  # pi - (pi/4) (B + 1.5)
+    diff = 0.5 * (a[:, 0] - a[:, 1]) * np.array([1.0, 1.0, -1.0, -1.0])  # (pi/4) swing
+    b = (math.pi - common) / (math.pi / 4) - 1.5
+    return diff / (math.pi / 4), 1.0 - b
+
+
+class PyBulletMinitaur(gym.Env):
+    """PyBullet's Minitaur (its URDF, Minitaur class and, by default, its accurate DC motor model)
+    behind the same 18-D observation and 12-D TG action as the MJX robot: the project's TG turns
+    the action into leg commands, mapped onto PyBullet's leg model; 1 ms physics steps, 6 per
+    6 ms control step (as the paper group's PyBullet Minitaur envs)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, cfg: Config, use_tg: bool = True, accurate_motor_model: bool = True,
+                 time_step: float = 0.001):
+        import pybullet
+        import pybullet_data
+        from pybullet_utils import bullet_client
+
+        mod = _pybullet_minitaur_module()
+        self.cfg, self.dt, self.use_tg = cfg, cfg.robot.control_dt, use_tg
+        self.repeat = round(self.dt / time_step)
+        if self.repeat < 1 or not math.isclose(self.repeat * time_step, self.dt, rel_tol=1e-6):
+            raise ValueError(f"robot.control_dt ({self.dt}) is not a whole number of PyBullet steps of {time_step} s")
+        self.client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
+        self.client.setPhysicsEngineParameter(numSolverIterations=60)
+        self.client.setTimeStep(time_step)
+        self.client.setGravity(0, 0, -9.81)
+        self.client.loadURDF("plane.urdf")
+        kw = ({"accurate_motor_model_enabled": True, "motor_kp": 1.0, "motor_kd": 0.015}
+              if accurate_motor_model else {"pd_control_enabled": True})
+        self.minitaur = mod.Minitaur(self.client, urdf_root=pybullet_data.getDataPath(), time_step=time_step, **kw)
+        low, high = (np.asarray(b, np.float32) for b in tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg)))
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (O.DIM,), np.float32)
+        self.action_space = gym.spaces.Box(low, high, dtype=np.float32)
+        self._low, self._high = low, high
+        self._command = jax.jit(lambda ph, a: tg.leg_command(ph, a, cfg.robot, cfg.tg, use_tg))
+        self._reward = jax.jit(lambda h, a, t: tasks.reward(h, a, t, cfg.task, self.dt)[0])
+
+    def _observe(self):
+        from mjx_mbrl import legs
+        from mjx_mbrl.robot import quat_to_rpy
+
+        c, q = self.client, self.minitaur.quadruped
+        _, (x, y, z, w) = c.getBasePositionAndOrientation(q)
+        rpy = np.asarray(quat_to_rpy(jnp.array([w, x, y, z])))
+        v = np.asarray(c.getBaseVelocity(q)[0])
+        cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
+        v_heading = np.array([cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2]])
+        motors = np.asarray(legs.leg_to_motor(*map(jnp.asarray, from_pybullet_motors(self.minitaur.GetMotorAngles()))))
+        return np.concatenate([v_heading, rpy, motors, self.phase]).astype(np.float32)
+
+    def _apply(self, swing, extension, steps):
+        cmd = self.minitaur.ConvertFromLegModel(to_pybullet_leg_model(swing, extension))
+        for _ in range(steps):
+            self.minitaur.ApplyAction(cmd)
+            self.client.stepSimulation()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.minitaur.Reset(reload_urdf=False)
+        self.phase = np.asarray(tg.initial_phase(self.cfg.tg))
+        swing, ext = self._command(jnp.asarray(self.phase), jnp.zeros(12))
+        self._apply(np.asarray(swing), np.asarray(ext), 300)  # settle onto the floor in the start pose
+        self.t = 0
+        obs = self._observe()
+        self.history = [obs] * self.cfg.state_frames
+        return obs, {"true_obs": obs}
+
+    def step(self, action):
+        a = np.clip(np.nan_to_num(np.asarray(action, np.float32)), self._low, self._high)
+        swing, ext = self._command(jnp.asarray(self.phase), jnp.asarray(a))
+        t0 = time.perf_counter()
+        self._apply(np.asarray(swing), np.asarray(ext), self.repeat)
+        self.sim_s = time.perf_counter() - t0
+        self.phase = np.asarray(tg.advance(jnp.asarray(self.phase), jnp.asarray(a[8:12]), self.dt))
+        self.t += 1
+        obs = self._observe()
+        self.history = self.history[1:] + [obs]
+        reward = float(self._reward(jnp.asarray(np.stack(self.history)), jnp.asarray(a), self.t * self.dt))
+        r = self.cfg.robot
+        height = self.client.getBasePositionAndOrientation(self.minitaur.quadruped)[0][2]
+        fallen = bool(max(abs(obs[3]), abs(obs[4])) > r.fall_angle or height < r.fall_height)
+        return obs, reward, fallen, self.t >= self.cfg.episode_steps, {"true_obs": obs}
+
+    def close(self):
+        self.client.disconnect()

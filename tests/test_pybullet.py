@@ -1,0 +1,113 @@
+"""PyBullet's Minitaur behind the project's interface (hostenv.PyBulletMinitaur): the leg-model
+mapping against PyBullet's own ConvertFromLegModel and kinematics, the observation layout, a stand,
+and open-loop trots that move both simulators the same way."""
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+import jax.numpy as jnp  # noqa: E402
+
+from mjx_mbrl import legs, tg  # noqa: E402
+from mjx_mbrl import obs as O  # noqa: E402
+from mjx_mbrl.config import Config  # noqa: E402
+from mjx_mbrl import hostenv  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = hostenv.PyBulletMinitaur(Config.paper().validate())
+    yield e
+    e.close()
+
+
+def test_leg_model_mapping_inverts_convert_from_leg_model(env):
+    rng = np.random.default_rng(0)
+    swing, ext = rng.uniform(-0.5, 0.5, 4), rng.uniform(0.2, 1.5, 4)
+    motors = env.minitaur.ConvertFromLegModel(hostenv.to_pybullet_leg_model(swing, ext))
+    s, e = hostenv.from_pybullet_motors(motors)
+    np.testing.assert_allclose(s, swing, atol=1e-9)
+    np.testing.assert_allclose(e, ext, atol=1e-9)
+
+
+def test_swing_and_extension_move_pybullets_toe_as_ours(env):
+    """On the rack (base held), a commanded (swing, extension): the toe direction from PyBullet's
+    kinematics (its symmetric 0.2 m lower links) is (pi/4) swing, as our leg model says, and a
+    larger extension gives a longer leg in both models."""
+    c, m = env.client, env.minitaur
+    m.Reset(reload_urdf=False)
+    base = c.getBasePositionAndOrientation(m.quadruped)
+    angles, lengths = [], []
+    for swing, ext in ((0.3, 0.5), (-0.3, 0.5), (0.0, 0.3), (0.0, 1.0)):
+        for _ in range(1500):
+            c.resetBasePositionAndOrientation(m.quadruped, [0, 0, 0.5], base[1])  # held in the air
+            c.resetBaseVelocity(m.quadruped, [0, 0, 0], [0, 0, 0])
+            m.ApplyAction(m.ConvertFromLegModel(hostenv.to_pybullet_leg_model(np.full(4, swing), np.full(4, ext))))
+            c.stepSimulation()
+        hip = np.array(c.getLinkState(m.quadruped, 1, computeForwardKinematics=True)[4])  # front-left motor
+        tips = []
+        for link in (3, 6):  # the front-left leg's two lower links (PyBullet's FOOT_LINK_ID)
+            st = c.getLinkState(m.quadruped, link, computeForwardKinematics=True)
+            tips.append(np.array(st[4]) + np.array(c.getMatrixFromQuaternion(st[5])).reshape(3, 3) @ [0, 0, 0.2])
+        d = 0.5 * (tips[0] + tips[1]) - hip
+        angles.append(math.atan2(d[0], -d[2]))
+        lengths.append(math.hypot(d[0], d[2]))
+        ours = legs.five_bar(*[jnp.asarray(v) for v in legs.leg_to_motor(jnp.full((1, 4), swing), jnp.full((1, 4), ext))[0, :2]])[3]
+        ours_angle = math.atan2(float(ours[0]), -float(ours[1]))
+        # our toe (asymmetric lower links, the real robot's) leans further, but the same way
+        assert np.sign(ours_angle) == np.sign(angles[-1]) or swing == 0.0
+    assert abs(angles[0] - math.pi / 4 * 0.3) < math.radians(1.5) and abs(angles[1] + math.pi / 4 * 0.3) < math.radians(1.5)
+    assert lengths[3] > lengths[2]
+
+
+def test_observation_layout_after_reset_and_a_stand(env):
+    cfg = env.cfg
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (O.DIM,)
+    np.testing.assert_allclose(obs[O.PHASES], np.asarray(tg.initial_phase(cfg.tg)), atol=1e-6)
+    assert np.abs(obs[O.VEL]).max() < 0.05 and np.abs(obs[3:5]).max() < 0.05
+    swing, ext = tg.leg_command(jnp.asarray(obs[O.PHASES]), jnp.zeros(12), cfg.robot, cfg.tg, True)
+    np.testing.assert_allclose(obs[O.MOTORS], np.asarray(legs.leg_to_motor(swing, ext)), atol=0.15)  # PD sag
+    z0 = env.client.getBasePositionAndOrientation(env.minitaur.quadruped)[0][2]
+    stand = np.zeros(12, np.float32)  # no residuals, phases held: the start pose
+    for _ in range(150):  # 0.9 s
+        obs, _, fell, _, _ = env.step(stand)
+        assert not fell
+    z1 = env.client.getBasePositionAndOrientation(env.minitaur.quadruped)[0][2]
+    assert abs(z1 - z0) < 0.01 and np.abs(obs[O.VEL][:2]).max() < 0.05
+
+
+@pytest.mark.parametrize("offset, sign", [(math.pi / 2, 1.0), (3 * math.pi / 2, -1.0)])
+def test_open_loop_trots_move_both_simulators_the_same_way(env, robot_env, offset, sign):
+    """The TG trot with swing residuals 0.25 sin(phase + offset): walks forward for pi/2 and
+    backward for 3 pi/2 in PyBullet and in MJX alike (the mapping's swing sign and phase)."""
+    speeds = []
+    for e in (env, robot_env):
+        obs, _ = e.reset(seed=0)
+        v = []
+        for t in range(250):
+            a = np.asarray(tg.nominal_action(e.cfg.tg)).copy()
+            a[0:4] = 0.25 * np.sin(obs[O.PHASES] + offset)
+            obs, _, fell, _, _ = e.step(a)
+            assert not fell
+            v.append(obs[0])
+        speeds.append(float(np.mean(v[100:])))
+    assert all(sign * s > 0.08 for s in speeds), speeds
+
+
+@pytest.fixture(scope="module")
+def robot_env():
+    return hostenv.MjxMinitaur(Config.paper().validate())
+
+
+def test_pybullet_missing_is_one_line(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if "pybullet" in name else real(name, *a))
+    monkeypatch.delitem(__import__("sys").modules, "_mjx_mbrl_pybullet.minitaur", raising=False)
+    with pytest.raises(ImportError, match=r"pip install 'mjx_mbrl\[pybullet\]'"):
+        hostenv._pybullet_minitaur_module()
