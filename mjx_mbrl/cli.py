@@ -93,6 +93,9 @@ def _train_args(sub) -> None:
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a config field, e.g. --set cem.horizon=50 (repeatable)")
+    t.add_argument("--robot", choices=["mjx", "pybullet"], default="mjx",
+                   help="mjx (default: the MJX Minitaur, in one jitted graph) or pybullet (PyBullet's "
+                        "Minitaur stepped from Python, one seed; needs the pybullet extra)")
 
 
 def _zero_shot_args(sub) -> None:
@@ -422,8 +425,21 @@ def _train(args, on_saved=None) -> int:
         print("mjx-mbrl: --seeds must be positive", file=sys.stderr)
         return 2
     cfg = preset(args.preset).override(args.set).validate()
-    rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
-               video=not args.no_video, seed0=args.seed, on_saved=on_saved)
+    if args.robot == "pybullet":
+        from mjx_mbrl import external, hostenv
+
+        if args.seeds != 1 or args.resume:
+            print("mjx-mbrl: --robot pybullet runs one seed and does not resume yet", file=sys.stderr)
+            return 2
+        try:
+            env = hostenv.PyBulletMinitaur(cfg)
+        except (ImportError, ValueError) as e:
+            print(f"mjx-mbrl: {e}", file=sys.stderr)
+            return 2
+        rows = external.learn(cfg, env, args.out, args.seed, progress=not args.no_progress)
+    else:
+        rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
+                   video=not args.no_video, seed0=args.seed, on_saved=on_saved)
     last = max(r["episode"] for r in rows)
     final = [r for r in rows if r["episode"] == last]
     print(_dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),

@@ -54,7 +54,8 @@ class Log:
 
 class Planner:
     """The learned model's CEM planner for a host loop: `replan(history (F, 18), t, queue (L, 12))`
-    -> the plan (H, 12) from the state predicted for step t + L. One compile per queue length."""
+    -> the plan (H, 12) from the state predicted for step t + L. `params` (the model's weights) can
+    be replaced between plans without a new compile; one compile per queue length."""
 
     def __init__(self, cfg, model, params, use_tg: bool = True, key=None):
         import jax
@@ -63,16 +64,17 @@ class Planner:
         from mjx_mbrl import cem, controllers, tg
         from mjx_mbrl.rollout import rollout
 
-        self.cfg = cfg
+        self.cfg, self.params = cfg, params
         low, high = tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg))
-        ctrl = controllers.model_controller(cfg, model, params, low, high)
-        planner, kn = ctrl.planner, cem.knobs(cfg.cem)
+        kn = cem.knobs(cfg.cem)
         self.nominal = np.asarray(tg.nominal_action(cfg.tg))
-        self._ps = planner.init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
-                                jax.random.PRNGKey(0) if key is None else key)
+        make = lambda p: controllers.model_controller(cfg, model, p, low, high).planner
+        self._ps = make(params).init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
+                                     jax.random.PRNGKey(0) if key is None else key)
 
         @jax.jit
-        def replan(ps, history, t, queue):
+        def replan(ps, params, history, t, queue):
+            planner = make(params)
             start = rollout(planner.step, controllers.ModelState(history, t), queue)[0]
             ps, res = planner.plan(ps, start, kn)
             return planner.warm_start(ps, cfg.mpc.replan_every, kn.horizon), res.mean
@@ -82,9 +84,16 @@ class Planner:
     def replan(self, history, t: int, queue) -> np.ndarray:
         import jax.numpy as jnp
 
-        self._ps, plan = self._replan(self._ps, jnp.asarray(history, jnp.float32), jnp.int32(t),
+        self._ps, plan = self._replan(self._ps, self.params, jnp.asarray(history, jnp.float32), jnp.int32(t),
                                       jnp.asarray(queue, jnp.float32).reshape(-1, 12))
         return np.asarray(plan)
+
+    def restart(self, key) -> None:
+        """A new episode: the warm start back to the nominal gait, the key stream from `key`."""
+        import jax.numpy as jnp
+
+        self._ps = self._ps.replace(mean=jnp.tile(jnp.asarray(self.nominal), (self.cfg.cem.horizon, 1)),
+                                    key=key, count=jnp.zeros((), jnp.int32))  # std: reset by every warm start
 
 
 def _history(frames: list, n: int) -> np.ndarray:
