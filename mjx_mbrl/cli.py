@@ -56,6 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     _demo_args(sub)
     _train_args(sub)
     _zero_shot_args(sub)
+    _drive_args(sub)
     _baseline_args(sub)
     _sweep_args(sub)
     _render_args(sub)
@@ -96,6 +97,24 @@ def _train_args(sub) -> None:
     t.add_argument("--robot", choices=["mjx", "pybullet"], default="mjx",
                    help="mjx (default: the MJX Minitaur, in one jitted graph) or pybullet (PyBullet's "
                         "Minitaur stepped from Python, one seed; needs the pybullet extra)")
+
+
+def _drive_args(sub) -> None:
+    d = sub.add_parser(
+        "drive", help="one MPC episode of a trained model on a host-side robot, on the wall clock",
+        description="Load a `train` checkpoint's model and drive one episode of the robot from Python "
+                    "with the asynchronous controller: a control thread steps the robot every control "
+                    "step on the wall clock while a planning thread plans from the state predicted for "
+                    "the plan's start, with the latency it measures (or, --virtual, an exact latency "
+                    "of mpc.latency steps). Prints the episode's metrics, plan latencies, late plan "
+                    "entries, steps without a plan and control overruns as JSON.")
+    d.add_argument("--checkpoint", type=Path, required=True, help="a train --out folder")
+    d.add_argument("--robot", choices=["mjx", "pybullet"], default="pybullet", help="(default: pybullet)")
+    d.add_argument("--virtual", action="store_true", help="a virtual clock instead of the wall clock")
+    d.add_argument("--seed", type=int, default=0, help="PRNG seed of the reset and the planner (default: 0)")
+    d.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
+                   help="override a field of the checkpoint's config that leaves the model's shape alone, "
+                        "e.g. --set cem.population=100 for a planner that fits the control step (repeatable)")
 
 
 def _zero_shot_args(sub) -> None:
@@ -335,6 +354,8 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
             return _baseline(args)
         if args.verb == "bench":
             return _bench(args)
+        if args.verb == "drive":
+            return _drive(args)
     except ConfigError as e:
         print(f"mjx-mbrl: config error: {e}", file=sys.stderr)
         return 2
@@ -446,6 +467,24 @@ def _train(args, on_saved=None) -> int:
                       "last_episode": {k: [r[k] for r in final] for k in ("return", "mean_speed_const", "fell")},
                   # heading drift: the mean yaw rate at constant desired speed (deg/s), per seed
                   "heading_drift_deg_s": [r["mean_yaw_rate_const"] for r in final]}))
+    return 0
+
+
+def _drive(args) -> int:
+    import jax
+
+    from mjx_mbrl import external, hostenv
+    from mjx_mbrl.runner import load_run, trained_config
+
+    cfg = trained_config(args.checkpoint, args.set)
+    _, rs, _ = load_run(args.checkpoint)
+    try:
+        env = hostenv.PyBulletMinitaur(cfg) if args.robot == "pybullet" else hostenv.MjxMinitaur(cfg)
+    except (ImportError, ValueError) as e:
+        print(f"mjx-mbrl: {e}", file=sys.stderr)
+        return 2
+    params = jax.tree.map(lambda x: x[0], rs.train.best)
+    print(_dumps(external.drive(cfg, env, params, not args.virtual, args.seed)))
     return 0
 
 

@@ -111,3 +111,27 @@ def learn(cfg: Config, env, out: Path, seed: int = 0, progress: bool = True) -> 
     bar.close()
     print(f"learned on {type(env).__name__}: {len(rows)} episodes", file=sys.stderr)
     return rows
+
+
+def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
+    """One MPC episode of a trained model on `env`: on the wall clock (control and planning
+    threads, realtime.run_realtime) or on a virtual clock. Returns the episode's metrics and, on the
+    wall clock, the plan latencies and deadline counts."""
+    model = dynamics.build(cfg)
+    planner = realtime.Planner(cfg, model, params, key=jax.random.PRNGKey(seed))
+    # one plan ahead, so that the first one on the wall clock is not a compile
+    planner.replan(np.zeros((cfg.state_frames, 18)), 0, np.zeros((cfg.mpc.latency, 12)))
+    planner.restart(jax.random.PRNGKey(seed))
+    rec = _Recorder(env)
+    run = realtime.run_realtime if on_wall_clock else realtime.run_virtual
+    kw = {"dt": cfg.robot.control_dt} if on_wall_clock else {}
+    t0 = time.perf_counter()
+    log = run(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps, cfg.state_frames,
+              seed=seed, **kw)
+    wall = time.perf_counter() - t0
+    ep = episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true,
+                          len(log.actions) < cfg.episode_steps)
+    m = jax.tree.map(float, loop.episode_metrics(cfg, jax.tree.map(jnp.asarray, ep)))
+    return {"clock": "wall" if on_wall_clock else "virtual", "wall_s": round(wall, 2),
+            "return": round(m["return"], 4), "mean_speed_const": round(m["mean_speed_const"], 4),
+            "fell": bool(m["fell"]), "latency_steps_used": sorted(set(log.plan_latency_steps)), **log.summary()}

@@ -10,7 +10,6 @@ configured task's on the observed history; terminated on a fall, truncated at th
 from __future__ import annotations
 
 import math
-import time
 
 import gymnasium as gym
 import jax
@@ -99,12 +98,26 @@ def to_pybullet_leg_model(swing, extension):
 
 def from_pybullet_motors(angles):
     """PyBullet's 8 motor angles (GetMotorAngles: direction-adjusted, legs fl, bl, fr, br, L then R)
-    -> (swing (4,), extension (4,)) of the project's leg model, inverting ConvertFromLegModel."""
-    a = np.asarray(angles).reshape(4, 2)
+    -> (swing (4,), extension (4,)) of the project's leg model, inverting ConvertFromLegModel
+    (numpy or jax arrays)."""
+    a = angles.reshape(4, 2)
     common = 0.5 * (a[:, 0] + a[:, 1])  # pi - (pi/4) (B + 1.5)
     diff = 0.5 * (a[:, 0] - a[:, 1]) * np.array([1.0, 1.0, -1.0, -1.0])  # (pi/4) swing
     b = (math.pi - common) / (math.pi / 4) - 1.5
     return diff / (math.pi / 4), 1.0 - b
+
+
+def _observation(quat_xyzw, velocity, angles, phase):
+    """The 18-D observation from PyBullet's base state and motor angles (jitted once per env)."""
+    from mjx_mbrl import legs
+    from mjx_mbrl.robot import quat_to_rpy
+
+    x, y, z, w = quat_xyzw
+    rpy = quat_to_rpy(jnp.stack([w, x, y, z]))
+    c, s = jnp.cos(rpy[2]), jnp.sin(rpy[2])
+    v = velocity
+    v_heading = jnp.stack([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+    return jnp.concatenate([v_heading, rpy, legs.leg_to_motor(*from_pybullet_motors(angles)), phase])
 
 
 class PyBulletMinitaur(gym.Env):
@@ -139,21 +152,17 @@ class PyBulletMinitaur(gym.Env):
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (O.DIM,), np.float32)
         self.action_space = gym.spaces.Box(low, high, dtype=np.float32)
         self._low, self._high = low, high
-        self._command = jax.jit(lambda ph, a: tg.leg_command(ph, a, cfg.robot, cfg.tg, use_tg))
+        # one jitted call each per control step: command (and the phases after it), observation, reward
+        self._command = jax.jit(lambda ph, a: (tg.leg_command(ph, a, cfg.robot, cfg.tg, use_tg),
+                                               tg.advance(ph, a[8:12], self.dt)))
+        self._obs = jax.jit(_observation)
         self._reward = jax.jit(lambda h, a, t: tasks.reward(h, a, t, cfg.task, self.dt)[0])
 
     def _observe(self):
-        from mjx_mbrl import legs
-        from mjx_mbrl.robot import quat_to_rpy
-
         c, q = self.client, self.minitaur.quadruped
-        _, (x, y, z, w) = c.getBasePositionAndOrientation(q)
-        rpy = np.asarray(quat_to_rpy(jnp.array([w, x, y, z])))
-        v = np.asarray(c.getBaseVelocity(q)[0])
-        cy, sy = math.cos(rpy[2]), math.sin(rpy[2])
-        v_heading = np.array([cy * v[0] + sy * v[1], -sy * v[0] + cy * v[1], v[2]])
-        motors = np.asarray(legs.leg_to_motor(*map(jnp.asarray, from_pybullet_motors(self.minitaur.GetMotorAngles()))))
-        return np.concatenate([v_heading, rpy, motors, self.phase]).astype(np.float32)
+        f32 = lambda x: np.asarray(x, np.float32)
+        return np.asarray(self._obs(f32(c.getBasePositionAndOrientation(q)[1]), f32(c.getBaseVelocity(q)[0]),
+                                    f32(self.minitaur.GetMotorAngles()), f32(self.phase)))
 
     def _apply(self, swing, extension, steps):
         cmd = self.minitaur.ConvertFromLegModel(to_pybullet_leg_model(swing, extension))
@@ -165,7 +174,7 @@ class PyBulletMinitaur(gym.Env):
         super().reset(seed=seed)
         self.minitaur.Reset(reload_urdf=False)
         self.phase = np.asarray(tg.initial_phase(self.cfg.tg))
-        swing, ext = self._command(jnp.asarray(self.phase), jnp.zeros(12))
+        (swing, ext), _ = self._command(self.phase, np.zeros(12, np.float32))
         self._apply(np.asarray(swing), np.asarray(ext), 300)  # settle onto the floor in the start pose
         self.t = 0
         obs = self._observe()
@@ -174,15 +183,13 @@ class PyBulletMinitaur(gym.Env):
 
     def step(self, action):
         a = np.clip(np.nan_to_num(np.asarray(action, np.float32)), self._low, self._high)
-        swing, ext = self._command(jnp.asarray(self.phase), jnp.asarray(a))
-        t0 = time.perf_counter()
+        (swing, ext), phase = self._command(self.phase, a)
         self._apply(np.asarray(swing), np.asarray(ext), self.repeat)
-        self.sim_s = time.perf_counter() - t0
-        self.phase = np.asarray(tg.advance(jnp.asarray(self.phase), jnp.asarray(a[8:12]), self.dt))
+        self.phase = np.asarray(phase)
         self.t += 1
         obs = self._observe()
         self.history = self.history[1:] + [obs]
-        reward = float(self._reward(jnp.asarray(np.stack(self.history)), jnp.asarray(a), self.t * self.dt))
+        reward = float(self._reward(np.stack(self.history), a, np.float32(self.t * self.dt)))
         r = self.cfg.robot
         height = self.client.getBasePositionAndOrientation(self.minitaur.quadruped)[0][2]
         fallen = bool(max(abs(obs[3]), abs(obs[4])) > r.fall_angle or height < r.fall_height)

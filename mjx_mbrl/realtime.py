@@ -69,8 +69,11 @@ class Planner:
         kn = cem.knobs(cfg.cem)
         self.nominal = np.asarray(tg.nominal_action(cfg.tg))
         make = lambda p: controllers.model_controller(cfg, model, p, low, high).planner
-        self._ps = make(params).init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
-                                     jax.random.PRNGKey(0) if key is None else key)
+        ps = make(params).init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
+                               jax.random.PRNGKey(0) if key is None else key)
+        # committed, as every plan's output is: jit compiles committed and uncommitted inputs apart
+        self._commit = lambda x: jax.device_put(x, jax.devices()[0])
+        self._ps = self._commit(ps)
 
         @jax.jit
         def replan(ps, params, history, t, queue):
@@ -92,8 +95,8 @@ class Planner:
         """A new episode: the warm start back to the nominal gait, the key stream from `key`."""
         import jax.numpy as jnp
 
-        self._ps = self._ps.replace(mean=jnp.tile(jnp.asarray(self.nominal), (self.cfg.cem.horizon, 1)),
-                                    key=key, count=jnp.zeros((), jnp.int32))  # std: reset by every warm start
+        self._ps = self._commit(self._ps.replace(mean=jnp.tile(jnp.asarray(self.nominal), (self.cfg.cem.horizon, 1)),
+                                                 key=key, count=jnp.zeros((), jnp.int32)))  # std: reset by warm starts
 
 
 def _history(frames: list, n: int) -> np.ndarray:
