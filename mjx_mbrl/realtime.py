@@ -55,7 +55,7 @@ class Log:
 class Planner:
     """The learned model's CEM planner for a host loop: `replan(history (F, 18), t, queue (L, 12))`
     -> the plan (H, 12) from the state predicted for step t + L. `params` (the model's weights) can
-    be replaced between plans without a new compile; one compile per queue length."""
+    be replaced between plans, and L can change, without a new compile."""
 
     def __init__(self, cfg, model, params, use_tg: bool = True, key=None):
         import jax
@@ -75,20 +75,32 @@ class Planner:
         self._commit = lambda x: jax.device_put(x, jax.devices()[0])
         self._ps = self._commit(ps)
 
+        self.max_latency = cfg.cem.horizon - cfg.mpc.replan_every  # a plan must outlast its cycle
+
         @jax.jit
-        def replan(ps, params, history, t, queue):
+        def replan(ps, params, history, t, queue, n):
             planner = make(params)
-            start = rollout(planner.step, controllers.ModelState(history, t), queue)[0]
+
+            def step(s, x):  # the queue is padded to max_latency rows; rows from n on are skipped
+                i, a = x
+                return jax.tree.map(lambda new, old: jnp.where(i < n, new, old), planner.step(s, a), s)
+            start = rollout(step, controllers.ModelState(history, t), (jnp.arange(self.max_latency), queue))[0]
             ps, res = planner.plan(ps, start, kn)
             return planner.warm_start(ps, cfg.mpc.replan_every, kn.horizon), res.mean
 
         self._replan = replan
 
     def replan(self, history, t: int, queue) -> np.ndarray:
+        """queue: (L, 12) the actions that run before the plan lands, L <= max_latency (one compile
+        for every L)."""
         import jax.numpy as jnp
 
+        queue = np.asarray(queue, np.float32).reshape(-1, 12)
+        if len(queue) > self.max_latency:
+            raise ValueError(f"a latency of {len(queue)} steps leaves the plan nothing to do (at most {self.max_latency})")
+        padded = np.concatenate([queue, np.zeros((self.max_latency - len(queue), 12), np.float32)])
         self._ps, plan = self._replan(self._ps, self.params, jnp.asarray(history, jnp.float32), jnp.int32(t),
-                                      jnp.asarray(queue, jnp.float32).reshape(-1, 12))
+                                      jnp.asarray(padded), jnp.int32(len(queue)))
         return np.asarray(plan)
 
     def restart(self, key) -> None:
@@ -166,7 +178,7 @@ def run_realtime(env, planner, replan_every: int, latency: int, steps: int, fram
                     return
                 t = sh.step  # plan from the newest observation (step t's)
                 hist = _history(sh.seen, frames)
-                L = max(latency, math.ceil(max(measured) / dt - 1e-9))
+                L = min(max(latency, math.ceil(max(measured) / dt - 1e-9)), getattr(planner, "max_latency", 10**9))
                 queue = np.stack([sh.schedule.get(s, sh.schedule[max(sh.schedule)]) for s in range(t, t + L)])
             t0 = time.perf_counter()
             plan = planner.replan(hist, t, queue)
