@@ -215,7 +215,7 @@ class CEMConfig:
     # block of samples on a GPU (the same packed step as an XLA scan elsewhere); equal up to rounding
     rollout: str = "xla"
     fused_dtype: str = "float32"  # matrix products of the fused rollout: float32 or bfloat16
-    fused_block: int = 64  # samples per kernel program (a power of 2 >= 16)
+    fused_block: int = 16  # samples per kernel program (a power of 2 >= 16; 16 measured fastest on an H100)
 
     def check(self) -> None:
         for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll",

@@ -155,7 +155,7 @@ def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_re
     jax.lax.fori_loop(0, horizon, body, start)
 
 
-def rollout_pallas(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32, block: int = 64,
+def rollout_pallas(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32, block: int = 16,
                    interpret: bool | None = None, num_warps: int = 4):
     """As `rollout_scan`, with the H-step loop inside one Pallas kernel per `block` samples (the
     population is padded up to a multiple of it; a power of 2, at least 16)."""
@@ -189,7 +189,7 @@ def _triton_params(num_warps: int):
     return plt.CompilerParams(num_warps=num_warps, num_stages=1)
 
 
-def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 64):
+def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 16):
     """A batched rollout for `cem.CEM(..., rollout=...)`: (ModelState, samples (P, H, A)) -> the
     model states after each step, leaves (P, H, ...), as `Dynamics.step` would give them (the
     state: anything with .history (F, 18) and .t, such as controllers.ModelState)."""
