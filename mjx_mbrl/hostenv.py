@@ -124,7 +124,8 @@ class PyBulletMinitaur(gym.Env):
     """PyBullet's Minitaur (its URDF, Minitaur class and, by default, its accurate DC motor model)
     behind the same 18-D observation and 12-D TG action as the MJX robot: the project's TG turns
     the action into leg commands, mapped onto PyBullet's leg model; 1 ms physics steps, 6 per
-    6 ms control step (as the paper group's PyBullet Minitaur envs)."""
+    6 ms control step (as the paper group's PyBullet Minitaur envs), 60 solver iterations (their
+    gym env's default is 300; not compared)."""
 
     metadata = {"render_modes": []}
 
