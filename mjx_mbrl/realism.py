@@ -61,7 +61,6 @@ class Physics:
     base_mass: jax.Array  # ()
     base_inertia: jax.Array  # ()
     motor_strength: jax.Array  # (8,)
-    motor_model: jax.Array  # () bool
 
 
 @struct.dataclass
@@ -78,7 +77,7 @@ def draw(key, kn: Knobs) -> Physics:
     k = jax.random.split(key, 4)
     u = lambda k, r, shape=(): jax.random.uniform(k, shape, minval=r[0], maxval=r[1])
     return Physics(u(k[0], kn.friction), u(k[1], kn.base_mass), u(k[2], kn.base_inertia),
-                   u(k[3], kn.motor_strength, (8,)), kn.motor_model)
+                   u(k[3], kn.motor_strength, (8,)))
 
 
 def init(key, kn: Knobs, c: SimConfig, obs) -> State:

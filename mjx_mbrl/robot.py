@@ -188,7 +188,7 @@ class Robot:
         if self.sim.enabled:
             ph = state.sim.physics
             model = realism.model_for(self._torque_model, ph, self.base_body, self._nominal)
-            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, ph.motor_model, self.kp, self.kv,
+            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, state.sim.kn.motor_model, self.kp, self.kv,
                                   self.motor_qpos, self.motor_qvel, self.sim, self.saturation, self.substeps)
         else:
             data = self._physics(state.data.replace(ctrl=ctrl))
