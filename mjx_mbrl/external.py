@@ -74,6 +74,9 @@ def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episod
 def learn(cfg: Config, env, out: Path, seed: int = 0, progress: bool = True) -> list[dict]:
     """The protocol of loop.phases(cfg) on `env`; metrics.jsonl and a checkpoint per phase in `out`."""
     out = Path(out)
+    if checkpoint.latest_step(out / "checkpoints") is not None:
+        raise checkpoint.CheckpointError(f"{out / 'checkpoints'} already holds a run; choose another --out "
+                                         "(--robot pybullet does not resume yet)")
     model = dynamics.build(cfg)
     kn = loop.knobs(cfg)
     rs = jax.jit(lambda k: loop.init_run(cfg, model, k, kn))(jax.random.PRNGKey(seed))

@@ -41,3 +41,11 @@ def test_bad_robot_input_is_one_line(tmp_path, capsys):
     with pytest.raises(SystemExit):
         cli.main(["train", "--robot", "bullet"])
     assert "invalid choice: 'bullet'" in capsys.readouterr().err
+
+
+def test_a_second_run_into_the_same_folder_is_refused(pybullet_run, capsys):
+    before = (pybullet_run / "metrics.jsonl").read_bytes()
+    assert cli.main(["train", "--robot", "pybullet", "--preset", "smoke", "--out", str(pybullet_run), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "already holds a run" in err
+    assert (pybullet_run / "metrics.jsonl").read_bytes() == before
