@@ -48,6 +48,15 @@ def add_episode(buf: Buffer, obs, actions, length) -> Buffer:
         length=buf.length.at[slot].set(jnp.asarray(length, jnp.int32)), count=buf.count + 1)
 
 
+def pair_actions(actions, delay: int):
+    """Actions (T, A) as executed -> the action each observed transition answers to when the
+    observations lag the state by `delay` control steps: row t is action t - delay (the first row
+    before the episode's start; obs t..t+1 then show the reset state, whatever the action)."""
+    if delay == 0:
+        return actions
+    return actions[jnp.maximum(jnp.arange(actions.shape[0]) - delay, 0)]
+
+
 def episode_ids(buf: Buffer):
     """(capacity,) 0-based index, in order of addition, of the episode in each slot (-1 if empty)."""
     slots = jnp.arange(buf.capacity)

@@ -131,8 +131,14 @@ class ModelConfig:
     val_every: int = 5  # every val_every-th episode (1-based) is held out for validation
     val_windows: int = 512  # validation windows drawn per epoch (fixed draw)
     grad_clip: float = 10.0
+    # control steps the learner takes its observations to lag the state (a sensor delay it knows):
+    # each observed transition is paired with the action executed that many steps before it, and
+    # the planner first rolls the observation forward through the last ones executed
+    obs_delay: int = 0
 
     def check(self) -> None:
+        if not isinstance(self.obs_delay, int) or self.obs_delay < 0:
+            raise ConfigError(f"model.obs_delay must be a whole number of control steps >= 0, got {self.obs_delay}")
         if not all(isinstance(h, int) and h > 0 for h in self.hidden):
             raise ConfigError(f"model.hidden must be positive integers, got {self.hidden}")
         if self.activation not in ACTIVATIONS:
@@ -378,8 +384,11 @@ class Config:
         motor's torque-speed limits), friction 0.8-1.5x, base mass 0.8-1.2x (inertia with it), and
         motor strength 0.92-1.05x (their battery 14.8-16.8 V against the 16 V nominal). PyBullet
         adds no sensor noise by default; the small noise here (2 cm/s, 0.005 rad, 0.002 rad) stands
-        for motion capture, IMU and encoders."""
-        return cls(sim=SimConfig(noise_vel=0.02, noise_rpy=0.005, noise_motor=0.002, obs_delay=3, motor_model=True,
+        for motion capture, IMU and encoders. The learner knows its sensor delay
+        (model.obs_delay = 3): transitions are paired with the action that produced them and the
+        planner catches the late observation up through the actions executed since."""
+        return cls(model=ModelConfig(obs_delay=3),
+                   sim=SimConfig(noise_vel=0.02, noise_rpy=0.005, noise_motor=0.002, obs_delay=3, motor_model=True,
                                  friction=(0.8, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.8, 1.2),
                                  motor_strength=(0.92, 1.05)))
 

@@ -66,7 +66,8 @@ def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episod
     planner.restart(k_plan)
     rec = _Recorder(env)
     log = realtime.run_virtual(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps,
-                               cfg.state_frames, seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)))
+                               cfg.state_frames, seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)),
+                               delay=cfg.model.obs_delay)
     fell = len(log.actions) < cfg.episode_steps
     return episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true, fell)
 
@@ -81,7 +82,7 @@ def learn(cfg: Config, env, out: Path, seed: int = 0, progress: bool = True) -> 
     kn = loop.knobs(cfg)
     rs = jax.jit(lambda k: loop.init_run(cfg, model, k, kn))(jax.random.PRNGKey(seed))
     train = jax.jit(lambda r: loop.train_phase(model, cfg, r)[0])
-    add = jax.jit(loop._add)
+    add = jax.jit(lambda r, e: loop._add(r, e, cfg.model.obs_delay))
     metrics = jax.jit(jax.vmap(lambda e: loop.episode_metrics(cfg, e)))
     planner = realtime.Planner(cfg, model, rs.train.best)
     rows: list[dict] = []
@@ -130,7 +131,7 @@ def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
     kw = {"dt": cfg.robot.control_dt} if on_wall_clock else {}
     t0 = time.perf_counter()
     log = run(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps, cfg.state_frames,
-              seed=seed, **kw)
+              seed=seed, delay=cfg.model.obs_delay, **kw)
     wall = time.perf_counter() - t0
     ep = episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true,
                           len(log.actions) < cfg.episode_steps)

@@ -85,7 +85,7 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, kn: Knobs)
     state0 = robot.reset(k_reset, kn.use_tg, kn.sim)
     nominal = tg.nominal_action(cfg.tg)
     ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
-    initial = jnp.tile(nominal, (cfg.mpc.latency, 1))
+    initial = jnp.tile(nominal, (cfg.mpc.latency + ctrl.delay, 1))  # the first `delay` rows: before the start
     res = mpc.episode(cfg.mpc, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, kn.plan, kn.mode,
                       record=_record)
     return assemble_episode(state0, res.actions, *res.record), res
@@ -121,12 +121,14 @@ def init_run(cfg: Config, model, key, kn: Knobs) -> RunState:
         episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=kn)
 
 
-def _add(rs: RunState, eps: Episode) -> RunState:
+def _add(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
+    """Episodes into the buffer, each observed transition paired with the action that produced
+    it when the learner takes its observations to lag by `obs_delay` (model.obs_delay) steps."""
     from mjx_mbrl import buffer
 
     buf = rs.buffer
     for i in range(eps.length.shape[0]):
-        buf = buffer.add_episode(buf, eps.obs[i], eps.actions[i], eps.length[i])
+        buf = buffer.add_episode(buf, eps.obs[i], buffer.pair_actions(eps.actions[i], obs_delay), eps.length[i])
     return rs.replace(buffer=buf, episodes=rs.episodes + eps.length.shape[0],
                       env_steps=rs.env_steps + jnp.sum(eps.length))
 
@@ -139,7 +141,7 @@ def _episode_keys(rs: RunState, n: int):
 def explore_phase(robot: Robot, cfg: Config, rs: RunState):
     """Initial exploration episodes (vmapped); returns (state, episodes)."""
     eps = jax.vmap(lambda k: explore_episode(robot, cfg, k, rs.knobs))(_episode_keys(rs, cfg.explore.episodes))
-    return _add(rs, eps), eps
+    return _add(rs, eps, cfg.model.obs_delay), eps
 
 
 def train_phase(model, cfg: Config, rs: RunState):
@@ -162,7 +164,7 @@ def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
     round); returns (state, episodes, planner results)."""
     eps, res = model_episodes(robot, model, cfg, rs.train.best, _episode_keys(rs, cfg.loop.episodes_per_round),
                               rs.knobs)
-    return _add(rs, eps), eps, res
+    return _add(rs, eps, cfg.model.obs_delay), eps, res
 
 
 def episode_metrics(cfg: Config, ep: Episode) -> dict:

@@ -35,6 +35,9 @@ class Controller:
 
     observe: Callable = struct.field(pytree_node=False)  # env state -> planner state
     planner: cem.CEM = None
+    # control steps the observed planner state lags the env: every cycle first rolls it forward
+    # through the last `delay` executed actions (observe(env) must describe step t - delay)
+    delay: int = struct.field(pytree_node=False, default=0)
 
 
 @struct.dataclass
@@ -55,16 +58,20 @@ def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: 
             initial_actions, kn: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
     """Run `steps` control steps of MPC on the environment.
 
-    initial_actions (L, A) execute while the first plan is computed (ideal mode: never); ps0 is the
-    first plan's start (warm start and key: cycle c plans with fold_in(ps0.key, c)); kn the CEM
-    knobs; mode an index into MPC_MODES (traced)."""
-    K, L = timing.replan_every, timing.latency
+    initial_actions (D + L, A), D = ctrl.delay: the first D stand for the actions before the
+    episode's start (what a delayed observation is caught up through at first), the other L execute
+    while the first plan is computed (ideal mode: never); ps0 is the first plan's start (warm start
+    and key: cycle c plans with fold_in(ps0.key, c)); kn the CEM knobs; mode an index into
+    MPC_MODES (traced)."""
+    K, L, D = timing.replan_every, timing.latency, ctrl.delay
     cycles = math.ceil(steps / K)
     planner = ctrl.planner
 
     def cycle(carry, c):
-        env, queue, ps = carry
+        env, queue, ps, recent = carry
         observed = ctrl.observe(env)
+        if D:  # the observation shows step t - D: catch up with the D actions executed since
+            observed = rollout(planner.step, observed, recent)[0]
         predicted = rollout(planner.step, observed, queue)[0]
         start = jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
         ps, res = planner.plan(ps, start, kn)
@@ -75,9 +82,11 @@ def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: 
             return record(s, a), planner.reward(ctrl.observe(s), a)
 
         env, (rec, rew) = rollout(env_step, env, executed, env_record)
-        return (env, plan[K - L: K], planner.warm_start(ps, K, kn.horizon)), (rec, executed, rew)
+        recent = jnp.concatenate([recent, executed], 0)[executed.shape[0]:]
+        return (env, plan[K - L: K], planner.warm_start(ps, K, kn.horizon), recent), (rec, executed, rew)
 
-    init = (env0, jnp.asarray(initial_actions)[:L], ps0)
+    initial_actions = jnp.asarray(initial_actions)
+    init = (env0, initial_actions[D: D + L], ps0, initial_actions[:D])
     _, (rec, acts, rew) = jax.lax.scan(cycle, init, jnp.arange(cycles))
     flat = lambda x: x.reshape((-1,) + x.shape[2:])[:steps]
     return EpisodeResult(record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew))

@@ -116,19 +116,21 @@ def _history(frames: list, n: int) -> np.ndarray:
 
 
 def run_virtual(env, planner, replan_every: int, latency: int, steps: int, frames: int, seed=None,
-                options=None) -> Log:
+                options=None, delay: int = 0) -> Log:
     """One episode on a virtual clock: exactly `latency` steps between a plan's observation and
-    its first action. Equals mpc.episode(mode=async) given the same planner and environment."""
-    K, L = replan_every, latency
+    its first action. Equals mpc.episode(mode=async) given the same planner and environment.
+    delay: control steps the observations lag the robot (model.obs_delay); each plan then predicts
+    from step t - delay through the `delay` actions applied since."""
+    K, L, D = replan_every, latency, delay
     obs, _ = env.reset(seed=seed, options=options)
     seen = [np.asarray(obs)] * frames
-    schedule = {s: planner.nominal for s in range(L)}
+    schedule = {s: planner.nominal for s in range(-D, L)}  # before the start: the nominal gait
     log = Log()
     for t in range(steps):
         if t % K == 0:
-            queue = np.stack([schedule[s] for s in range(t, t + L)]) if L else np.zeros((0, 12))
+            queue = np.stack([schedule[s] for s in range(t - D, t + L)]) if L + D else np.zeros((0, 12))
             t0 = time.perf_counter()
-            plan = planner.replan(_history(seen, frames), t, queue)
+            plan = planner.replan(_history(seen, frames), t - D, queue)
             log.plan_latency_s.append(time.perf_counter() - t0)
             log.plan_start_step.append(t)
             log.plan_latency_steps.append(L)
@@ -148,23 +150,23 @@ def run_virtual(env, planner, replan_every: int, latency: int, steps: int, frame
 class _Shared:
     """What the two threads share, behind one lock."""
 
-    def __init__(self, frames, first_obs, nominal, latency):
+    def __init__(self, frames, first_obs, nominal, latency, delay):
         self.lock = threading.Lock()
         self.seen = [np.asarray(first_obs)] * frames
         self.step = 0  # the next step the control thread will apply
-        self.schedule = {s: nominal for s in range(latency)}
+        self.schedule = {s: nominal for s in range(-delay, latency)}
         self.done = False
         self.new_obs = threading.Condition(self.lock)
 
 
 def run_realtime(env, planner, replan_every: int, latency: int, steps: int, frames: int, dt: float,
-                 seed=None, options=None) -> Log:
+                 seed=None, options=None, delay: int = 0) -> Log:
     """One episode on the wall clock: the control thread steps `env` every `dt` s; the planning
     thread plans whenever a cycle starts (every `replan_every` steps), for the latency it has
-    measured (at least `latency` steps)."""
-    K = replan_every
+    measured (at least `latency` steps); `delay` as in run_virtual."""
+    K, D = replan_every, delay
     obs, _ = env.reset(seed=seed, options=options)
-    sh = _Shared(frames, obs, planner.nominal, latency)
+    sh = _Shared(frames, obs, planner.nominal, latency, D)
     log = Log()
     measured = [0.0]
 
@@ -178,10 +180,10 @@ def run_realtime(env, planner, replan_every: int, latency: int, steps: int, fram
                     return
                 t = sh.step  # plan from the newest observation (step t's)
                 hist = _history(sh.seen, frames)
-                L = min(max(latency, math.ceil(max(measured) / dt - 1e-9)), getattr(planner, "max_latency", 10**9))
-                queue = np.stack([sh.schedule.get(s, sh.schedule[max(sh.schedule)]) for s in range(t, t + L)])
+                L = min(max(latency, math.ceil(max(measured) / dt - 1e-9)), getattr(planner, "max_latency", 10**9) - D)
+                queue = np.stack([sh.schedule.get(s, sh.schedule[max(sh.schedule)]) for s in range(t - D, t + L)])
             t0 = time.perf_counter()
-            plan = planner.replan(hist, t, queue)
+            plan = planner.replan(hist, t - D, queue)
             took = time.perf_counter() - t0
             with sh.lock:
                 measured.append(took)

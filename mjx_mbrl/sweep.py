@@ -229,14 +229,14 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
     """Fig. 6b: each n's final models predict forward velocity open loop along a trajectory none of
     them trained on (a fresh MPC episode planned through the grid's first setting's seed-0 model:
     the base with --each), from the end of the speed ramp. Returns {n: velocity MAE over seeds}."""
-    from mjx_mbrl import dynamics, plots
+    from mjx_mbrl import buffer, dynamics, plots
 
     cfg = grid.base
     run0, params0, _, _ = finals[(0, 0)]
     key = jax.random.fold_in(jax.random.PRNGKey(seed0), 555_555)
     eps, _ = jax.jit(lambda p, k: loop.model_episodes(run0.robot, run0.model, run0.cfg, p, k[None],
                                                       loop.knobs(grid.settings[0])))(params0, key)
-    obs, acts = np.asarray(eps.obs[0]), np.asarray(eps.actions[0])
+    obs, acts = np.asarray(eps.obs[0]), np.asarray(buffer.pair_actions(eps.actions[0], cfg.model.obs_delay))
     length = int(eps.length[0])
     t0 = min(int(round(cfg.task.ramp_time / cfg.robot.control_dt)), length // 2)
     t0 = max(t0, cfg.robot.history - 1)

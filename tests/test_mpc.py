@@ -55,6 +55,43 @@ def test_sync_is_worse_when_the_state_moves_during_the_latency():
     assert r_ideal >= r_async - 1e-6
 
 
+@struct.dataclass
+class Late:
+    """The toy system seen through an observation `D` steps late."""
+
+    now: Toy
+    seen: jax.Array  # (D + 1, 2) the states of steps t - D .. t, oldest first (the reset's before)
+
+
+def late_step(s, a):
+    new = toy_step(s.now, a)
+    return Late(new, jnp.concatenate([s.seen[1:], new.x[None]]))
+
+
+def run_late(delay, catch_up):
+    """Async control of the toy system whose observation shows step t - delay; with catch_up the
+    controller knows it (Controller.delay) and rolls the observation forward through the actions
+    executed since; without, it plans as if the observation were current."""
+    cfg = MPCConfig(mode="async", replan_every=K, latency=L)
+    d = delay if catch_up else 0
+    ctrl = CTRL.replace(observe=lambda s: Toy(s.seen[0], s.now.t - d), delay=d)
+    s0 = Late(Toy(jnp.zeros(2), jnp.zeros((), jnp.int32)), jnp.zeros((delay + 1, 2)))
+    return jax.jit(lambda k: mpc.episode(
+        cfg, ctrl, late_step, s0, CTRL.planner.init(jnp.zeros((CEM.horizon, 1)), k), T, jnp.zeros((d + L, 1)),
+        cem.knobs(CEM), mpc.mode_index("async"), record=lambda s, a: s.now.x))(jax.random.PRNGKey(0))
+
+
+def test_a_late_observation_caught_up_through_the_executed_actions_is_the_current_one():
+    """With a perfect model, catching a 3-step-late observation up through the 3 actions executed
+    since gives the plans of a current observation: the same actions and states as run("async");
+    planning from the late observation as if it were current does measurably worse."""
+    ref, late, naive = run("async"), run_late(3, True), run_late(3, False)
+    np.testing.assert_allclose(np.asarray(late.actions), np.asarray(ref.actions), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(late.record), np.asarray(ref.record), atol=1e-5)
+    cost = lambda r: float(jnp.sum((r.record[:, 0] - 1.0) ** 2))
+    assert cost(naive) > 1.1 * cost(ref), (cost(naive), cost(ref))
+
+
 def test_oracle_planner_walks_the_minitaur_forward():
     """Planning through the true MJX sim at smoke sizes (16 samples, 24 steps, 2 iterations) moves
     the robot forward towards a constant 0.5 m/s target; the open-loop TG alone does not move it.

@@ -139,7 +139,9 @@ def test_sim_config_checks_and_preset():
         Config().override(["sim.friction=1.2,0.8"]).validate()
     with pytest.raises(ConfigError, match="sim.noise_vel"):
         Config().override(["sim.noise_vel=-1"]).validate()
+    with pytest.raises(ConfigError, match="model.obs_delay"):
+        Config().override(["model.obs_delay=-2"]).validate()
     assert not Config.paper().sim.enabled
     sim = Config.paper_sim().validate().sim
-    assert sim.enabled and sim.motor_model and sim.obs_delay == 3
+    assert sim.enabled and sim.motor_model and sim.obs_delay == 3 == Config.paper_sim().model.obs_delay
     assert dataclasses.replace(sim, noise_vel=0.0).enabled

@@ -62,6 +62,23 @@ def test_virtual_clock_applies_what_the_async_scheme_prescribes():
     assert log.plan_start_step == list(range(0, 17, K))
 
 
+def test_virtual_clock_with_late_observations_predicts_from_the_observed_step():
+    """Observations 2 steps late (delay=2): each plan is asked for the state of step t - 2 rolled
+    through the actions applied at t - 2 .. t - 1 (the nominal one before the start) and the L
+    scheduled ones, and still lands at t + L."""
+    D = 2
+    env, planner = FakeEnv(), LabelPlanner()
+    realtime.run_virtual(env, planner, K, L, 17, frames=4, delay=D)
+    applied = np.asarray(env.applied)[:, 0]
+    for c, (t, newest, queue) in zip(range(0, 17, K), planner.calls):
+        assert t == c - D and newest == c
+        steps = [s for s in range(c - D, c + L) if s < len(applied)]
+        want = [applied[s] if s >= 0 else -1.0 for s in steps]
+        np.testing.assert_array_equal(queue[: len(steps)], want)
+        if c + L < 17:
+            assert applied[c + L] == 1000.0 * (t + 1)  # its plan's first entry applies at c + L
+
+
 def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg):
     """Same model, keys and timing: the host loop's actions equal the in-graph async episode's
     (to float rounding: one jitted step at a time vs a scan of them)."""
