@@ -8,8 +8,7 @@
 #   them with float32 vs bfloat16 products, and zero-shot turn_left / turn_right with the
 #   paper's reward and the yaw rate over one gait cycle (83 steps) and over 1 step.
 # B (issue 16 item 2): the Fig. 6 learning sweep under paper_sim (base, n = 1, n = 5, sync, no TG;
-#   5 seeds), its Fig. 6b open-loop errors, Table 1's horizon row through its base models, and
-#   zero-shot turns from them.
+#   5 seeds), its Fig. 6b open-loop errors, and Table 1's horizon row through its base models.
 # C (issue 15 item 1): bench protocol at 64 seeds, the XLA and the fused planner.
 # Rows and folders under $OUT.
 source benchmarks/gpu_env.sh
@@ -36,14 +35,13 @@ A)
   done
   ;;
 B)
-  t $cli sweep --kind learning --preset paper_sim --set cem.rollout=fused --each --grid n=1,5 --grid mode=sync --grid tg=false \
+  t timeout 500 $cli sweep --kind learning --preset paper_sim --set cem.rollout=fused --each --grid n=1,5 --grid mode=sync --grid tg=false \
     --seeds 5 --out /tmp/f6 --no-progress 2>$out/err_f6.txt | tail -30
   tar -C /tmp -czf $out/fig6_sim.tgz --exclude=checkpoints --exclude='*.npz' f6; tail -3 $out/err_f6.txt
   ck=/tmp/f6/runs/group0  # its first 5 runs are the base (paper_sim) setting's seeds
-  t $cli sweep --kind planner --checkpoint $ck --grid horizon=50,75,100 --seeds 5 --episodes 5 --out /tmp/t1h \
+  t $cli sweep --kind planner --checkpoint $ck --grid horizon=50,75,100 --seeds 5 --episodes 3 --out /tmp/t1h \
     --no-progress 2>$out/err_t1.txt | tail -10
   tar -C /tmp -czf $out/table1_horizon_sim.tgz --exclude='*.npz' t1h; tail -3 $out/err_t1.txt
-  for task in turn_left turn_right; do zs $ck $task zs_sim_${task}_w83 --set task.yaw_rate_window=83; done
   ;;
 C)
   for r in xla fused; do
