@@ -10,12 +10,12 @@
 # B (issue 16 item 2): the Fig. 6 learning sweep under paper_sim (base, n = 1, n = 5, sync, no TG;
 #   5 seeds), its Fig. 6b open-loop errors, and Table 1's horizon row through its base models.
 # C (issue 15 item 1): bench protocol at 64 seeds, the XLA and the fused planner.
-# Rows and folders under $OUT.
+# Rows and archives under $OUT (at most 8 files come back).
 source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:8}]"; }
 zs() {  # zs CHECKPOINT TASK NAME [--set ...]: one zero-shot episode per seed, 5 seeds
   local ck=$1 task=$2 name=$3; shift 3
-  t $cli zero-shot --checkpoint $ck --task $task --seeds 5 --no-video --out /tmp/$name "$@" 2>>$out/err_zs.txt | tail -1
+  t $cli zero-shot --checkpoint $ck --task $task --seeds 5 --no-video --out /tmp/$name "$@" 2>>$out/err_zs.txt | tail -2
   mkdir -p $out/$name; cp /tmp/$name/{metrics.jsonl,summary.json,xy.png} $out/$name/ 2>/dev/null
 }
 case "${1:-A}" in
@@ -35,13 +35,15 @@ A)
   done
   ;;
 B)
-  t timeout 500 $cli sweep --kind learning --preset paper_sim --set cem.rollout=fused --each --grid n=1,5 --grid mode=sync --grid tg=false \
+  t timeout 430 $cli sweep --kind learning --preset paper_sim --set cem.rollout=fused --each --grid n=1,5 --grid mode=sync --grid tg=false \
     --seeds 5 --out /tmp/f6 --no-progress 2>$out/err_f6.txt | tail -30
   tar -C /tmp -czf $out/fig6_sim.tgz --exclude=checkpoints --exclude='*.npz' f6; tail -3 $out/err_f6.txt
   ck=/tmp/f6/runs/group0  # its first 5 runs are the base (paper_sim) setting's seeds
   t $cli sweep --kind planner --checkpoint $ck --grid horizon=50,75,100 --seeds 5 --episodes 3 --out /tmp/t1h \
     --no-progress 2>$out/err_t1.txt | tail -10
   tar -C /tmp -czf $out/table1_horizon_sim.tgz --exclude='*.npz' t1h; tail -3 $out/err_t1.txt
+  for task in turn_left turn_right; do zs $ck $task zs_sim_${task}_w83 --set task.yaw_rate_window=83; done
+  tar -C $out -czf $out/zs_sim.tgz zs_sim_turn_left_w83 zs_sim_turn_right_w83 && rm -rf $out/zs_sim_turn_*
   ;;
 C)
   for r in xla fused; do

@@ -64,7 +64,9 @@ def _digest_json(obj) -> str:
 
 
 def _digests(tree) -> dict[str, str]:
-    return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(jax.device_get(tree))}
+    from mjx_mbrl import devices
+
+    return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(devices.host(tree))}
 
 
 def save(directory, step: int, tree: Any, cfg: Config, meta: dict | None = None) -> None:
@@ -160,6 +162,16 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
             saved = mngr.item_metadata(step)["state"]
         except Exception as e:
             raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
+        # a multi-process run stores its batch padded to its device count (Batch.stored): read the
+        # padded arrays and keep the batch's own runs
+        try:
+            batch = _ocp_restore(mngr, step, meta=_ocp().args.JsonRestore())["meta"].get("batch")
+        except Exception:
+            batch = None  # load_meta says what is wrong with it
+        size, stored = (batch["size"], batch["stored"]) if batch else (None, None)
+        if stored != size:
+            template = jax.tree.map(lambda x: jax.ShapeDtypeStruct((stored,) + x.shape[1:], x.dtype)
+                                    if x.shape[:1] == (size,) else x, template)
         _check_shapes(directory, step, saved, template, cfg)
         # onto this process's first device, whatever the topology it was saved from (a sweep sharded
         # over 8 GPUs resumes or serves zero-shot on 1); the runner re-shards what it restores
@@ -178,6 +190,8 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
         if bad:
             more = f" (and {len(bad) - 1} more arrays)" if len(bad) > 1 else ""
             raise Damaged(f"checkpoint {directory} step {step} is damaged: {bad[0]}{more} does not match its checksum")
+    if stored != size:
+        tree = jax.tree.map(lambda x: x[:size] if x.shape[:1] == (stored,) else x, tree)
     return tree
 
 
@@ -255,15 +269,20 @@ def load(directory, template_for: Callable[[int, Config, dict], Any], cfg: Confi
 
 def set_aside(directory, after: int) -> None:
     """Move the steps newer than `after` (damaged ones that `load` skipped) out of the way, into
-    <directory>-damaged/ (kept for a look), so that the run can write those steps again."""
+    <directory>-damaged/ (kept for a look), so that the run can write those steps again. With
+    several processes, every one calls this (listing the steps is collective); process 0 moves."""
+    from mjx_mbrl import devices
+
     directory = Path(directory)
-    for step in [s for s in _resolve_steps(directory) if s > after]:
+    newer = [s for s in _resolve_steps(directory) if s > after]
+    for step in newer if devices.is_primary() else []:
         target = directory.with_name(directory.name + "-damaged") / str(step)
         n = 1
         while target.exists():
             target, n = target.with_name(f"{step}.{n}"), n + 1
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(directory / str(step)), str(target))
+    devices.barrier("set_aside")
 
 
 def _resolve_steps(directory: Path) -> list[int]:

@@ -97,6 +97,21 @@ def _train_args(sub) -> None:
     t.add_argument("--robot", choices=["mjx", "pybullet"], default="mjx",
                    help="mjx (default: the MJX Minitaur, in one jitted graph) or pybullet (PyBullet's "
                         "Minitaur stepped from Python, one seed; needs the pybullet extra)")
+    _distributed_args(t)
+
+
+def _distributed_args(p) -> None:
+    g = p.add_argument_group(
+        "several processes (jax.distributed)",
+        "Run as one of several processes (one per host or per GPU) sharing one device mesh; every "
+        "process runs the same command, process 0 writes the files. Under SLURM (srun) or Open MPI, "
+        "--distributed finds the others itself; by hand, give all three of --coordinator, "
+        "--num-processes and --process-id (or MJX_MBRL_COORDINATOR, MJX_MBRL_NUM_PROCESSES, "
+        "MJX_MBRL_PROCESS_ID; MJX_MBRL_DISTRIBUTED=1 for --distributed).")
+    g.add_argument("--distributed", action="store_true", help="join the processes the cluster launcher started")
+    g.add_argument("--coordinator", default=None, metavar="HOST:PORT", help="process 0's address and a free port")
+    g.add_argument("--num-processes", type=int, default=None, metavar="N", help="processes in all")
+    g.add_argument("--process-id", type=int, default=None, metavar="I", help="this process's index, 0..N-1")
 
 
 def _drive_args(sub) -> None:
@@ -171,7 +186,7 @@ def _sweep_args(sub) -> None:
         "sweep", help="ablation sweeps: settings x seeds in one vmapped graph (paper Table 1, Fig. 6)",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description="Run a grid of settings x K seeds as one vmapped, jitted computation per phase, "
-                    "sharded over all local devices.\n"
+                    "sharded over all devices (of every process, with --distributed).\n"
                     "  --kind planner   one trained model (--checkpoint from `train`), --episodes evaluation\n"
                     "                   episodes per setting and seed (Table 1)\n"
                     "  --kind learning  the whole learning run per setting and seed (Fig. 6a; from --preset)\n"
@@ -208,6 +223,7 @@ def _sweep_args(sub) -> None:
                    help="compile one graph per distinct (horizon, iterations, n) instead of padding to the largest")
     w.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _distributed_args(w)
 
 
 def _render_args(sub) -> None:
@@ -338,6 +354,14 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
     if problem:
         print(f"mjx-mbrl: --out {out}: {problem}", file=sys.stderr)
         return 2
+    if hasattr(args, "distributed"):
+        from mjx_mbrl import devices
+
+        try:
+            devices.initialize(args.coordinator, args.num_processes, args.process_id, args.distributed)
+        except ValueError as e:
+            print(f"mjx-mbrl: {e}", file=sys.stderr)
+            return 2
     enable_compilation_cache()
     try:
         if args.verb == "demo":
@@ -403,9 +427,12 @@ def _sweep(args, on_saved=None) -> int:
         grid = sweep.parse_grid(preset(args.preset).override(args.set).validate(), args.grid, "learning", args.each)
         result = sweep.learning(grid, args.seeds, args.out, args.resume, not args.no_progress, not args.no_pad,
                                 args.seed, on_saved)
-    result = {k: v for k, v in result.items() if k != "summary"}
-    print(_dumps({"out": str(args.out), **result}))
-    print((args.out / "table.md").read_text(), file=sys.stderr)
+    from mjx_mbrl.devices import is_primary
+
+    if is_primary():
+        result = {k: v for k, v in result.items() if k != "summary"}
+        print(_dumps({"out": str(args.out), **result}))
+        print((args.out / "table.md").read_text(), file=sys.stderr)
     return 0
 
 
@@ -452,6 +479,9 @@ def _train(args, on_saved=None) -> int:
         if args.seeds != 1 or args.resume:
             print("mjx-mbrl: --robot pybullet runs one seed and does not resume yet", file=sys.stderr)
             return 2
+        if args.distributed or args.coordinator:
+            print("mjx-mbrl: --robot pybullet runs in one process", file=sys.stderr)
+            return 2
         try:
             env = hostenv.PyBulletMinitaur(cfg)
         except (ImportError, ValueError) as e:
@@ -461,6 +491,10 @@ def _train(args, on_saved=None) -> int:
     else:
         rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
                    video=not args.no_video, seed0=args.seed, on_saved=on_saved)
+    from mjx_mbrl.devices import is_primary
+
+    if not is_primary():
+        return 0
     last = max(r["episode"] for r in rows)
     final = [r for r in rows if r["episode"] == last]
     print(_dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),

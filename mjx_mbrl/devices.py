@@ -1,18 +1,79 @@
 """Device mesh and batching: a batch of independent runs (seeds, or a sweep's settings x seeds)
-split over all local devices, with results that do not depend on the device count."""
+split over all devices, with results that do not depend on the device count.
+
+One process drives its local devices; under `jax.distributed` (`initialize`: one process per host
+or per GPU, e.g. under SLURM) the mesh spans every process's devices, each process runs the same
+program on its share of the batch, and process 0 alone writes files (`is_primary`).
+"""
 
 from __future__ import annotations
+
+import os
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+ENV = {"coordinator": "MJX_MBRL_COORDINATOR", "num_processes": "MJX_MBRL_NUM_PROCESSES",
+       "process_id": "MJX_MBRL_PROCESS_ID"}
+
+
+def initialize(coordinator: str | None = None, num_processes: int | None = None, process_id: int | None = None,
+               auto: bool = False) -> bool:
+    """Join a multi-process run (jax.distributed) before anything touches a device. Explicit
+    arguments, else the MJX_MBRL_COORDINATOR / _NUM_PROCESSES / _PROCESS_ID environment, else
+    (auto, or MJX_MBRL_DISTRIBUTED=1) what JAX detects from the launcher (SLURM, Open MPI, ...).
+    Returns whether it joined one. CPU processes exchange data through gloo."""
+    coordinator = coordinator or os.environ.get(ENV["coordinator"])
+    if num_processes is None and os.environ.get(ENV["num_processes"]):
+        num_processes = int(os.environ[ENV["num_processes"]])
+    if process_id is None and os.environ.get(ENV["process_id"]):
+        process_id = int(os.environ[ENV["process_id"]])
+    auto = auto or os.environ.get("MJX_MBRL_DISTRIBUTED", "") not in ("", "0")
+    if coordinator is None and not auto:
+        if num_processes is not None or process_id is not None:
+            raise ValueError("a multi-process run needs the coordinator's address (--coordinator HOST:PORT)")
+        return False
+    if coordinator is not None and (num_processes is None or process_id is None):
+        raise ValueError("--coordinator needs --num-processes and --process-id (or their MJX_MBRL_* variables)")
+    if jax.distributed.is_initialized():
+        return True
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator, num_processes, process_id)
+    return True
+
+
+def is_primary() -> bool:
+    """The process that writes results, plots and progress (the only one without jax.distributed)."""
+    return jax.process_index() == 0
+
+
+def barrier(name: str) -> None:
+    """Wait for every process (nothing to wait for in a single process)."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(name)
+
+
+def host(tree):
+    """Numpy copies of a tree of arrays on every process: arrays sharded over other processes'
+    devices are gathered (every process must call this for them)."""
+    from jax.experimental import multihost_utils
+
+    def get(x):
+        if isinstance(x, jax.Array) and not x.is_fully_addressable and not x.is_fully_replicated:
+            return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+        return np.asarray(x)
+    return jax.tree.map(get, tree)
+
 
 def mesh():
-    """A 1-D mesh over all local devices: the batch axis (seeds, or settings x seeds) is split."""
+    """A 1-D mesh over all devices (of every process): the batch axis (seeds, or settings x seeds)
+    is split."""
     from jax.sharding import Mesh
 
-    return Mesh(np.array(jax.local_devices()), ("batch",))
+    return Mesh(np.array(jax.devices()), ("batch",))
 
 
 class Batch:
@@ -33,13 +94,46 @@ class Batch:
         return Phase(self, jax.jit(jax.vmap(fn), in_shardings=self.sharding, out_shardings=self.sharding))
 
     def place(self, tree):
-        """Pad the batch axis to the device multiple and shard it."""
+        """Pad the batch axis to the device multiple (with copies of the last run) and shard it.
+        With several processes, arrays sharded over them are padded on the devices, and host
+        values or a process's local arrays (the same values in every process) from the host."""
         extra = self.padded - self.size
 
-        def pad(x):
-            x = jnp.asarray(x)
-            return jnp.concatenate([x, jnp.repeat(x[-1:], extra, 0)]) if extra else x
-        return jax.device_put(jax.tree.map(pad, tree), self.sharding)
+        def pad(x, xp):
+            return xp.concatenate([x, xp.repeat(x[-1:], extra, 0)]) if extra else x
+        if jax.process_count() == 1:
+            return jax.device_put(jax.tree.map(lambda x: pad(jnp.asarray(x), jnp), tree), self.sharding)
+        leaves, treedef = jax.tree.flatten(tree)
+        spread = [i for i, x in enumerate(leaves) if isinstance(x, jax.Array) and not x.is_fully_addressable]
+        out = [None if i in spread else jax.device_put(pad(np.asarray(x), np), self.sharding)
+               for i, x in enumerate(leaves)]
+        if spread:
+            if not hasattr(self, "_pad"):
+                self._pad = jax.jit(lambda xs: [pad(x, jnp) for x in xs], out_shardings=self.sharding)
+            for i, x in zip(spread, self._pad([leaves[i] for i in spread])):
+                out[i] = x
+        return jax.tree.unflatten(treedef, out)
+
+
+    def cut(self, tree):
+        """The batch's own runs (the padding cut off); with several processes, replicated on
+        every device, so that every process can read them."""
+        if jax.process_count() == 1:
+            return jax.tree.map(lambda x: x[: self.size], tree)
+        if not hasattr(self, "_cut"):
+            from jax.sharding import NamedSharding, PartitionSpec
+
+            self._cut = jax.jit(lambda t: jax.tree.map(lambda x: x[: self.size], t),
+                                out_shardings=NamedSharding(self.mesh, PartitionSpec()))
+        return self._cut(tree)
+
+    def stored(self, tree):
+        """What a checkpoint holds of a batch of runs: with several processes, the padded batch
+        sharded over them (each process writes its share); else the runs themselves."""
+        return tree if jax.process_count() == 1 else self.place(tree)
+
+    def meta(self) -> dict:
+        return {"batch": {"size": self.size, "stored": self.padded if jax.process_count() > 1 else self.size}}
 
 
 class Phase:
@@ -58,4 +152,4 @@ class Phase:
     def __call__(self, *args):
         placed = self.batch.place(args)
         out = self.ahead.result()(*placed) if self.ahead is not None else self.f(*placed)
-        return jax.tree.map(lambda x: x[: self.batch.size], out)
+        return self.batch.cut(out)

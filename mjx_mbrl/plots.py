@@ -18,6 +18,13 @@ def _plt():
     return plt
 
 
+def _save(fig, path) -> None:
+    from mjx_mbrl.devices import is_primary
+
+    if is_primary():  # with several processes, process 0 writes the files
+        fig.savefig(path, dpi=110)
+
+
 def plot_tg_gait(path, t, commanded, measured, stance, title="Open-loop TG gait") -> None:
     """Leg extension vs time per leg (paper Fig. 3b). t: (T,); commanded, measured, stance: (T, 4)."""
     plt = _plt()
@@ -32,7 +39,7 @@ def plot_tg_gait(path, t, commanded, measured, stance, title="Open-loop TG gait"
     axes[0].legend(loc="upper right", fontsize=8, ncol=3)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -49,7 +56,7 @@ def plot_open_loop(path, t, true, preds: dict, ylabel="forward velocity (m/s)",
     ax.set_title(title)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -73,7 +80,7 @@ def plot_learning_curve(path, rows: list[dict]) -> None:
     n_seeds = len({r["seed"] for r in rows})
     fig.suptitle(f"Learning curve ({n_seeds} seed{'s' if n_seeds > 1 else ''}: mean and range)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -106,7 +113,7 @@ def plot_gait(path, cfg, obs, seconds: float = 1.5, title="Gait, last episode") 
     axes[0].legend(fontsize=8, loc="upper right")
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -125,7 +132,7 @@ def plot_xy(path, xy, lengths, title="Base trajectory") -> None:
     if xy.shape[0] <= 8:
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -135,7 +142,7 @@ def _finish(fig, ax, path, xlabel, ylabel, title) -> None:
     ax.set_title(title)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     _plt().close(fig)
 
 
@@ -203,7 +210,7 @@ def plot_baseline_curve(path, rows: list[dict], title="Model-free baseline") -> 
         ax.legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
 
 

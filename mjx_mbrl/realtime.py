@@ -72,7 +72,7 @@ class Planner:
         ps = make(params).init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
                                jax.random.PRNGKey(0) if key is None else key)
         # committed, as every plan's output is: jit compiles committed and uncommitted inputs apart
-        self._commit = lambda x: jax.device_put(x, jax.devices()[0])
+        self._commit = lambda x: jax.device_put(x, jax.local_devices()[0])
         self._ps = self._commit(ps)
 
         self.max_latency = cfg.cem.horizon - cfg.mpc.replan_every  # a plan must outlast its cycle

@@ -16,6 +16,7 @@ import numpy as np
 from mjx_mbrl import loop
 from mjx_mbrl.checkpoint import CheckpointError
 from mjx_mbrl.config import Config, RobotConfig
+from mjx_mbrl.devices import is_primary
 
 # Metrics of one episode (loop.episode_metrics) as a row stores them: name -> decimals.
 METRICS = {"return": 5, "mean_speed": 5, "mean_speed_const": 5, "tracking_error": 5, "mean_yaw_rate_const": 4,
@@ -31,6 +32,9 @@ def exclusive(out: Path):
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if not is_primary():  # with several processes, process 0 holds the folder for them all
+        yield out
+        return
     f = open(out / ".lock", "a+")
     try:
         fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -82,6 +86,8 @@ def episode_rows(metrics: dict, lengths, first: int, steps_before, kind: str, la
 def save_rollout(out: Path, eps, first: int, robot: RobotConfig, name: str = "rollout_latest.npz") -> None:
     """Episodes (runs, episodes, ...), e.g. the latest phase's: what plots, videos and `render` read
     (with the robot's control step and MJCF file)."""
+    if not is_primary():
+        return
     tmp = out / (name + ".tmp.npz")
     np.savez_compressed(tmp, obs=np.asarray(eps.obs), true_obs=np.asarray(eps.true_obs), actions=np.asarray(eps.actions), qpos=np.asarray(eps.qpos),
                         length=np.asarray(eps.length), first_episode=first, control_dt=robot.control_dt,
@@ -104,6 +110,8 @@ def dumps(obj, **kw) -> str:
 
 
 def _replace(path: Path, text: str) -> None:
+    if not is_primary():
+        return  # with several processes, process 0 writes the files
     tmp = path.with_name(path.name + ".tmp")
     try:
         tmp.write_text(text)

@@ -61,7 +61,7 @@ def _simulator(xml_path: str, control_dt: float):
     every graph that contains them reuses one trace (and vmap one batched trace) instead of tracing
     MJX again: tracing, not XLA, was half of a CPU smoke run's compile time."""
     mj_model = mujoco.MjModel.from_xml_path(xml_path)
-    model = mjx.put_model(mj_model)
+    model = mjx.put_model(mj_model, device=jax.local_devices()[0])
     substeps = round(control_dt / mj_model.opt.timestep)
     if not math.isclose(substeps * mj_model.opt.timestep, control_dt, rel_tol=1e-6):
         raise ValueError(f"robot.control_dt ({control_dt}) is not a multiple of the MJCF timestep "
@@ -81,7 +81,7 @@ def _torque_model(xml_path: str):
     mj.actuator_biasprm[:] = 0.0
     mj.actuator_ctrllimited[:] = 0
     mj.actuator_forcelimited[:] = 0
-    return mjx.put_model(mj), jnp.asarray(kp), jnp.asarray(kv), saturation
+    return mjx.put_model(mj, device=jax.local_devices()[0]), jnp.asarray(kp), jnp.asarray(kv), saturation
 
 
 @functools.partial(jax.jit, static_argnames=("cfg", "saturation", "substeps"))
@@ -115,7 +115,7 @@ class Robot:
         self.toe_site = [m.site(f"toe_{n}").id for n in legs.LEGS]
         self.toe_radius = float(m.geom("toe_fl").size[0])
         self.action_low, self.action_high = tg.action_bounds(cfg)
-        self._data0 = mjx.make_data(self.model)
+        self._data0 = mjx.make_data(self.model, device=jax.local_devices()[0])
         if sim.enabled:
             self.base_body = m.body("base").id
             tm, self.kp, self.kv, self.saturation = _torque_model(cfg.xml_path)

@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import checkpoint, dynamics, loop, results
+from mjx_mbrl import checkpoint, devices, dynamics, loop, results
 from mjx_mbrl.config import Config, ConfigError
 from mjx_mbrl.devices import Batch
 from mjx_mbrl.render import render_or_warn
@@ -86,7 +86,8 @@ def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool
     with results.exclusive(out):
         runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
                                 on_saved=on_saved)
-        _results(cfg, runner, Path(out), rows, video)
+        if devices.is_primary():
+            _results(cfg, runner, Path(out), rows, video)
     return rows
 
 
@@ -127,7 +128,7 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
         rs = runner.init(keys, kn)
     out.mkdir(parents=True, exist_ok=True)
     runner.compile_ahead(rs)
-    bar = results.progress_bar(len(plan), start, progress)
+    bar = results.progress_bar(len(plan), start, progress and devices.is_primary())
     for i in range(start, len(plan)):
         kind = plan[i]
         bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
@@ -146,9 +147,9 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
                     "speed(m/s)": [round(r["mean_speed_const"], 2) for r in newest]}
             results.save_rollout(out, eps, first, cfg.robot)
         jax.block_until_ready(rs)
-        checkpoint.save(ckpt_dir, i + 1, rs, cfg, {"next_phase": i + 1, "rows": rows, "seeds": len(labels),
-                                                  "labels": labels, "phases": plan,
-                                                  "keys": key_list})
+        checkpoint.save(ckpt_dir, i + 1, runner.batch.stored(rs), cfg,
+                        {"next_phase": i + 1, "rows": rows, "seeds": len(labels), "labels": labels, "phases": plan,
+                         "keys": key_list, **runner.batch.meta()})
         results.write_jsonl(out / "metrics.jsonl", rows)
         bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
             f"{k}={v}" for k, v in info.items()))

@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import loop, results, runner
+from mjx_mbrl import devices, loop, results, runner
 from mjx_mbrl.devices import Batch
 from mjx_mbrl.config import Config, ConfigError
 
@@ -176,10 +176,12 @@ def _learning(grid: Grid, seeds: int, out: Path, resume, progress, pad, seed0, o
         run, rs, grows = runner.learn(static, keys, kn, labels, gdir, resume, progress, desc=f"group {g}: ",
                                      on_saved=on_saved)
         rows += grows
+        best = devices.host(rs.train.best)  # the figures below run in each process on its own copy
         for b, lab in enumerate(labels):
-            finals[(lab["setting"], lab["seed"])] = (run, jax.tree.map(lambda x: x[b], rs.train.best), b, g)
+            finals[(lab["setting"], lab["seed"])] = (run, jax.tree.map(lambda x: x[b], best), b, g)
     wall = time.perf_counter() - t0
     results.write_jsonl(out / "metrics.jsonl", rows)
+    devices.barrier("sweep outputs")  # process 0's files (rollouts) are all written
     last = grid.base.loop.episodes_per_round
     final = _final_rows(grid, rows, lambda r: r["episode"] >= grid.base.loop.total_episodes - last)
     extra = _learning_figures(grid, seeds, out, rows, finals, seed0)
@@ -296,7 +298,7 @@ def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, 
         state = saved
     gs = groups(grid, pad)
     todo = [(g, e) for g in range(len(gs)) for e in range(episodes) if [g, e] not in state["done"]]
-    bar = tqdm(total=len(gs) * episodes, initial=len(state["done"]), disable=not progress,
+    bar = tqdm(total=len(gs) * episodes, initial=len(state["done"]), disable=not (progress and devices.is_primary()),
                unit="episode batch", file=sys.stderr, dynamic_ncols=True)
     base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # evaluation streams unlike training's
     prepared = {}  # per group, built once: its batch and compiled functions
@@ -331,6 +333,7 @@ def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, 
     bar.close()
     rows = state["rows"]
     results.write_jsonl(out / "metrics.jsonl", rows)
+    devices.barrier("sweep outputs")  # process 0's files (rollouts) are all written
     final = _final_rows(grid, rows, lambda r: True)
     rollouts = {}
     for g, (_, idx) in enumerate(gs):

@@ -1,0 +1,95 @@
+"""Runs past one process (issue 18): a smoke training run and a smoke planner sweep started as 2
+processes x 2 forced host devices under jax.distributed (CPU collectives through gloo) give the
+results of 1 process x 4 devices exactly, and those of 1 process x 1 device where the batch
+layout cannot matter; a run whose second process is killed resumes under both processes and
+ends as the uninterrupted one.
+
+Why exact across 2 x 2 and 1 x 4: both put one run per device... here 4 runs on 4 devices in
+both, so every device compiles and runs the same per-device program on the same inputs; the
+processes only exchange results. Against 1 x 1 (the 4 runs vmapped on one device) XLA's kernels
+see a batch of 4 instead of 1 and may round the last bit differently; closed-loop MPC amplifies
+that from the first trained model on (see tests/test_sweep.py), so there only the exploration
+episodes (open loop) are compared, to float tolerance."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from cli_driver import spawn, spawn_processes
+
+TRAIN = ["train", "--preset", "smoke", "--seeds", "4", "--no-video", "--no-progress"]
+
+
+def _sweep(ck):
+    return ["sweep", "--kind", "planner", "--checkpoint", str(ck), "--grid", "gamma=0.2,0.8", "--seeds", "2",
+            "--episodes", "1", "--no-progress"]
+
+
+def _rows(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def _csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The same two commands (train, then a planner sweep of its checkpoint) as 2 processes x 2
+    devices, the first attempt's process 1 killed after 2 phases and the run resumed; and as
+    1 process x 4 devices."""
+    d = tmp_path_factory.mktemp("dist")
+    killed = spawn_processes([TRAIN + ["--out", str(d / "p2")]], stop_after={1: 2})
+    assert killed[1].returncode == 3, killed[1].stderr[-2000:]
+    resumed = spawn_processes([TRAIN + ["--out", str(d / "p2"), "--resume"], _sweep(d / "p2") + ["--out", str(d / "s2")]])
+    for r in resumed:
+        assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1]) == [0, 0], r.stderr[-3000:]
+    one = spawn([TRAIN + ["--out", str(d / "p1")], _sweep(d / "p1") + ["--out", str(d / "s1")]], devices=4)
+    assert one.returncode == 0 and json.loads(one.stdout.splitlines()[-1]) == [0, 0], one.stderr[-3000:]
+    return d, killed, resumed
+
+
+def test_two_processes_equal_one_process_of_four_devices(runs):
+    d, killed, resumed = runs
+    assert "resuming after phase 2/" in resumed[0].stderr
+    assert _rows(d / "p2" / "metrics.jsonl") == _rows(d / "p1" / "metrics.jsonl")  # every field, every row
+    assert _csv(d / "s2" / "results.csv") == _csv(d / "s1" / "results.csv")
+    assert not (d / "p2" / ".lock").read_text().strip() == ""  # process 0 held the folder
+    printed = [line for line in resumed[0].stdout.splitlines() if line.startswith("{")]
+    assert json.loads(printed[0])["episodes"] == 4 and json.loads(printed[1])["kind"] == "planner"
+    assert not any(line.startswith("{") for line in resumed[1].stdout.splitlines())  # process 0 alone reports
+
+
+def test_each_process_writes_its_shard_of_the_checkpoint(runs):
+    from mjx_mbrl import checkpoint, runner
+
+    d, _, _ = runs
+    step = checkpoint.latest_step(d / "p2" / "checkpoints")
+    state = d / "p2" / "checkpoints" / str(step) / "state"
+    assert {p.name for p in state.glob("ocdbt.process_*")} == {"ocdbt.process_0", "ocdbt.process_1"}
+    # and it restores in one process of one device as the 4-device run's checkpoint does
+    _, a, _ = runner.load_run(d / "p2")
+    _, b, _ = runner.load_run(d / "p1")
+    for x, y in zip(jax_leaves(a), jax_leaves(b)):
+        np.testing.assert_array_equal(x, y)
+
+
+def jax_leaves(tree):
+    import jax
+
+    return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_exploration_equals_one_device_to_float_tolerance(runs, tmp_path):
+    d, _, _ = runs
+    one = spawn([TRAIN + ["--out", str(tmp_path / "d1")]], devices=1, stop_after=1)
+    assert one.returncode == 3, one.stderr[-2000:]
+    rows1 = _rows(tmp_path / "d1" / "metrics.jsonl")
+    rows2 = [r for r in _rows(d / "p2" / "metrics.jsonl") if r["kind"] == "explore"]
+    assert len(rows1) == len(rows2) == 4
+    for a, b in zip(rows2, rows1):
+        assert (a["seed"], a["episode"]) == (b["seed"], b["episode"])
+        for k in ("return", "mean_speed", "tracking_error", "smoothness"):
+            np.testing.assert_allclose(a[k], b[k], rtol=1e-4, atol=1e-6)
