@@ -10,6 +10,7 @@
 # B (issue 16 item 2): the Fig. 6 learning sweep under paper_sim (base, n = 1, n = 5, sync, no TG;
 #   5 seeds), its Fig. 6b open-loop errors, and Table 1's horizon row through its base models.
 # C (issue 15 item 1): bench protocol at 64 seeds, the XLA and the fused planner.
+# D: small (see below).
 # Rows and archives under $OUT (at most 8 files come back).
 source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:8}]"; }
@@ -50,6 +51,12 @@ C)
     t $cli bench protocol --preset paper --seeds 64 --set cem.rollout=$r --dir /tmp/bp 2>>$out/err_bp.txt | tee -a $out/budget_64.jsonl
   done
   tail -3 $out/err_bp.txt
+  ;;
+D)  # small: one kernel program's latency, 64 plans, the rough simulator's step cost at the sweep's batches
+  t $cli bench plan --seeds 1 --repeats 20 --rollout xla,fused --set cem.iterations=1 --set cem.population=16 --set cem.elites=4 --json 2>$out/err.txt | tee -a $out/small.jsonl
+  t $cli bench plan --seeds 64 --repeats 10 --rollout xla,fused,fused-bf16 --json 2>>$out/err.txt | tee -a $out/small.jsonl
+  t $cli bench step --envs 15,75 --steps 100 --json 2>>$out/err.txt | tee -a $out/small.jsonl
+  t $cli bench step --preset paper_sim --envs 15,75 --steps 100 --json 2>>$out/err.txt | tee -a $out/small.jsonl
   ;;
 esac
 true

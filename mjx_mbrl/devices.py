@@ -36,10 +36,18 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
         return False
     if coordinator is not None and (num_processes is None or process_id is None):
         raise ValueError("--coordinator needs --num-processes and --process-id (or their MJX_MBRL_* variables)")
+    if num_processes is not None and not 0 <= (process_id or 0) < num_processes:
+        raise ValueError(f"--process-id must lie in 0..{num_processes - 1} (--num-processes {num_processes}), "
+                         f"got {process_id}")
     if jax.distributed.is_initialized():
         return True
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
-    jax.distributed.initialize(coordinator, num_processes, process_id)
+    try:
+        jax.distributed.initialize(coordinator, num_processes, process_id)
+    except (ValueError, RuntimeError) as e:
+        how = "" if coordinator else " (--distributed found no cluster launcher: run it under srun or mpirun, or " \
+                                     "give --coordinator, --num-processes and --process-id)"
+        raise ValueError(f"could not join the other processes: {str(e).splitlines()[0]}{how}") from None
     return True
 
 

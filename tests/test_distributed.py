@@ -93,3 +93,18 @@ def test_exploration_equals_one_device_to_float_tolerance(runs, tmp_path):
         assert (a["seed"], a["episode"]) == (b["seed"], b["episode"])
         for k in ("return", "mean_speed", "tracking_error", "smoothness"):
             np.testing.assert_allclose(a[k], b[k], rtol=1e-4, atol=1e-6)
+
+
+def test_bad_process_arguments_are_one_line(capsys, monkeypatch):
+    from mjx_mbrl import cli
+
+    for var in ("MJX_MBRL_COORDINATOR", "MJX_MBRL_NUM_PROCESSES", "MJX_MBRL_PROCESS_ID", "MJX_MBRL_DISTRIBUTED"):
+        monkeypatch.delenv(var, raising=False)
+    cases = [(["--coordinator", "127.0.0.1:1"], "needs --num-processes"),
+             (["--process-id", "1"], "coordinator's address"),
+             (["--coordinator", "127.0.0.1:1", "--num-processes", "2", "--process-id", "2"], "must lie in 0..1"),
+             (["--distributed"], "no cluster launcher")]
+    for extra, msg in cases:
+        assert cli.main(["train", "--preset", "smoke", "--out", "/nonexistent/never", *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "\n" not in err and msg in err, err
