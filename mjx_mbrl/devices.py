@@ -52,7 +52,7 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
 
 
 def is_primary() -> bool:
-    """The process that writes results, plots and progress (the only one without jax.distributed)."""
+    """The process that writes results, plots and progress (process 0; the only one without jax.distributed)."""
     return jax.process_index() == 0
 
 
@@ -121,7 +121,6 @@ class Batch:
             for i, x in zip(spread, self._pad([leaves[i] for i in spread])):
                 out[i] = x
         return jax.tree.unflatten(treedef, out)
-
 
     def cut(self, tree):
         """The batch's own runs (the padding cut off); with several processes, replicated on
