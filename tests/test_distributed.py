@@ -4,9 +4,8 @@ results of 1 process x 4 devices exactly, and those of 1 process x 1 device wher
 layout cannot matter; a run whose second process is killed resumes under both processes and
 ends as the uninterrupted one.
 
-Why exact across 2 x 2 and 1 x 4: both put one run per device... here 4 runs on 4 devices in
-both, so every device compiles and runs the same per-device program on the same inputs; the
-processes only exchange results. Against 1 x 1 (the 4 runs vmapped on one device) XLA's kernels
+Why exact across 2 x 2 and 1 x 4: the 4 runs sit one per device in both, so every device runs
+the same per-device program on the same inputs; the processes only exchange results. Against 1 x 1 (the 4 runs vmapped on one device) XLA's kernels
 see a batch of 4 instead of 1 and may round the last bit differently; closed-loop MPC amplifies
 that from the first trained model on (see tests/test_sweep.py), so there only the exploration
 episodes (open loop) are compared, to float tolerance."""
@@ -56,7 +55,7 @@ def test_two_processes_equal_one_process_of_four_devices(runs):
     assert "resuming after phase 2/" in resumed[0].stderr
     assert _rows(d / "p2" / "metrics.jsonl") == _rows(d / "p1" / "metrics.jsonl")  # every field, every row
     assert _csv(d / "s2" / "results.csv") == _csv(d / "s1" / "results.csv")
-    assert not (d / "p2" / ".lock").read_text().strip() == ""  # process 0 held the folder
+    assert (d / "p2" / ".lock").read_text().strip().isdigit()  # process 0 held the folder (its pid)
     printed = [line for line in resumed[0].stdout.splitlines() if line.startswith("{")]
     assert json.loads(printed[0])["episodes"] == 4 and json.loads(printed[1])["kind"] == "planner"
     assert not any(line.startswith("{") for line in resumed[1].stdout.splitlines())  # process 0 alone reports
