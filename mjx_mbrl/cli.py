@@ -82,7 +82,7 @@ def _train_args(sub) -> None:
         "train", help="learn to walk from scratch: explore, then alternate MPC collection and retraining",
         description="The paper's learning loop: initial exploration episodes, then rounds of MPC "
                     "episodes (async control) through the learned model, retraining on all data after "
-                    "each round. K seeds run vmapped in one process. Writes metrics.jsonl, checkpoints/, "
+                    "each round. K seeds run vmapped (in one process, or over several: below). Writes metrics.jsonl, checkpoints/, "
                     "learning_curve.png, speed_tracking.png, gait.png and last_episode.mp4 to --out.")
     t.add_argument("--preset", choices=sorted(PRESETS), default="laptop",
                    help="laptop (default: a small run for a CPU), paper (the paper's sizes) or smoke")
