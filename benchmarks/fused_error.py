@@ -35,14 +35,15 @@ def main(path: str, steps: int = 75) -> dict:
         last = (int(buf.count) - 1) % buf.capacity
         obs, acts, length = np.asarray(buf.obs[last]), np.asarray(buf.actions[last]), int(buf.length[last])
         starts = range(max(hist - 1, min(200, length - steps - 1)), length - steps, 200)
+        rolls = {name: fused.model_rollout(model, mp, kernel, dt) for name, dt in
+                 (("float32", jnp.float32), ("bfloat16", jnp.bfloat16))}  # the model packed once per seed
         for t0 in starts:
             h0 = jnp.asarray(obs[t0 - hist + 1: t0 + 1])
             a = jnp.asarray(acts[t0: t0 + steps])
             true = obs[t0 + 1: t0 + 1 + steps, 0]
             ref = np.asarray(dynamics.open_loop(model, mp, h0, a))[:, 0]
             errs["reference"].append(np.mean(np.abs(ref - true)))
-            for name, dt in (("float32", jnp.float32), ("bfloat16", jnp.bfloat16)):
-                roll = fused.model_rollout(model, mp, kernel, dt)
+            for name, roll in rolls.items():
                 pred = roll(ModelState(h0, jnp.zeros((), jnp.int32)), a[None])
                 v = np.asarray(pred.history[0, :, -1, 0])
                 errs[name].append(np.mean(np.abs(v - true)))

@@ -58,7 +58,9 @@ def exclusive(out: Path):
 def progress_bar(total: int, start: int, enabled: bool, unit: str = "phase"):
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=start, disable=not enabled, unit=unit, file=sys.stderr, dynamic_ncols=True)
+    # with several processes, process 0 shows the progress for them all
+    return tqdm(total=total, initial=start, disable=not (enabled and is_primary()), unit=unit, file=sys.stderr,
+                dynamic_ncols=True)
 
 
 def episode_metrics_fn(cfg: Config):

@@ -128,7 +128,7 @@ def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resu
         rs = runner.init(keys, kn)
     out.mkdir(parents=True, exist_ok=True)
     runner.compile_ahead(rs)
-    bar = results.progress_bar(len(plan), start, progress and devices.is_primary())
+    bar = results.progress_bar(len(plan), start, progress)
     for i in range(start, len(plan)):
         kind = plan[i]
         bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")

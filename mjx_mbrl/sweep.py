@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -276,8 +275,6 @@ def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, r
 
 def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, resume, progress, pad, seed0,
              on_saved) -> dict:
-    from tqdm import tqdm
-
     from mjx_mbrl import dynamics
     from mjx_mbrl.robot import Robot
 
@@ -298,8 +295,7 @@ def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, 
         state = saved
     gs = groups(grid, pad)
     todo = [(g, e) for g in range(len(gs)) for e in range(episodes) if [g, e] not in state["done"]]
-    bar = tqdm(total=len(gs) * episodes, initial=len(state["done"]), disable=not (progress and devices.is_primary()),
-               unit="episode batch", file=sys.stderr, dynamic_ncols=True)
+    bar = results.progress_bar(len(gs) * episodes, len(state["done"]), progress, unit="episode batch")
     base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # evaluation streams unlike training's
     prepared = {}  # per group, built once: its batch and compiled functions
     for g, e in todo:
