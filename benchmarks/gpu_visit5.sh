@@ -46,8 +46,8 @@ B)
   for task in turn_left turn_right; do zs $ck $task zs_sim_${task}_w83 --set task.yaw_rate_window=83; done
   tar -C $out -czf $out/zs_sim.tgz zs_sim_turn_left_w83 zs_sim_turn_right_w83 && rm -rf $out/zs_sim_turn_*
   ;;
-C)
-  for r in xla fused; do
+C)  # `C xla` / `C fused` split it over two calls (each ~370 s)
+  for r in ${2:-xla fused}; do
     t $cli bench protocol --preset paper --seeds 64 --set cem.rollout=$r --dir /tmp/bp 2>>$out/err_bp.txt | tee -a $out/budget_64.jsonl
   done
   tail -3 $out/err_bp.txt
