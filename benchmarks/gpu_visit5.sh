@@ -11,6 +11,7 @@
 #   5 seeds), its Fig. 6b open-loop errors, and Table 1's horizon row through its base models.
 # C (issue 15 item 1): bench protocol at 64 seeds, the XLA and the fused planner.
 # D: small (see below).
+# E (issue 16 item 3, ideal simulator): forward-trained paper seeds, zero-shot turning (see below).
 # Rows and archives under $OUT (at most 8 files come back).
 source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:8}]"; }
@@ -51,6 +52,14 @@ C)  # `C xla` / `C fused` split it over two calls (each ~370 s)
     t $cli bench protocol --preset paper --seeds 64 --set cem.rollout=$r --dir /tmp/bp 2>>$out/err_bp.txt | tee -a $out/budget_64.jsonl
   done
   tail -3 $out/err_bp.txt
+  ;;
+E)  # issue 16 item 3 on the ideal simulator at paper sizes (visit A's files were lost): forward-trained
+    # seeds, zero-shot turning with the paper's weight over one gait cycle, then a 10x heavier term
+  t $cli train --preset paper --seeds 5 --set cem.rollout=fused --out /tmp/fwd --no-video --no-progress 2>$out/err_fwd.txt | tail -1
+  cp /tmp/fwd/metrics.jsonl $out/paper_fused_metrics.jsonl; tail -3 $out/err_fwd.txt
+  for task in turn_left turn_right; do zs /tmp/fwd $task zs_${task}_w83 --set task.yaw_rate_window=83; done
+  for w in 25 75; do zs /tmp/fwd turn_left zs_turn_left_w${w}_x10 --set task.yaw_rate_window=$w --set task.yaw_rate_weight=0.01; done
+  tar -C $out -czf $out/zs_ideal.tgz $(cd $out && ls -d zs_*/) && rm -rf $out/zs_*/
   ;;
 D)  # small: one kernel program's latency, 64 plans, the rough simulator's step cost at the sweep's batches
   t $cli bench plan --seeds 1 --repeats 20 --rollout xla,fused --set cem.iterations=1 --set cem.population=16 --set cem.elites=4 --json 2>$out/err.txt | tee -a $out/small.jsonl
