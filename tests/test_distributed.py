@@ -1,7 +1,7 @@
 """Runs past one process (issue 18): a smoke training run and a smoke planner sweep started as 2
 processes x 2 forced host devices under jax.distributed (CPU collectives through gloo) give the
-results of 1 process x 4 devices exactly, and those of 1 process x 1 device where the batch
-layout cannot matter; a run whose second process is killed resumes under both processes and
+results of 1 process x 4 devices exactly, and those of 1 process x 1 device (the shared smoke run)
+where the batch layout cannot matter; a run whose second process is killed resumes under both processes and
 ends as the uninterrupted one.
 
 Why exact across 2 x 2 and 1 x 4: the 4 runs sit one per device in both, so every device runs
@@ -81,13 +81,13 @@ def jax_leaves(tree):
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
 
 
-def test_exploration_equals_one_device_to_float_tolerance(runs, tmp_path):
+def test_exploration_equals_one_device_to_float_tolerance(runs, smoke_run):
+    """Seeds 0 and 1 of the 2 x 2 run explore as the shared in-process smoke run's 2 seeds on one
+    device (a run's keys do not depend on how many seeds it has: runner.seed_keys)."""
     d, _, _ = runs
-    one = spawn([TRAIN + ["--out", str(tmp_path / "d1")]], devices=1, stop_after=1)
-    assert one.returncode == 3, one.stderr[-2000:]
-    rows1 = _rows(tmp_path / "d1" / "metrics.jsonl")
-    rows2 = [r for r in _rows(d / "p2" / "metrics.jsonl") if r["kind"] == "explore"]
-    assert len(rows1) == len(rows2) == 4
+    rows1 = [r for r in smoke_run[1] if r["kind"] == "explore"]
+    rows2 = [r for r in _rows(d / "p2" / "metrics.jsonl") if r["kind"] == "explore" and r["seed"] < 2]
+    assert len(rows1) == len(rows2) == 2
     for a, b in zip(rows2, rows1):
         assert (a["seed"], a["episode"]) == (b["seed"], b["episode"])
         for k in ("return", "mean_speed", "tracking_error", "smoothness"):
