@@ -18,7 +18,7 @@ t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:8}]
 zs() {  # zs CHECKPOINT TASK NAME [--set ...]: one zero-shot episode per seed, 5 seeds
   local ck=$1 task=$2 name=$3; shift 3
   t $cli zero-shot --checkpoint $ck --task $task --seeds 5 --no-video --out /tmp/$name "$@" 2>>$out/err_zs.txt | tail -2
-  mkdir -p $out/$name; cp /tmp/$name/{metrics.jsonl,summary.json,xy.png} $out/$name/ 2>/dev/null
+  mkdir -p ${zsdir:-$out}/$name; cp /tmp/$name/{metrics.jsonl,summary.json,xy.png} ${zsdir:-$out}/$name/ 2>/dev/null
 }
 case "${1:-A}" in
 A)
@@ -57,9 +57,9 @@ E)  # issue 16 item 3 on the ideal simulator at paper sizes (visit A's files wer
     # seeds, zero-shot turning with the paper's weight over one gait cycle, then a 10x heavier term
   t $cli train --preset paper --seeds 5 --set cem.rollout=fused --out /tmp/fwd --no-video --no-progress 2>$out/err_fwd.txt | tail -1
   cp /tmp/fwd/metrics.jsonl $out/paper_fused_metrics.jsonl; tail -3 $out/err_fwd.txt
-  for task in turn_left turn_right; do zs /tmp/fwd $task zs_${task}_w83 --set task.yaw_rate_window=83; done
-  for w in 25 75; do zs /tmp/fwd turn_left zs_turn_left_w${w}_x10 --set task.yaw_rate_window=$w --set task.yaw_rate_weight=0.01; done
-  tar -C $out -czf $out/zs_ideal.tgz $(cd $out && ls -d zs_*/) && rm -rf $out/zs_*/
+  zsdir=/tmp/zs_ideal; mkdir -p $zsdir  # archived after each episode batch: a timeout keeps what ran
+  for task in turn_left turn_right; do zs /tmp/fwd $task zs_${task}_w83 --set task.yaw_rate_window=83; tar -C /tmp -czf $out/zs_ideal.tgz zs_ideal; done
+  for w in 25 75; do zs /tmp/fwd turn_left zs_turn_left_w${w}_x10 --set task.yaw_rate_window=$w --set task.yaw_rate_weight=0.01; tar -C /tmp -czf $out/zs_ideal.tgz zs_ideal; done
   ;;
 D)  # small: one kernel program's latency, 64 plans, the rough simulator's step cost at the sweep's batches
   t $cli bench plan --seeds 1 --repeats 20 --rollout xla,fused --set cem.iterations=1 --set cem.population=16 --set cem.elites=4 --json 2>$out/err.txt | tee -a $out/small.jsonl
