@@ -5,8 +5,8 @@ where the batch layout cannot matter; a run whose second process is killed resum
 ends as the uninterrupted one.
 
 Why exact across 2 x 2 and 1 x 4: the 4 runs sit one per device in both, so every device runs
-the same per-device program on the same inputs; the processes only exchange results. Against 1 x 1 (the 4 runs vmapped on one device) XLA's kernels
-see a batch of 4 instead of 1 and may round the last bit differently; closed-loop MPC amplifies
+the same per-device program on the same inputs; the processes only exchange results. Against 1 x 1 (the runs vmapped on one device) XLA's kernels
+see a batch of 2 instead of 1 and may round the last bit differently; closed-loop MPC amplifies
 that from the first trained model on (see tests/test_sweep.py), so there only the exploration
 episodes (open loop) are compared, to float tolerance."""
 
