@@ -17,8 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import dynamics, fused, runner
-from mjx_mbrl.controllers import ModelState
+from mjx_mbrl.model import dynamics, fused
+from mjx_mbrl.run import runner
+from mjx_mbrl.plan.controllers import ModelState
 
 
 def main(path: str, steps: int = 75) -> dict:

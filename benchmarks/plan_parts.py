@@ -12,10 +12,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import cem, controllers, tasks, tg
-from mjx_mbrl import dynamics as D
-from mjx_mbrl import obs as O
-from mjx_mbrl.config import Config
+from mjx_mbrl.plan import cem, controllers
+from mjx_mbrl.core import tasks
+from mjx_mbrl.sim import tg
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.core import obs as O
+from mjx_mbrl.core.config import Config
 
 
 def timeit(f, *args, n=15):

@@ -24,12 +24,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import buffer as B
-from mjx_mbrl import dynamics as D
-from mjx_mbrl import loop, plots
-from mjx_mbrl.cli import enable_compilation_cache
-from mjx_mbrl.config import Config, ModelConfig
-from mjx_mbrl.robot import Robot
+from mjx_mbrl.model import buffer as B
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.learn import loop
+from mjx_mbrl.io import plots
+from mjx_mbrl.cli.main import enable_compilation_cache
+from mjx_mbrl.core.config import Config, ModelConfig
+from mjx_mbrl.sim.robot import Robot
 
 COMPONENTS = ["vx", "vy", "vz", "roll", "pitch", "yaw"] + [f"motor{i}" for i in range(8)]
 

@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_mbrl import baselines, plots
-from mjx_mbrl.config import preset
+from mjx_mbrl.baselines import brax_train as baselines
+from mjx_mbrl.io import plots
+from mjx_mbrl.core.config import preset
 
 SPEED = 0.55
 

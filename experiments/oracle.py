@@ -15,10 +15,11 @@ import time
 import jax
 import numpy as np
 
-from mjx_mbrl import controllers, loop
-from mjx_mbrl.cli import enable_compilation_cache
-from mjx_mbrl.config import CEMConfig, Config, MPCConfig
-from mjx_mbrl.robot import Robot
+from mjx_mbrl.plan import controllers
+from mjx_mbrl.learn import loop
+from mjx_mbrl.cli.main import enable_compilation_cache
+from mjx_mbrl.core.config import CEMConfig, Config, MPCConfig
+from mjx_mbrl.sim.robot import Robot
 
 
 def main(argv=None) -> int:

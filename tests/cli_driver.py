@@ -72,7 +72,7 @@ def inject(where: str, n: int, action):
     'commit' = orbax's final rename of a checkpoint step (every file of the step written, the step
     not yet complete); 'rollout' = the rollout archive written in the middle of a phase;
     'write' = an atomic JSON/JSONL write (metrics.jsonl, summary.json)."""
-    from mjx_mbrl import results
+    from mjx_mbrl.io import results
 
     seen = [0]
 
@@ -112,7 +112,7 @@ def _kill(path) -> None:
 
 
 def main(argv: list[str]) -> int:
-    from mjx_mbrl import cli
+    from mjx_mbrl.cli import main as cli
 
     stop = kill = None
     while argv[0].startswith("--"):

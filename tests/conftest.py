@@ -17,9 +17,9 @@ os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
-from mjx_mbrl.config import Config  # noqa: E402
-from mjx_mbrl.robot import Robot  # noqa: E402
-from mjx_mbrl.rollout import rollout  # noqa: E402
+from mjx_mbrl.core.config import Config  # noqa: E402
+from mjx_mbrl.sim.robot import Robot  # noqa: E402
+from mjx_mbrl.core.rollout import rollout  # noqa: E402
 
 STAND_STEPS = 834  # 5 s at 6 ms
 
@@ -45,7 +45,7 @@ def run_robot(robot):
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory):
     """A whole smoke-preset learning run for 2 seeds: (out folder, metrics rows)."""
-    from mjx_mbrl import runner
+    from mjx_mbrl.run import runner
 
     out = tmp_path_factory.mktemp("run") / "smoke"
     rows = runner.run(Config.smoke().validate(), 2, out, progress=False)

@@ -8,8 +8,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import baselines, cli
-from mjx_mbrl.config import Config
+from mjx_mbrl.baselines import brax_train as baselines
+from mjx_mbrl.cli import main as cli
+from mjx_mbrl.core.config import Config
 
 STEPS = {"ppo": 2000, "sac": 400}
 
@@ -88,9 +89,10 @@ def test_zero_shot_and_render_take_a_policy(trained, tmp_path, capsys):
     algo, cfg, out, _ = trained
     if algo != "sac":
         pytest.skip("one trainer suffices")
-    from mjx_mbrl.zeroshot import zero_shot
+    from mjx_mbrl.run.zeroshot import zero_shot
 
-    summary = zero_shot(out, "backward", episodes=1, seeds=2, out=tmp_path / "zs", video=False)
+    summary = zero_shot(out, "backward", episodes=1, seeds=2, out=tmp_path / "zs", video=False,
+                        source=baselines.policy_source)
     rows = [json.loads(l) for l in (tmp_path / "zs" / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == 2 and {r["task"] for r in rows} == {"backward"} and summary["seeds"] == 2
     assert cli.main(["render", str(out), "--out", str(tmp_path / "p.mp4")]) == 0
@@ -113,7 +115,7 @@ def test_bad_input_is_refused_in_one_line(trained, tmp_path, capsys):
     algo, cfg, out, _ = trained
     if algo != "ppo":
         pytest.skip("one trainer suffices")
-    from mjx_mbrl import checkpoint
+    from mjx_mbrl.io import checkpoint
 
     model_run = tmp_path / "model_run"  # what `train` writes, minus the arrays: its meta has no policy
     checkpoint.save(model_run / "checkpoints", 1, {"x": jnp.zeros(1)}, cfg, {"seeds": 1, "rows": []})

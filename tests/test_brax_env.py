@@ -10,9 +10,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import loop, tasks, tg
-from mjx_mbrl.brax_env import MinitaurEnv
-from mjx_mbrl.config import TaskConfig
+from mjx_mbrl.learn import loop
+from mjx_mbrl.core import tasks
+from mjx_mbrl.sim import tg
+from mjx_mbrl.baselines.brax_env import MinitaurEnv
+from mjx_mbrl.core.config import TaskConfig
 
 
 def _scan_env(env, state, us):

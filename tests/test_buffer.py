@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import buffer as B
+from mjx_mbrl.model import buffer as B
 
 
 def tagged_buffer(rng, capacity, steps, episodes):
@@ -64,7 +64,7 @@ def test_sampling_is_uniform_over_windows():
 def test_capacity_holds_the_paper_protocol():
     """The paper preset's buffer keeps every transition of its 36 x 7.5 s protocol (paper: ~45,000
     control steps): filled with the protocol's episodes, nothing is overwritten."""
-    from mjx_mbrl.config import Config
+    from mjx_mbrl.core.config import Config
 
     cfg = Config.paper().validate()
     T = cfg.episode_steps

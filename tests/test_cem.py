@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import cem
-from mjx_mbrl.config import CEMConfig
+from mjx_mbrl.plan import cem
+from mjx_mbrl.core.config import CEMConfig
 
 
 @pytest.mark.parametrize("gamma", [0.0, 0.5, 0.9])

@@ -11,11 +11,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import buffer as B
-from mjx_mbrl import checkpoint as C
-from mjx_mbrl import dynamics as D
-from mjx_mbrl import runner
-from mjx_mbrl.config import ModelConfig
+from mjx_mbrl.model import buffer as B
+from mjx_mbrl.io import checkpoint as C
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.run import runner
+from mjx_mbrl.core.config import ModelConfig
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -32,7 +32,8 @@ def test_round_trip_in_a_fresh_process(smoke_run, tmp_path):
     np.save(tmp_path / "action.npy", np.asarray(a[0]))
     script = f"""
 import jax, numpy as np
-from mjx_mbrl import dynamics, runner
+from mjx_mbrl.model import dynamics
+from mjx_mbrl.run import runner
 cfg, state, meta = runner.load_run({str(out)!r})
 model = dynamics.build(cfg)
 params = jax.tree.map(lambda x: x[1], state.train.best)   # seed 1: weights + normaliser

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import imageio_ffmpeg
 
-from mjx_mbrl import cli
+from mjx_mbrl.cli import main as cli
 
 ROOT = Path(__file__).resolve().parent.parent
 

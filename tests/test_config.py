@@ -4,8 +4,8 @@ is compiled; argparse errors name the argument."""
 import jax
 import pytest
 
-from mjx_mbrl import cli
-from mjx_mbrl.config import (CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig, PPOConfig,
+from mjx_mbrl.cli import main as cli
+from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig, PPOConfig,
                              RobotConfig, SACConfig, TaskConfig, TGConfig, preset)
 
 
@@ -54,8 +54,8 @@ def test_unknown_preset_lists_known():
 
 
 def test_bad_value_is_refused_before_any_compile(tmp_path, monkeypatch, capsys):
-    import mjx_mbrl.baselines  # noqa: F401  (imported first: optax jits at import time)
-    import mjx_mbrl.runner  # noqa: F401
+    import mjx_mbrl.baselines.brax_train  # noqa: F401  (imported first: optax jits at import time)
+    import mjx_mbrl.run.runner  # noqa: F401
 
     def compiled(*args, **kwargs):
         raise AssertionError("something was jitted before the config was validated")

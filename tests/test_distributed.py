@@ -62,7 +62,8 @@ def test_two_processes_equal_one_process_of_four_devices(runs):
 
 
 def test_each_process_writes_its_shard_of_the_checkpoint(runs):
-    from mjx_mbrl import checkpoint, runner
+    from mjx_mbrl.io import checkpoint
+    from mjx_mbrl.run import runner
 
     d, _, _ = runs
     step = checkpoint.latest_step(d / "p2" / "checkpoints")
@@ -95,7 +96,7 @@ def test_exploration_equals_one_device_to_float_tolerance(runs, smoke_run):
 
 
 def test_bad_process_arguments_are_one_line(capsys, monkeypatch):
-    from mjx_mbrl import cli
+    from mjx_mbrl.cli import main as cli
 
     for var in ("MJX_MBRL_COORDINATOR", "MJX_MBRL_NUM_PROCESSES", "MJX_MBRL_PROCESS_ID", "MJX_MBRL_DISTRIBUTED"):
         monkeypatch.delenv(var, raising=False)

@@ -7,9 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import buffer as B
-from mjx_mbrl import dynamics as D
-from mjx_mbrl.config import Config, ModelConfig
+from mjx_mbrl.model import buffer as B
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.core.config import Config, ModelConfig
 
 # -- an independent float64 NumPy version of the Minitaur model and Eq. 2 -----------------------
 

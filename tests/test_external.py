@@ -9,7 +9,8 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from mjx_mbrl import cli, runner  # noqa: E402
+from mjx_mbrl.cli import main as cli  # noqa: E402
+from mjx_mbrl.run import runner
 
 
 @pytest.fixture(scope="module")

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 from cli_driver import inject, spawn
 
-from mjx_mbrl import checkpoint as C
-from mjx_mbrl import cli, results, runner
+from mjx_mbrl.io import checkpoint as C
+from mjx_mbrl.cli import main as cli
+from mjx_mbrl.io import results
+from mjx_mbrl.run import runner
 
 ARGS = ["train", "--preset", "smoke", "--seeds", "2", "--no-video", "--no-progress"]
 

@@ -11,10 +11,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import cem, controllers, fused, tg
-from mjx_mbrl import dynamics as D
-from mjx_mbrl import obs as O
-from mjx_mbrl.config import ConfigError
+from mjx_mbrl.plan import cem, controllers
+from mjx_mbrl.model import fused
+from mjx_mbrl.sim import tg
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.core import obs as O
+from mjx_mbrl.core.config import ConfigError
 
 H, P = 24, 50  # P not a multiple of the block: padding is exercised
 

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_mbrl import legs
+from mjx_mbrl.sim import legs
 
 L1, L2, L3 = 0.112, 0.199, 0.2315
 GRID = [(s, e) for s in np.linspace(-0.6, 0.6, 7) for e in np.linspace(-0.5, 1.5, 7)]

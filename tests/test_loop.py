@@ -5,8 +5,9 @@ import json
 
 import numpy as np
 
-from mjx_mbrl import cli, loop
-from mjx_mbrl.config import Config
+from mjx_mbrl.cli import main as cli
+from mjx_mbrl.learn import loop
+from mjx_mbrl.core.config import Config
 
 KEYS = {"seed", "episode", "env_steps", "return", "mean_speed", "tracking_error", "fell"}
 

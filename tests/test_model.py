@@ -5,7 +5,7 @@ import math
 import mujoco
 import numpy as np
 
-from mjx_mbrl import legs
+from mjx_mbrl.sim import legs
 
 
 def test_masses(robot):

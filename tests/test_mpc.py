@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from mjx_mbrl import cem, controllers, mpc
-from mjx_mbrl.config import CEMConfig, MPCConfig
+from mjx_mbrl.plan import cem, controllers, mpc
+from mjx_mbrl.core.config import CEMConfig, MPCConfig
 
 DT = 0.05
 
@@ -96,9 +96,10 @@ def test_oracle_planner_walks_the_minitaur_forward():
     """Planning through the true MJX sim at smoke sizes (16 samples, 24 steps, 2 iterations) moves
     the robot forward towards a constant 0.5 m/s target; the open-loop TG alone does not move it.
     Margin stated: at least 0.15 m/s more mean forward speed over the 1.2 s episode, no fall."""
-    from mjx_mbrl import loop, tg
-    from mjx_mbrl.config import Config, TaskConfig
-    from mjx_mbrl.robot import Robot
+    from mjx_mbrl.learn import loop
+    from mjx_mbrl.sim import tg
+    from mjx_mbrl.core.config import Config, TaskConfig
+    from mjx_mbrl.sim.robot import Robot
 
     cfg = Config.smoke().replace(task=TaskConfig(top_speed=0.5, ramp_time=0.01, episode_time=1.2)).validate()
     robot = Robot(cfg.robot, cfg.tg)

@@ -11,10 +11,10 @@ pytest.importorskip("pybullet")
 
 import jax.numpy as jnp  # noqa: E402
 
-from mjx_mbrl import legs, tg  # noqa: E402
-from mjx_mbrl import obs as O  # noqa: E402
-from mjx_mbrl.config import Config  # noqa: E402
-from mjx_mbrl import hostenv  # noqa: E402
+from mjx_mbrl.sim import legs, tg  # noqa: E402
+from mjx_mbrl.core import obs as O  # noqa: E402
+from mjx_mbrl.core.config import Config  # noqa: E402
+from mjx_mbrl.run import hostenv  # noqa: E402
 
 
 @pytest.fixture(scope="module")

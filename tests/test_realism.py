@@ -9,10 +9,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import loop, realism, tg
-from mjx_mbrl import obs as O
-from mjx_mbrl.config import Config, ConfigError, SimConfig
-from mjx_mbrl.robot import Robot
+from mjx_mbrl.learn import loop
+from mjx_mbrl.sim import realism, tg
+from mjx_mbrl.core import obs as O
+from mjx_mbrl.core.config import Config, ConfigError, SimConfig
+from mjx_mbrl.sim.robot import Robot
 
 STEPS = 120
 # the size-giving config: everything the tests vary is a knob of this one compile

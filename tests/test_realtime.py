@@ -9,9 +9,10 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_mbrl import dynamics as D
-from mjx_mbrl import loop, realtime, runner
-from mjx_mbrl.hostenv import MjxMinitaur
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.learn import loop
+from mjx_mbrl.run import realtime, runner
+from mjx_mbrl.run.hostenv import MjxMinitaur
 
 K, L, H = 4, 2, 10
 

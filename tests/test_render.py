@@ -7,7 +7,7 @@ def test_written_video_reads_back(tmp_path):
     import imageio_ffmpeg
     import mediapy
 
-    from mjx_mbrl.render import read_video, write_video
+    from mjx_mbrl.io.render import read_video, write_video
 
     # 12 frames of 64 x 48 whose brightness ramps: count, size and content must survive the round trip
     frames = np.stack([np.full((48, 64, 3), 20 * i, np.uint8) for i in range(12)])
@@ -22,7 +22,7 @@ def test_written_video_reads_back(tmp_path):
 
 def test_render_refuses_what_is_not_a_rollout(smoke_run, tmp_path, capsys):
     """A run's other files (JSON lines, a PNG, an npz without episodes) are refused in one line."""
-    from mjx_mbrl import cli
+    from mjx_mbrl.cli import main as cli
 
     out = smoke_run[0]
     np.savez(tmp_path / "other.npz", x=np.zeros(3))

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from conftest import STAND_STEPS
-from mjx_mbrl import legs, tg
-from mjx_mbrl.obs import MOTORS, PHASES, RPY
+from mjx_mbrl.sim import legs, tg
+from mjx_mbrl.core.obs import MOTORS, PHASES, RPY
 
 
 @pytest.fixture(scope="module")

@@ -1,15 +1,17 @@
-"""The package's structure: no import cycles between its modules (function-level imports
-included; imports under `if TYPE_CHECKING:` are for annotations only and left out)."""
+"""The package's structure: subpackages in layer order, every import pointing down (or within its
+own subpackage), and no import cycles between modules. Function-level imports count; imports under
+`if TYPE_CHECKING:` are for annotations only and are left out."""
 
 import ast
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "mjx_mbrl"
+# lowest first: a module may import from its own layer and those before it
+LAYERS = ("core", "sim", "model", "plan", "learn", "io", "run", "baselines", "cli")
 
 
-def _imports(path: Path) -> set[str]:
-    """mjx_mbrl modules that `path` imports."""
-    tree = ast.parse(path.read_text())
+def _imports(tree: ast.AST) -> set[str]:
+    """Dotted mjx_mbrl modules (or names imported from a package) that `tree` imports."""
     skip = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
             for n in ast.walk(node)}
     found = set()
@@ -17,18 +19,51 @@ def _imports(path: Path) -> set[str]:
         if id(node) in skip:
             continue
         if isinstance(node, ast.Import):
-            found |= {a.name.split(".")[1] for a in node.names if a.name.startswith("mjx_mbrl.")}
+            found |= {a.name for a in node.names if a.name.split(".")[0] == "mjx_mbrl"}
         elif isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "mjx_mbrl":
-            if node.module == "mjx_mbrl":  # from mjx_mbrl import a, b
-                found |= {a.name for a in node.names}
-            else:
-                found.add(node.module.split(".")[1])
-    return found - {path.stem}
+            # `from mjx_mbrl.sim import robot` names the module mjx_mbrl.sim.robot
+            found |= {f"{node.module}.{a.name}" for a in node.names}
+    return found
+
+
+def modules() -> dict[str, Path]:
+    """'layer.module' -> path for every module of the package (subpackage __init__ as 'layer')."""
+    out = {}
+    for p in PKG.rglob("*.py"):
+        rel = p.relative_to(PKG).with_suffix("").parts
+        if rel[-1] in ("__init__", "__main__"):
+            rel = rel[:-1]
+        if rel:
+            out[".".join(rel)] = p
+    return out
 
 
 def graph() -> dict[str, set[str]]:
-    mods = {p.stem for p in PKG.glob("*.py") if p.stem != "__init__"}
-    return {m: _imports(PKG / f"{m}.py") & mods for m in mods}
+    """Module -> the package's modules it imports (names relative to mjx_mbrl)."""
+    mods = modules()
+    g = {}
+    for m, p in mods.items():
+        deps = set()
+        for name in _imports(ast.parse(p.read_text())):
+            parts = name.split(".")[1:]
+            while parts and ".".join(parts) not in mods:  # `from x.y import func`: the module is x.y
+                parts = parts[:-1]
+            if parts:
+                deps.add(".".join(parts))
+        g[m] = deps - {m}
+    return g
+
+
+def upward(g: dict[str, set[str]], layers=LAYERS) -> list[str]:
+    """'a -> b' for every import of a module from a higher layer than its own (or from no layer)."""
+    rank = {name: i for i, name in enumerate(layers)}
+    bad = []
+    for m, deps in sorted(g.items()):
+        for d in sorted(deps):
+            top_m, top_d = m.split(".")[0], d.split(".")[0]
+            if top_m not in rank or top_d not in rank or rank[top_d] > rank[top_m]:
+                bad.append(f"{m} -> {d}")
+    return bad
 
 
 def cycles(g: dict[str, set[str]]) -> list[list[str]]:
@@ -37,7 +72,7 @@ def cycles(g: dict[str, set[str]]) -> list[list[str]]:
 
     def visit(m, path):
         state[m] = "open"
-        for n in sorted(g[m]):
+        for n in sorted(g.get(m, ())):
             if state.get(n) == "open":
                 found.append(path[path.index(n):] + [n])
             elif n not in state:
@@ -54,7 +89,21 @@ def test_cycle_finder_finds_a_planted_cycle():
     assert cycles({"a": {"b"}, "b": set()}) == []
 
 
-def test_no_import_cycles():
+def test_layer_check_finds_a_planted_upward_import():
+    # a function-level import of the planner from the simulator, and a module outside every layer
+    tree = ast.parse("def f():\n    from mjx_mbrl.plan import cem\n")
+    assert _imports(tree) == {"mjx_mbrl.plan.cem"}
+    g = {"sim.robot": {"plan.cem", "core.obs"}, "plan.cem": {"core.rollout"}, "core.obs": set(),
+         "core.rollout": set(), "stray": {"core.obs"}}
+    assert upward(g) == ["sim.robot -> plan.cem", "stray -> core.obs"]
+
+
+def test_every_module_is_in_a_layer_and_imports_point_down():
     g = graph()
-    assert {"config", "tasks", "robot", "obs"} <= set(g) and "tasks" in g["config"]
-    assert cycles(g) == []
+    assert {"core.config", "core.obs", "sim.robot", "plan.mpc", "run.host", "cli.main"} <= set(g)
+    assert "core.config" in g["sim.robot"]  # the graph sees real imports
+    assert upward(g) == []
+
+
+def test_no_import_cycles():
+    assert cycles(graph()) == []

@@ -10,9 +10,13 @@ import numpy as np
 import pytest
 from cli_driver import spawn
 
-from mjx_mbrl import buffer as B
-from mjx_mbrl import cem, cli, dynamics as D, loop, runner, sweep
-from mjx_mbrl.config import CEMConfig, Config, ConfigError, ModelConfig
+from mjx_mbrl.model import buffer as B
+from mjx_mbrl.plan import cem
+from mjx_mbrl.cli import main as cli
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.learn import loop
+from mjx_mbrl.run import runner, sweep
+from mjx_mbrl.core.config import CEMConfig, Config, ConfigError, ModelConfig
 
 
 
@@ -178,7 +182,7 @@ def test_sharded_learning_phases_equal_unsharded(learning_sweep, tmp_path):
         assert (a["setting"], a["seed"]) == (b["setting"], b["seed"])
         for k in ("return", "tracking_error", "smoothness"):
             np.testing.assert_allclose(a[k], b[k], rtol=1e-4, atol=1e-6)
-    from mjx_mbrl import checkpoint
+    from mjx_mbrl.io import checkpoint
 
     template = runner.Runner(grid.base, 6).template()
     s4 = checkpoint.restore(out4 / "runs" / "group0" / "checkpoints", template, 2)

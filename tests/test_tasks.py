@@ -6,8 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl import tasks
-from mjx_mbrl.config import ConfigError, TaskConfig
+from mjx_mbrl.core import tasks
+from mjx_mbrl.core.config import ConfigError, TaskConfig
 
 DT = 0.006
 

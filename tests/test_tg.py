@@ -5,8 +5,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl import tg
-from mjx_mbrl.config import RobotConfig, TGConfig
+from mjx_mbrl.sim import tg
+from mjx_mbrl.core.config import RobotConfig, TGConfig
 
 
 def reference_extension(phi, c):
@@ -53,6 +53,6 @@ def test_action_layout_and_safe_bounds():
         swing, ext = tg.leg_command(phases, jnp.broadcast_to(corner, (64, 12)), r, c, True)
         assert float(jnp.abs(swing).max()) <= r.swing_limit + 1e-6
         assert r.extension_min - 1e-6 <= float(ext.min()) and float(ext.max()) <= r.extension_max + 1e-6
-        from mjx_mbrl import legs
+        from mjx_mbrl.sim import legs
         motors = legs.leg_to_motor(swing, ext)
         assert 0.05 < float(motors.min()) and float(motors.max()) < 3.09

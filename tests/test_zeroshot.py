@@ -8,8 +8,8 @@ import jax
 import numpy as np
 import pytest
 
-from mjx_mbrl import runner, zeroshot
-from mjx_mbrl.checkpoint import CheckpointError
+from mjx_mbrl.run import runner, zeroshot
+from mjx_mbrl.io.checkpoint import CheckpointError
 
 
 def _digest(folder):
@@ -56,7 +56,7 @@ def test_zero_shot_writes_its_files(zero_shot_run):
 
 def test_render_side_by_side_at_real_time(zero_shot_run, tmp_path):
     _, _, _, out, _ = zero_shot_run
-    from mjx_mbrl.render import render_saved
+    from mjx_mbrl.io.render import render_saved
 
     mp4 = tmp_path / "pair.mp4"
     n = render_saved(out / "rollout_latest.npz", mp4, seed=1, episode=0, compare=out / "rollout_latest.npz")
@@ -68,7 +68,7 @@ def test_render_side_by_side_at_real_time(zero_shot_run, tmp_path):
     # --compare-seed picks another run of the compared file
     import numpy as np
 
-    from mjx_mbrl.render import saved_episode
+    from mjx_mbrl.io.render import saved_episode
 
     data = np.load(out / "rollout_latest.npz")
     np.testing.assert_array_equal(saved_episode(out / "rollout_latest.npz", 2, 0),
@@ -82,7 +82,7 @@ def test_render_side_by_side_at_real_time(zero_shot_run, tmp_path):
 
 
 def test_zero_shot_refuses_bad_checkpoint_and_task(smoke_run, tmp_path):
-    from mjx_mbrl.config import ConfigError
+    from mjx_mbrl.core.config import ConfigError
 
     with pytest.raises(CheckpointError):
         zeroshot.zero_shot(tmp_path / "nothing", "backward", 1, 1, tmp_path / "o")

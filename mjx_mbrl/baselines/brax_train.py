@@ -1,0 +1,318 @@
+"""Model-free baselines on the same robot (paper Fig. 7): Brax's PPO and SAC trainers on
+`brax_env.MinitaurEnv`, seeds one after another, with metrics.jsonl, an orbax checkpoint of the
+policies, a learning curve, a rollout file and a video of the final policy.
+
+Hyperparameters are the `ppo` / `sac` sections of the config (config.py says where they come
+from). Brax 0.14.2 calls `jax.device_put_replicated`, which JAX 0.10 removed; `brax_compat`
+puts back an equivalent (as brax's main branch does it) until a brax release carries the fix.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.learn import loop
+from mjx_mbrl.core.config import Config, ConfigError
+from mjx_mbrl.core.rollout import rollout
+
+ALGOS = ("ppo", "sac")
+
+
+def device_put_replicated(x, devices):
+    """`x` stacked once per device along a new leading axis, that axis sharded over a one-axis
+    mesh of `devices`: what the removed `jax.device_put_replicated` returned."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    sharding = NamedSharding(Mesh(np.array(devices), ("i",)), PartitionSpec("i"))
+    return jax.device_put(jax.tree.map(lambda a: jnp.stack([jnp.asarray(a)] * len(devices)), x), sharding)
+
+
+def brax_compat() -> None:
+    if not hasattr(jax, "device_put_replicated"):
+        jax.device_put_replicated = device_put_replicated
+
+
+def min_steps(cfg: Config, algo: str) -> int:
+    """Environment steps of one training batch: fewer trains nothing."""
+    if algo == "ppo":
+        return cfg.ppo.steps_per_batch
+    return cfg.sac.min_replay_size + cfg.sac.num_envs
+
+
+def check_args(cfg: Config, algo: str, steps: int, seeds: int) -> None:
+    if algo not in ALGOS:
+        raise ConfigError(f"--algo: unknown {algo!r}; known: {', '.join(ALGOS)}")
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be positive, got {seeds}")
+    need = min_steps(cfg, algo)
+    if steps < need:
+        what = ("ppo.batch_size x ppo.unroll_length x ppo.num_minibatches" if algo == "ppo"
+                else "sac.min_replay_size + sac.num_envs")
+        raise ConfigError(f"--steps ({steps}) is below one {algo.upper()} training batch ({need} env steps = {what})")
+
+
+def networks(cfg: Config, algo: str):
+    """Brax's network factory for `algo` with the config's layer sizes."""
+    if algo == "ppo":
+        from brax.training.agents.ppo import networks as ppo_networks
+
+        return functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=cfg.ppo.policy_hidden,
+                                 value_hidden_layer_sizes=cfg.ppo.value_hidden)
+    from brax.training.agents.sac import networks as sac_networks
+
+    return functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=cfg.sac.hidden)
+
+
+def _built(cfg: Config, algo: str, env):
+    from brax.training.acme import running_statistics
+
+    return networks(cfg, algo)(env.observation_size, env.action_size,
+                               preprocess_observations_fn=running_statistics.normalize)
+
+
+def params_template(cfg: Config, algo: str, env):
+    """Abstract policy parameters as the trainer returns them: (normalizer, policy[, value])."""
+    from brax.training.acme import running_statistics, specs
+
+    nets = _built(cfg, algo, env)
+
+    def init(key):
+        norm = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")))
+        if algo == "ppo":
+            return norm, nets.policy_network.init(key), nets.value_network.init(key)
+        return norm, nets.policy_network.init(key)
+    return jax.eval_shape(init, jax.random.PRNGKey(0))
+
+
+def make_policy(cfg: Config, algo: str, env, params):
+    """Deterministic policy(obs (O,), key) -> action in [-1, 1]^A for one seed's `params`."""
+    nets = _built(cfg, algo, env)
+    if algo == "ppo":
+        from brax.training.agents.ppo.networks import make_inference_fn
+    else:
+        from brax.training.agents.sac.networks import make_inference_fn
+    policy = make_inference_fn(nets)(tuple(params), deterministic=True)
+    return lambda obs, key: policy(obs, key)[0]
+
+
+def train_seed(cfg: Config, algo: str, env, steps: int, seed: int, on_eval):
+    """One Brax training run; on_eval(env_steps, metrics) at each evaluation. Returns the params."""
+    brax_compat()
+    common = dict(environment=env, num_timesteps=steps, episode_length=cfg.episode_steps, seed=seed,
+                  normalize_observations=True, network_factory=networks(cfg, algo), deterministic_eval=True,
+                  progress_fn=on_eval)
+    if algo == "ppo":
+        from brax.training.agents.ppo import train as ppo
+
+        p = cfg.ppo
+        _, params, _ = ppo.train(
+            **common, num_envs=p.num_envs, batch_size=p.batch_size, num_minibatches=p.num_minibatches,
+            unroll_length=p.unroll_length, num_updates_per_batch=p.num_updates_per_batch,
+            discounting=p.discounting, learning_rate=p.learning_rate, entropy_cost=p.entropy_cost,
+            clipping_epsilon=p.clipping_epsilon, gae_lambda=p.gae_lambda, max_grad_norm=p.max_grad_norm,
+            reward_scaling=p.reward_scaling, num_evals=p.num_evals, num_eval_envs=p.num_eval_envs)
+    else:
+        from brax.training.agents.sac import train as sac
+
+        s = cfg.sac
+        _, params, _ = sac.train(
+            **common, num_envs=s.num_envs, batch_size=s.batch_size, grad_updates_per_step=s.grad_updates_per_step,
+            discounting=s.discounting, learning_rate=s.learning_rate, tau=s.tau, reward_scaling=s.reward_scaling,
+            min_replay_size=s.min_replay_size, max_replay_size=min(s.max_replay_size, steps),
+            num_evals=s.num_evals, num_eval_envs=s.num_eval_envs)
+    return tuple(params)
+
+
+def eval_row(env_steps: int, metrics: dict) -> dict:
+    """A metrics row from Brax's evaluator (means over its episodes of per-episode sums)."""
+    m = {k: float(np.asarray(v)) for k, v in metrics.items() if k.startswith(("eval/", "training/sps"))}
+    const = m["eval/episode_const_steps"]
+    sps = {"train_sps": round(m["training/sps"])} if "training/sps" in m else {}
+    return {**sps, "env_steps": int(env_steps), "return": round(m["eval/episode_reward"], 5),
+            "task_return": round(m["eval/episode_task_return"], 5),
+            "mean_speed_const": round(m["eval/episode_speed_const"] / const, 5) if const > 0 else None,
+            "fall_rate": round(m["eval/episode_fell"], 4), "episode_length": round(m["eval/avg_episode_length"], 1)}
+
+
+# -- running learned policies: the project's episode records and metrics --------------------------------
+
+
+def policy_episode(env, policy, key) -> loop.Episode:
+    """One episode of a policy in the (unwrapped) environment, recorded as the learning loop
+    records its episodes (so `loop.episode_metrics` and `render` apply)."""
+    k_reset, k_act = jax.random.split(key)
+    s0 = env.reset(k_reset)
+
+    def step(carry, k):  # carry: (env state, the action it last executed)
+        u = policy(carry[0].obs, k)
+        return env.step(carry[0], u), env.robot_action(u)
+
+    def record(carry, k):
+        rs = carry[0].pipeline_state
+        return rs.obs, rs.true_obs, rs.data.qpos, rs.done, rs.data.ctrl, carry[1]
+
+    carry0 = (s0, jnp.zeros(12, jnp.float32))
+    *rec, actions = rollout(step, carry0, jax.random.split(k_act, env.episode_steps), record)[1]
+    return loop.assemble_episode(s0.pipeline_state, actions, *rec)
+
+
+def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:
+    """Episodes (seeds, E) of each seed's deterministic policy (stacked params, keys (seeds, E, 2)).
+    One seed at a time through one compiled function, so that any number of seeds (a resumed run
+    with one more) reuses the same compile."""
+    one = jax.jit(jax.vmap(lambda p, k: policy_episode(env, make_policy(cfg, algo, env, p), k), in_axes=(None, 0)))
+    eps = [one(jax.tree.map(lambda x, s=s: x[s], stacked), keys[s]) for s in range(keys.shape[0])]
+    return jax.tree.map(lambda *x: jnp.stack(x), *eps)
+
+
+def fall_return(cfg: Config, ret, length, fell):
+    """The return with a fall scored as standing still after it (`tasks.fall_penalty`), as the
+    environment's reward sums it; arrays of any matching shapes."""
+    from mjx_mbrl.core import tasks
+
+    penalty = np.asarray(tasks.fall_penalty(cfg.task, cfg.robot.control_dt, cfg.episode_steps))
+    return np.asarray(ret) + np.where(np.asarray(fell), penalty[np.asarray(length)], 0.0)
+
+
+def make_env(cfg: Config):
+    from mjx_mbrl.baselines.brax_env import MinitaurEnv
+
+    return MinitaurEnv(cfg)
+
+
+# -- the `mjx-mbrl baseline` run ------------------------------------------------------------------------
+
+
+def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool = False, progress: bool = True,
+        video: bool = True, seed0: int = 0, final_episodes: int = 4) -> dict:
+    """Train `seeds` policies one after another; checkpoint after each seed (a killed run resumes
+    with the next seed). Writes metrics.jsonl (one row per evaluation), checkpoints/,
+    learning_curve.png, rollout_latest.npz, final_policy.mp4 and summary.json into `out`."""
+    from mjx_mbrl.io import plots
+    from mjx_mbrl.io.render import render_or_warn
+
+    check_args(cfg, algo, steps, seeds)
+    out = Path(out)
+    with results.exclusive(out):
+        ckpt = out / "checkpoints"
+        env = make_env(cfg)
+        labels = {"algo": algo, "steps": steps, "seed0": seed0}
+        done_params, rows = [], []
+        if checkpoint.latest_step(ckpt) is not None:
+            if not resume:
+                raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
+                                                 f"or choose another --out")
+            def template_for(step, saved_cfg, meta):
+                _refuse_unless_policy(ckpt, meta)
+                changed = saved_cfg.differences(cfg) + [f"--{k.rstrip('0')}" for k in labels
+                                                        if meta["policy"].get(k) != labels[k]]
+                if changed:
+                    raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config "
+                                                     f"({', '.join(changed)} differ); rerun without --resume or "
+                                                     f"with the same arguments")
+                return _stack_template(params_template(cfg, algo, env), step)
+
+            step, _, meta, stacked = checkpoint.load(ckpt, template_for, cfg)
+            checkpoint.set_aside(ckpt, step)
+            done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
+            rows = meta["rows"]
+        bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
+        t_start = time.perf_counter()
+        for s in range(len(done_params), seeds):
+            bar.set_description(f"{algo} seed {s}")
+            t0 = time.perf_counter()
+
+            def on_eval(n, metrics, s=s):
+                row = {"algo": algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
+                rows.append(row)
+                results.write_jsonl(out / "metrics.jsonl", rows)
+                bar.n = s * steps + min(n, steps)
+                bar.set_postfix_str(f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
+                bar.refresh()
+
+            done_params.append(train_seed(cfg, algo, env, steps, seed0 + s, on_eval))
+            stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
+            checkpoint.save(ckpt, s + 1, stacked, cfg, {"policy": labels, "seeds": s + 1, "rows": rows})
+        bar.close()
+        wall = time.perf_counter() - t_start
+        stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
+        keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed0), 55_555 + s),
+                                                   final_episodes))(jnp.arange(seeds))
+        eps = evaluate(cfg, algo, env, stacked, keys)
+        m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))
+        m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
+
+        results.save_rollout(out, eps, 0, cfg.robot)
+        plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")
+        files = ["metrics.jsonl", "checkpoints", "learning_curve.png", "rollout_latest.npz", "summary.json"]
+        if video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
+                                    cfg.robot.control_dt):
+            files.append("final_policy.mp4")
+        summary = {"algo": algo, "task": cfg.task.name, "tg": cfg.tg.enabled, "seeds": seeds, "steps": steps,
+                   "env_steps": max(r["env_steps"] for r in rows) if rows else 0, "wall_s": round(wall, 1),
+                   "final": {"episodes_per_seed": final_episodes,
+                             "return": _round(m["fall_return"].mean()), "task_return": _round(m["return"].mean()),
+                             "mean_speed_const": _round(m["mean_speed_const"].mean()),
+                             "falls": int(m["fell"].sum()),
+                             "return_per_seed": [_round(v) for v in m["fall_return"].mean(1)]},
+                   "files": files}
+        results.write_json(out / "summary.json", summary)
+    return summary
+
+
+def _round(x) -> float:
+    return round(float(x), 4)
+
+
+def _stack_template(template, n: int):
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct((n,) + x.shape, x.dtype), template)
+
+
+def is_policy(path) -> bool:
+    """Whether `path` (a run folder or its checkpoints/) holds a `baseline` policy checkpoint."""
+
+    return "policy" in checkpoint.load_meta(checkpoint.checkpoint_dir(path))[2]
+
+
+def _refuse_unless_policy(ckpt: Path, meta: dict) -> None:
+    """Refuses a model checkpoint."""
+    if "policy" not in meta:
+        raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
+                                         f"(mjx-mbrl baseline)")
+
+
+def policy_source(path, task: str, seeds: int, keys, overrides=()):
+    """A `baseline` policy checkpoint for `run.zeroshot.zero_shot`: each evaluation seed k runs
+    training seed k mod N's policy on `task`."""
+    cfg, algo, stacked, meta = load_policy(path, list(overrides) + [f"task.name={task}"])
+    n_train = meta["seeds"]
+    params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], stacked)
+    env = make_env(cfg)
+    return cfg, lambda: evaluate(cfg, algo, env, params, keys), env.robot.mj_model, f"the {algo.upper()} policy", n_train
+
+
+def load_policy(path, overrides=()):
+    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone (its newest
+    intact step); the config with `overrides` applied (validated; they may not change the policy's
+    input or output)."""
+    ckpt = checkpoint.checkpoint_dir(path)
+
+    def template_for(step, trained, meta):
+        _refuse_unless_policy(ckpt, meta)
+        return _stack_template(params_template(trained, meta["policy"]["algo"], make_env(trained)), step)
+
+    _, trained, meta, params = checkpoint.load(ckpt, template_for)
+    algo = meta["policy"]["algo"]
+    cfg = trained.override(list(overrides)).validate()
+    env, env0 = make_env(cfg), make_env(trained)
+    if (env.observation_size, env.action_size) != (env0.observation_size, env0.action_size):
+        raise ConfigError("--set: the policy's inputs and outputs must stay as trained (robot.history and "
+                          "tg.enabled are fixed)")
+    return cfg, algo, params, meta

@@ -1,0 +1,236 @@
+"""Speed measurements (never asserted in tests): MJX physics steps/s and compile time vs batch size."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+
+from mjx_mbrl.core import obs as O
+from mjx_mbrl.sim import tg
+from mjx_mbrl.core.config import Config
+from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.core.rollout import rollout
+
+
+def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
+    """Time `steps` control steps of `envs` vmapped robots under the nominal TG action."""
+    robot = Robot(cfg.robot, cfg.tg, cfg.sim)
+    keys = jax.random.split(jax.random.PRNGKey(0), envs)
+    actions = jnp.tile(tg.nominal_action(cfg.tg), (steps, envs, 1))
+    step = jax.vmap(robot.step)
+    run = jax.jit(lambda s, a: rollout(step, s, a, lambda s, a: s.done)[0].data.qpos)
+    state = jax.jit(jax.vmap(lambda k: robot.reset(k, True)))(keys)
+    t0 = time.perf_counter()
+    compiled = run.lower(state, actions).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(state, actions))  # warm-up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(state, actions))
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    physics = envs * steps * robot.substeps
+    return {
+        "bench": "step", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+        "envs": envs, "control_steps": steps, "substeps": robot.substeps, "compile_s": round(compile_s, 2),
+        "run_s": round(best, 4), "physics_steps_per_s": round(physics / best),
+        "control_steps_per_s": round(envs * steps / best),
+    }
+
+
+def print_table(rows: list[dict], as_json: bool) -> None:
+    if as_json:
+        for r in rows:
+            print(json.dumps(r))
+        return
+    print(f"{'envs':>7} {'compile s':>10} {'run s':>9} {'physics steps/s':>16} {'control steps/s':>16}")
+    for r in rows:
+        print(f"{r['envs']:>7} {r['compile_s']:>10.2f} {r['run_s']:>9.4f} "
+              f"{r['physics_steps_per_s']:>16,} {r['control_steps_per_s']:>16,}")
+    if rows:
+        print(f"device: {rows[0]['device']} ({rows[0]['platform']}), {rows[0]['substeps']} physics steps "
+              f"per control step")
+
+
+def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int = 3) -> dict:
+    """Multi-step-loss training throughput: Adam updates on n-step windows drawn from a buffer of
+    random data the size of the paper protocol (36 episodes of 1250 steps)."""
+    from mjx_mbrl.model import buffer as B
+    from mjx_mbrl.model import dynamics as D
+    from mjx_mbrl.core.config import ModelConfig
+
+    mcfg = ModelConfig(**{**cfg.model.__dict__, "multi_step": n, "batch_size": batch, "epochs": 1,
+                          "steps_per_epoch": updates})
+    model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
+    key = jax.random.PRNGKey(0)
+    steps = cfg.episode_steps
+    buf = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, O.DIM)), actions=jax.random.normal(key, (36, steps, 12)),
+                   length=jnp.full((36,), steps, jnp.int32), count=jnp.array(36, jnp.int32))
+    state = D.init_train_state(model, mcfg, key)
+    run = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, n)[0].params.net)
+    t0 = time.perf_counter()
+    compiled = run.lower(state, buf, key).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(state, buf, key))
+    times = []
+    for r in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(state, buf, jax.random.fold_in(key, r)))
+        times.append(time.perf_counter() - t0)
+    best = min(times)
+    return {"bench": "train", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "multi_step": n, "batch": batch, "hidden": list(mcfg.hidden), "updates": updates,
+            "compile_s": round(compile_s, 2), "run_s": round(best, 4),
+            "windows_per_s": round(updates * batch / best), "updates_per_s": round(updates / best, 1)}
+
+
+def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
+    """Wall time of one CEM plan through the learned model (random weights; the arithmetic does
+    not depend on their values), `seeds` plans vmapped; median over `repeats` after warm-up."""
+    import statistics
+
+    from mjx_mbrl.plan import cem, controllers
+    from mjx_mbrl.model import dynamics as D
+
+    model = D.build(cfg)
+    mp = model.init(jax.random.PRNGKey(0))
+    robot_low, robot_high = tg.action_bounds(cfg.robot)
+    ctrl = controllers.model_controller(cfg, model, mp, robot_low, robot_high)
+    start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
+    mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
+
+    kn = cem.knobs(cfg.cem)
+
+    def one(key):
+        return ctrl.planner.plan(ctrl.planner.init(mean, key), start, kn)[1].mean
+
+    fn = jax.jit(jax.vmap(one)) if seeds > 1 else jax.jit(one)
+    keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)
+    t0 = time.perf_counter()
+    compiled = fn.lower(keys).compile()
+    compile_s = time.perf_counter() - t0
+    for _ in range(3):
+        jax.block_until_ready(compiled(keys))
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(keys))
+        times.append(time.perf_counter() - t0)
+    med = statistics.median(times)
+    dt = cfg.robot.control_dt
+    c = cfg.cem
+    return {"bench": "plan", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "iterations": c.iterations, "population": c.population, "horizon": c.horizon,
+            "unroll": c.unroll, "rollout": c.rollout, "fused_dtype": c.fused_dtype, "fused_block": c.fused_block,
+            "hidden": list(cfg.model.hidden), "compile_s": round(compile_s, 2), "median_ms": round(1e3 * med, 3),
+            "min_ms": round(1e3 * min(times), 3), "latency_steps": int(-(-med // dt)),
+            "control_dt_ms": round(1e3 * dt, 3)}
+
+
+def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3) -> dict:
+    """Cost of the checkpoint checksums on a run state of the preset's sizes (`seeds` runs; random
+    values): save and restore wall time (best of `repeats`), and within them the SHA-256 of every
+    array, which each save computes once and each restore once more."""
+    import shutil
+    from pathlib import Path
+
+    import numpy as np
+
+    from mjx_mbrl.io import checkpoint
+    from mjx_mbrl.run.runner import Runner
+
+    template = Runner(cfg, seeds).template()
+    rng = np.random.default_rng(0)
+    tree = jax.tree.map(lambda t: jnp.asarray(rng.normal(size=t.shape).astype(t.dtype)), template)
+    directory = Path(directory)
+    nbytes = sum(x.nbytes for x in jax.tree.leaves(tree))
+    save, restore, digest = [], [], []
+    for r in range(repeats):
+        shutil.rmtree(directory, ignore_errors=True)
+        t0 = time.perf_counter()
+        checkpoint.save(directory, 1, tree, cfg)
+        save.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        jax.block_until_ready(checkpoint.restore(directory, template, 1))
+        restore.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        checkpoint._digests(tree)
+        digest.append(time.perf_counter() - t0)
+    shutil.rmtree(directory, ignore_errors=True)
+    s, rs, d = min(save), min(restore), min(digest)
+    return {"bench": "checkpoint", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
+            "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
+            "checksum_share_of_restore": round(d / rs, 3)}
+
+
+def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> dict:
+    """Where the time of one learning run (`train --preset ...`, `seeds` vmapped seeds) goes. Every
+    phase of the protocol runs as `train` runs it, device-synchronised and timed: a phase kind's
+    first call includes its compile. Host I/O (a checkpoint, the rollout archive, the metrics rows)
+    is timed once per phase. Inside a collect phase, the planner's and the simulator's shares are
+    measured alone at the same batch (seeds x episodes per round) and scaled to the phase's cycles.
+    ahead: compile the train and collect phases during exploration, as `train` does."""
+    import math
+    import shutil
+    import statistics
+    from pathlib import Path
+
+    import numpy as np
+
+    from mjx_mbrl.io import checkpoint, results
+    from mjx_mbrl.learn import loop
+    from mjx_mbrl.run.runner import Runner, seed_keys, seed_knobs
+
+    directory = Path(directory)
+    shutil.rmtree(directory, ignore_errors=True)
+    directory.mkdir(parents=True)
+    t0 = time.perf_counter()
+    runner = Runner(cfg, seeds)
+    rs = jax.block_until_ready(runner.init(seed_keys(0, seeds), seed_knobs(cfg, seeds)))
+    if ahead:
+        runner.compile_ahead(rs)
+    setup = time.perf_counter() - t0
+    calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
+    io, rows = [], []
+    for i, kind in enumerate(loop.phases(cfg)):
+        t0 = time.perf_counter()
+        rs, out = getattr(runner, kind)(rs)
+        jax.block_until_ready((rs, out))
+        calls[kind].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        if kind != "train":
+            rows = results.episode_rows(runner.metrics(out), out.length, 0, np.zeros(seeds), kind)
+            results.save_rollout(directory, out, 0, cfg.robot)
+            results.write_jsonl(directory / "metrics.jsonl", rows)
+        checkpoint.save(directory / "checkpoints", i + 1, rs, cfg, {})
+        io.append(time.perf_counter() - t0)
+    shutil.rmtree(directory, ignore_errors=True)
+
+    def phase(name):
+        c = calls[name]
+        later = statistics.median(c[1:]) if len(c) > 1 else None
+        return {"calls": len(c), "first_s": round(c[0], 2), "later_s": None if later is None else round(later, 3),
+                "total_s": round(sum(c), 2), "compile_s": None if later is None else round(c[0] - later, 2)}
+
+    batch = seeds * cfg.loop.episodes_per_round
+    cycles = math.ceil(cfg.episode_steps / cfg.mpc.replan_every)
+    plan = bench_plan(cfg, batch, repeats=5)
+    sim = bench_step(cfg, batch, cfg.mpc.replan_every * cycles, repeats=2)
+    collect_later = phase("collect")["later_s"]
+    plan_s = cycles * plan["median_ms"] / 1e3
+    last = [r for r in rows if r["episode"] == rows[-1]["episode"]]  # the last phase's last episode
+    return {"bench": "protocol", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "phases": len(loop.phases(cfg)), "compile_ahead": ahead,
+            "rollout": cfg.cem.rollout, "setup_s": round(setup, 2),
+            "explore": phase("explore"), "train": phase("train"), "collect": phase("collect"),
+            "host_io_s": round(sum(io), 2), "host_io_per_phase_s": round(statistics.median(io), 3),
+            "wall_s": round(setup + sum(map(sum, calls.values())) + sum(io), 1),
+            "collect_split": {"plans_per_episode": cycles, "batch": batch, "plan_ms": plan["median_ms"],
+                              "planning_s": round(plan_s, 2), "simulation_s": sim["run_s"],
+                              "other_s": None if collect_later is None else round(collect_later - plan_s - sim["run_s"], 2)},
+            "last_episode": {"speed": [r["mean_speed_const"] for r in last], "fell": [r["fell"] for r in last]}}

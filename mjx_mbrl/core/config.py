@@ -1,0 +1,509 @@
+"""Frozen configuration with presets: `paper()` carries the paper's numbers, `smoke()` is for tests.
+
+Every field that can be wrong is checked by `validate()` (each section's `check()`, then the
+ranges across sections), which raises `ConfigError` with a one-line message naming the field,
+before anything is compiled. Serialising and `--set` overrides: overrides.py.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mjx_mbrl.core import overrides, tasks
+from mjx_mbrl.core.errors import ConfigError  # noqa: F401  (re-exported: callers import it from here)
+
+
+def _asset() -> Path:
+    """assets/minitaur.xml in a source checkout (editable install), else where the wheel put it."""
+    here = Path(__file__).resolve().parents[2] / "assets" / "minitaur.xml"
+    installed = Path(sys.prefix) / "share" / "mjx_mbrl" / "assets" / "minitaur.xml"
+    return here if here.is_file() or not installed.is_file() else installed
+
+
+ASSET = _asset()
+
+
+@dataclass(frozen=True)
+class TGConfig:
+    """Open-loop trajectory generator (paper Sec. 4). Leg order: fl, bl, fr, br."""
+
+    center_extension: float = 0.5  # c_e: leg extension at the TG's rest (upper links horizontal)
+    stance_amplitude: float = -0.02  # a_stance (PyBullet TG default)
+    lift_amplitude: float = 0.9  # a_lift (PyBullet TG default)
+    stance_phase: float = math.pi  # phi_stance: stance takes this much of the 2 pi cycle
+    frequency: float = 2.0  # Hz; the nominal phase rate is 2 pi * frequency
+    # Initial phase, fraction of a cycle: an in-place trot (diagonal pairs together). PyBullet's TG
+    # starts a walk (0, 0.25, 0.5, 0.75); the trot puts every leg at c_e when the rates are zero,
+    # so the TG's rest pose is a four-legged stand. The planner sets the rates, hence the gait.
+    phase_offsets: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
+    # False: the planner commands the leg pose directly (the paper's "without TG"; see tg.py)
+    enabled: bool = True
+
+    @property
+    def nominal_rate(self) -> float:
+        return 2.0 * math.pi * self.frequency
+
+    def check(self) -> None:
+        if not 0.0 < self.stance_phase < 2.0 * math.pi:
+            raise ConfigError(f"tg.stance_phase must lie in (0, 2 pi), got {self.stance_phase}")
+        if len(self.phase_offsets) != 4:
+            raise ConfigError(f"tg.phase_offsets needs 4 values (fl, bl, fr, br), got {len(self.phase_offsets)}")
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """MJX Minitaur and its action space."""
+
+    xml_path: str = str(ASSET)
+    control_dt: float = 0.006  # paper: 6 ms control step
+    history: int = 4  # observations stacked for the model input
+    # Leg-space command limits (swing s, extension e; see legs.py): keep the five-bar away from its
+    # singular poses and the motor angles inside the joint range.
+    swing_limit: float = 0.6
+    extension_min: float = -0.5
+    extension_max: float = 1.5
+    # Action bounds: residuals added to the TG output, and phase rates (rad/s).
+    swing_residual: float = 0.6
+    extension_residual: float = 0.5
+    max_phase_rate: float = 2.0 * math.pi * 4.0
+    # Randomised initial state (uniform half-widths).
+    init_yaw: float = 0.05
+    init_motor: float = 0.02
+    init_phase: float = 0.05
+    init_drop: float = 0.005  # the base starts up to this far above touching the floor
+    # Fall detection.
+    fall_angle: float = 0.8  # |roll| or |pitch| above this (rad)
+    fall_height: float = 0.09  # base height below this (m)
+
+    def check(self) -> None:
+        for name in ("control_dt", "history", "swing_limit", "max_phase_rate", "fall_angle"):
+            _positive(f"robot.{name}", getattr(self, name))
+        if not self.extension_min < self.extension_max:
+            raise ConfigError(f"robot.extension_min ({self.extension_min}) must be below robot.extension_max "
+                              f"({self.extension_max})")
+        if not Path(self.xml_path).is_file():
+            raise ConfigError(f"robot.xml_path: no such file: {self.xml_path}")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Speed-profile task (paper Sec. 5.1)."""
+
+    name: str = "forward"  # see tasks.py: forward, backward, turn_left, turn_right, speed:<v>
+    top_speed: float = 0.66  # m/s
+    ramp_time: float = 3.0  # s
+    episode_time: float = 7.5  # s
+    backward_speed: float = -0.3  # m/s, the backward task's target
+    yaw_rate: float = 15.0  # deg/s, the turning tasks' target magnitude
+    yaw_rate_weight: float = 0.001  # per deg/s of yaw-rate error (paper Sec. 5.3)
+    heading_weight: float = 0.005  # per deg of heading error (the *_heading turning tasks)
+    # the unit of yaw in the forward/backward reward's -0.001 |yaw| term: the paper does not say;
+    # rad here (the observation's unit), deg as its turning reward's yaw rate is in deg/s
+    yaw_unit: str = "rad"
+    # the turning reward's yaw rate by finite difference over this many control steps (the paper
+    # does not say over what interval); 1: the last two observations; 83 (~0.5 s): one gait cycle at 2 Hz
+    yaw_rate_window: int = 1
+
+    def check(self) -> None:
+        tasks.get(self.name)  # raises ConfigError naming task.name
+        _positive("task.yaw_rate_window", self.yaw_rate_window)
+        if self.yaw_unit not in ("rad", "deg"):
+            raise ConfigError(f"task.yaw_unit must be rad or deg, got {self.yaw_unit!r}")
+        _positive("task.episode_time", self.episode_time)
+        _positive("task.ramp_time", self.ramp_time)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Learned dynamics model and its training (paper Sec. 3.1)."""
+
+    hidden: tuple[int, ...] = (256,)  # paper: one hidden layer of 256 tanh units
+    activation: str = "tanh"
+    multi_step: int = 20  # n in Eq. 2; 1 is the single-step loss (Eq. 1)
+    learning_rate: float = 1e-3
+    batch_size: int = 256
+    epochs: int = 20  # per training phase; the best epoch on validation is kept
+    steps_per_epoch: int = 100  # minibatch updates per epoch
+    val_every: int = 5  # every val_every-th episode (1-based) is held out for validation
+    val_windows: int = 512  # validation windows drawn per epoch (fixed draw)
+    grad_clip: float = 10.0
+    # control steps the learner takes its observations to lag the state (a sensor delay it knows):
+    # each observed transition is paired with the action executed that many steps before it, and
+    # the planner first rolls the observation forward through the last ones executed
+    obs_delay: int = 0
+
+    def check(self) -> None:
+        if not isinstance(self.obs_delay, int) or self.obs_delay < 0:
+            raise ConfigError(f"model.obs_delay must be a whole number of control steps >= 0, got {self.obs_delay}")
+        if not all(isinstance(h, int) and h > 0 for h in self.hidden):
+            raise ConfigError(f"model.hidden must be positive integers, got {self.hidden}")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"model.activation: unknown {self.activation!r}; known: {', '.join(ACTIVATIONS)}")
+        for name in ("multi_step", "learning_rate", "batch_size", "epochs", "steps_per_epoch", "val_every",
+                     "val_windows", "grad_clip"):
+            _positive(f"model.{name}", getattr(self, name))
+
+
+@dataclass(frozen=True)
+class ExploreConfig:
+    """Initial exploration: smooth random residuals and phase rates around the open-loop TG."""
+
+    episodes: int = 3
+    swing_std: float = 0.25
+    extension_std: float = 0.15
+    rate_std: float = 3.0  # rad/s around the TG's nominal rate
+    gamma: float = 0.95  # time correlation of the noise (Eq. 3 with a slow filter)
+
+    def check(self) -> None:
+        _positive("explore.episodes", self.episodes)
+        for name in ("swing_std", "extension_std", "rate_std"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"explore.{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"explore.gamma must lie in [0, 1), got {self.gamma}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """A rougher simulator than the ideal MJX robot (issue 16; mjx_mbrl/realism.py): all off by
+    default. Ranges are (low, high) multipliers drawn uniformly per episode."""
+
+    noise_vel: float = 0.0  # m/s: std of Gaussian noise on each base-velocity component
+    noise_rpy: float = 0.0  # rad: on roll, pitch and yaw
+    noise_motor: float = 0.0  # rad: on each motor angle
+    obs_delay: int = 0  # control steps the observation lags the state (sweeps pad to the largest)
+    motor_model: bool = False  # DC-motor torque-speed limits on the PD torque, at the physics rate
+    voltage: float = 16.0  # V, the motors' supply (PyBullet's motor.py)
+    resistance: float = 0.186  # ohm, winding
+    torque_constant: float = 0.0954  # N m / A (also the back-EMF constant, V s / rad)
+    friction: tuple[float, ...] = (1.0, 1.0)  # toe-floor friction multiplier
+    base_mass: tuple[float, ...] = (1.0, 1.0)  # base (chassis) mass multiplier
+    base_inertia: tuple[float, ...] = (1.0, 1.0)  # base inertia multiplier
+    motor_strength: tuple[float, ...] = (1.0, 1.0)  # per-motor torque multiplier
+    rough: bool = False  # take the rough path even with every option neutral (sweeps that vary them)
+
+    @property
+    def enabled(self) -> bool:
+        """Any option on: the robot then takes the rough path (realism.py)."""
+        ranges = (self.friction, self.base_mass, self.base_inertia, self.motor_strength)
+        return bool(self.rough or self.noise_vel or self.noise_rpy or self.noise_motor or self.obs_delay or self.motor_model
+                    or any(tuple(r) != (1.0, 1.0) for r in ranges))
+
+    def check(self) -> None:
+        for name in ("noise_vel", "noise_rpy", "noise_motor", "obs_delay"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"sim.{name} must be >= 0, got {getattr(self, name)}")
+        for name in ("voltage", "resistance", "torque_constant"):
+            _positive(f"sim.{name}", getattr(self, name))
+        for name in ("friction", "base_mass", "base_inertia", "motor_strength"):
+            r = getattr(self, name)
+            if len(r) != 2 or not 0.0 < r[0] <= r[1]:
+                raise ConfigError(f"sim.{name} must be a range LOW,HIGH with 0 < LOW <= HIGH, got {r}")
+
+
+@dataclass(frozen=True)
+class CEMConfig:
+    """Cross-entropy planner (paper Sec. 3.2)."""
+
+    iterations: int = 5
+    population: int = 400
+    elites: int = 40
+    horizon: int = 75  # control steps (450 ms)
+    gamma: float = 0.5  # time correlation of the sampling noise (Eq. 3)
+    init_std: float = 0.5  # initial std, as a fraction of each action's half range
+    min_std: float = 0.02  # std floor, same units
+    unroll: int = 1  # scan unrolling of the planning rollouts (a speed knob; results unchanged)
+    # "xla": the model's step scanned per sample; "fused": mjx_mbrl.fused, one Pallas kernel per
+    # block of samples on a GPU (the same packed step as an XLA scan elsewhere); equal up to rounding
+    rollout: str = "xla"
+    fused_dtype: str = "float32"  # matrix products of the fused rollout: float32 or bfloat16
+    fused_block: int = 16  # samples per kernel program (a power of 2 >= 16; 16 measured fastest on an H100)
+
+    def check(self) -> None:
+        for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll",
+                     "fused_block"):
+            _positive(f"cem.{name}", getattr(self, name))
+        if self.rollout not in ("xla", "fused"):
+            raise ConfigError(f"cem.rollout must be xla or fused, got {self.rollout!r}")
+        if self.fused_dtype not in ("float32", "bfloat16"):
+            raise ConfigError(f"cem.fused_dtype must be float32 or bfloat16, got {self.fused_dtype!r}")
+        if self.fused_block < 16 or self.fused_block & (self.fused_block - 1):
+            raise ConfigError(f"cem.fused_block must be a power of 2 >= 16, got {self.fused_block}")
+        if self.elites > self.population:
+            raise ConfigError(f"cem.elites ({self.elites}) exceeds cem.population ({self.population})")
+        if not 0.0 <= self.gamma < 1.0:
+            raise ConfigError(f"cem.gamma must lie in [0, 1), got {self.gamma}")
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Receding-horizon control with planning latency (paper Sec. 3.3)."""
+
+    mode: str = "async"  # ideal | sync | async
+    replan_every: int = 12  # control steps (72 ms)
+    latency: int = 10  # control steps the planner takes (under 60 ms)
+
+    def check(self) -> None:
+        if self.mode not in MPC_MODES:
+            raise ConfigError(f"mpc.mode: unknown {self.mode!r}; known: {', '.join(MPC_MODES)}")
+        _positive("mpc.replan_every", self.replan_every)
+        if not 0 <= self.latency <= self.replan_every:
+            raise ConfigError(f"mpc.latency ({self.latency}) must lie in [0, mpc.replan_every = "
+                              f"{self.replan_every}]")
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """The collect/train alternation (paper Sec. 2 and 5.2)."""
+
+    total_episodes: int = 36  # exploration episodes included (45,000 control steps)
+    episodes_per_round: int = 3  # MPC episodes collected with one model (retrain every 3)
+
+    def check(self) -> None:
+        _positive("loop.total_episodes", self.total_episodes)
+        _positive("loop.episodes_per_round", self.episodes_per_round)
+
+
+@dataclass(frozen=True)
+class BufferConfig:
+    """On-device replay buffer: whole episodes, fixed capacity."""
+
+    capacity: int = 36  # episodes; the paper protocol collects 36 (45,000 transitions)
+
+    def check(self) -> None:
+        _positive("buffer.capacity", self.capacity)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Brax PPO (brax.training.agents.ppo), the paper's Fig. 7 baseline. Defaults: MuJoCo
+    Playground's locomotion settings, but discounting 0.99 so that the discount horizon
+    (~100 steps = 0.6 s at 6 ms) matches theirs (0.97 at 20 ms)."""
+
+    num_envs: int = 8192
+    batch_size: int = 256
+    num_minibatches: int = 32
+    unroll_length: int = 20
+    num_updates_per_batch: int = 4
+    discounting: float = 0.99
+    learning_rate: float = 3e-4
+    entropy_cost: float = 1e-2
+    clipping_epsilon: float = 0.2
+    gae_lambda: float = 0.95
+    max_grad_norm: float = 1.0
+    reward_scaling: float = 1.0
+    policy_hidden: tuple[int, ...] = (128, 128, 128, 128)
+    value_hidden: tuple[int, ...] = (256, 256, 256, 256, 256)
+    num_evals: int = 20  # evaluations over the run (one metrics row each)
+    num_eval_envs: int = 128  # episodes per evaluation
+
+    @property
+    def steps_per_batch(self) -> int:
+        """Environment steps of one PPO training step."""
+        return self.batch_size * self.unroll_length * self.num_minibatches
+
+    def check(self) -> None:
+        _check_learner("ppo", self)
+        if (self.batch_size * self.num_minibatches) % self.num_envs:
+            raise ConfigError(f"ppo.batch_size x ppo.num_minibatches ({self.batch_size * self.num_minibatches}) "
+                              f"must be a multiple of ppo.num_envs ({self.num_envs})")
+
+
+@dataclass(frozen=True)
+class SACConfig:
+    """Brax SAC (brax.training.agents.sac), the paper's other Fig. 7 baseline. Defaults close to
+    MuJoCo Playground's DM Control settings, discounting as for PPO."""
+
+    num_envs: int = 128
+    batch_size: int = 512
+    grad_updates_per_step: int = 16  # per actor step of num_envs env steps (1/8 update per env step)
+    discounting: float = 0.99
+    learning_rate: float = 1e-3
+    tau: float = 0.005
+    reward_scaling: float = 1.0
+    min_replay_size: int = 8192
+    max_replay_size: int = 1_000_000
+    hidden: tuple[int, ...] = (256, 256)
+    num_evals: int = 20
+    num_eval_envs: int = 128
+
+    def check(self) -> None:
+        _check_learner("sac", self)
+        if self.min_replay_size >= self.max_replay_size:
+            raise ConfigError(f"sac.min_replay_size ({self.min_replay_size}) must be below "
+                              f"sac.max_replay_size ({self.max_replay_size})")
+
+
+@dataclass(frozen=True)
+class Config:
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    tg: TGConfig = field(default_factory=TGConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    buffer: BufferConfig = field(default_factory=BufferConfig)
+    explore: ExploreConfig = field(default_factory=ExploreConfig)
+    cem: CEMConfig = field(default_factory=CEMConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    @property
+    def state_frames(self) -> int:
+        """Observations the robot's state keeps: the model's history, or more when the task's
+        yaw-rate window reaches further back."""
+        return max(self.robot.history, self.task.yaw_rate_window + 1)
+
+    @property
+    def episode_steps(self) -> int:
+        return int(round(self.task.episode_time / self.robot.control_dt))
+
+    @classmethod
+    def paper(cls) -> "Config":
+        return cls()
+
+    @classmethod
+    def laptop(cls) -> "Config":
+        """The paper protocol (36 episodes) sized for a 2-core CPU: a CEM of 3 x 200 x 50 (1/5 of
+        the paper's model steps per plan, the planner being most of the CPU time) and shorter
+        training (n = 10, 500 updates of 128 windows per round); robot, TG, task, model, control
+        timing and latency as in the paper. Walks at ~0.55 m/s in ~4 minutes (docs/RESULTS.md)."""
+        return cls(model=ModelConfig(multi_step=10, batch_size=128, epochs=10, steps_per_epoch=50),
+                   cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50))
+
+    @classmethod
+    def paper_sim(cls) -> "Config":
+        """The paper preset on a simulator as rough as PyBullet's Minitaur envs of the paper's group
+        (minitaur_reactive_env / minitaur_trotting_env defaults, and minitaur_env_randomizer):
+        their 20 ms control latency as 3 control steps (18 ms), their accurate motor model (the DC
+        motor's torque-speed limits), friction 0.8-1.5x, base mass 0.8-1.2x (inertia with it), and
+        motor strength 0.92-1.05x (their battery 14.8-16.8 V against the 16 V nominal). PyBullet
+        adds no sensor noise by default; the small noise here (2 cm/s, 0.005 rad, 0.002 rad) stands
+        for motion capture, IMU and encoders. The learner knows its sensor delay
+        (model.obs_delay = 3): transitions are paired with the action that produced them and the
+        planner catches the late observation up through the actions executed since."""
+        return cls(model=ModelConfig(obs_delay=3),
+                   sim=SimConfig(noise_vel=0.02, noise_rpy=0.005, noise_motor=0.002, obs_delay=3, motor_model=True,
+                                 friction=(0.8, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.8, 1.2),
+                                 motor_strength=(0.92, 1.05)))
+
+    @classmethod
+    def smoke(cls) -> "Config":
+        return cls(task=TaskConfig(episode_time=0.6),
+                   model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
+                                     steps_per_epoch=5, val_every=2, val_windows=16),
+                   buffer=BufferConfig(capacity=4),
+                   explore=ExploreConfig(episodes=1),
+                   loop=LoopConfig(total_episodes=4, episodes_per_round=3),
+                   cem=CEMConfig(iterations=2, population=16, elites=4, horizon=24),
+                   mpc=MPCConfig(replan_every=12, latency=4),
+                   ppo=PPOConfig(num_envs=4, batch_size=4, num_minibatches=2, unroll_length=5,
+                                 num_updates_per_batch=1, policy_hidden=(16,), value_hidden=(16,),
+                                 num_evals=2, num_eval_envs=2),
+                   sac=SACConfig(num_envs=4, batch_size=8, grad_updates_per_step=1, min_replay_size=16,
+                                 max_replay_size=4096, hidden=(16,), num_evals=2, num_eval_envs=2))
+
+    def replace(self, **changes) -> "Config":
+        return dataclasses.replace(self, **changes)
+
+    def validate(self) -> "Config":
+        """Every number finite, each section's own ranges, then what ties sections together."""
+        _finite(self)
+        for sec in dataclasses.fields(self):
+            getattr(self, sec.name).check()
+        _check_across(self)
+        return self
+
+    # serialising and --set overrides: mjx_mbrl/overrides.py
+    def override(self, assignments: list[str]) -> "Config":
+        """Apply "section.field=value" strings (e.g. "cem.horizon=50", "model.hidden=128,128")."""
+        return overrides.apply(self, assignments)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def portable_dict(self) -> dict:
+        """to_dict without machine-specific paths: for comparing configs across machines."""
+        return overrides.portable(self)
+
+    def differences(self, other: "Config") -> list[str]:
+        """'section.field' of every (portable) field where the two configs differ."""
+        return overrides.differences(self, other)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Config":
+        """Inverse of to_dict (JSON round trip: lists become tuples again)."""
+        return overrides.from_dict(cls, d)
+
+
+ACTIVATIONS = ("tanh", "relu", "swish")
+MPC_MODES = ("ideal", "sync", "async")
+
+
+def _check_across(cfg: Config) -> None:
+    """The ranges that tie one section to another."""
+    r, c, mpc, lp, ex = cfg.robot, cfg.cem, cfg.mpc, cfg.loop, cfg.explore
+    if not 0.0 <= cfg.tg.nominal_rate <= r.max_phase_rate:
+        raise ConfigError(f"tg.frequency ({cfg.tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")
+    if cfg.task.episode_time < r.control_dt:
+        raise ConfigError("task.episode_time is shorter than one robot.control_dt")
+    if cfg.model.multi_step > cfg.episode_steps:
+        raise ConfigError(f"model.multi_step ({cfg.model.multi_step}) is longer than an episode "
+                          f"({cfg.episode_steps} steps)")
+    if mpc.replan_every > c.horizon:
+        raise ConfigError(f"mpc.replan_every ({mpc.replan_every}) is longer than cem.horizon ({c.horizon})")
+    if mpc.latency + mpc.replan_every > c.horizon:
+        raise ConfigError(f"mpc.latency + mpc.replan_every ({mpc.latency + mpc.replan_every}) exceeds "
+                          f"cem.horizon ({c.horizon}): a plan would run out before the next one lands")
+    if ex.episodes > lp.total_episodes or (lp.total_episodes - ex.episodes) % lp.episodes_per_round:
+        raise ConfigError(
+            f"loop.total_episodes ({lp.total_episodes}) minus explore.episodes ({ex.episodes}) must be "
+            f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
+    if c.rollout == "fused" and len(cfg.model.hidden) != 1:
+        raise ConfigError(f"cem.rollout=fused runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
+    if cfg.buffer.capacity < lp.total_episodes:
+        raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
+                          f"({lp.total_episodes})")
+
+
+def _check_learner(section: str, sub) -> None:
+    """A Brax learner's section: positive sizes and rates, discounting in (0, 1)."""
+    for f in dataclasses.fields(sub):
+        value = getattr(sub, f.name)
+        if isinstance(value, tuple):
+            if not value or not all(isinstance(h, int) and h > 0 for h in value):
+                raise ConfigError(f"{section}.{f.name} must be positive integers, got {value}")
+        elif f.name != "min_replay_size" or value < 0:
+            _positive(f"{section}.{f.name}", value)
+    if not sub.discounting < 1.0:
+        raise ConfigError(f"{section}.discounting must lie in (0, 1), got {sub.discounting}")
+
+
+def _finite(cfg: "Config") -> None:
+    """Every number in every section is finite (NaN and inf pass comparisons like `x < 0` unseen)."""
+    for sec in dataclasses.fields(cfg):
+        sub = getattr(cfg, sec.name)
+        for f in dataclasses.fields(sub):
+            value = getattr(sub, f.name)
+            for v in value if isinstance(value, tuple) else (value,):
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise ConfigError(f"{sec.name}.{f.name} must be a finite number, got {value}")
+
+
+def _positive(name: str, value) -> None:
+    if not value > 0:
+        raise ConfigError(f"{name} must be positive, got {value}")
+
+
+PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop, "smoke": Config.smoke}
+
+
+def preset(name: str) -> Config:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return PRESETS[name]().validate()

@@ -1,0 +1,367 @@
+"""Orbax checkpoints that rebuild themselves: array state plus a JSON copy of the config.
+
+A checkpoint directory holds numbered steps, each with `state` (the pytree) and `meta` (JSON with
+the config and counters). Orbax writes a step into a temporary folder and renames it when
+complete, so `latest_step` only ever sees whole steps: a run killed mid-save resumes from the step
+before. Each step also holds `integrity` (JSON): a SHA-256 of every array's bytes and of the meta,
+verified on restore, so flipped bytes are found as surely as a truncated file. Restoring checks every
+array's shape against what the config expects first, so a checkpoint of another model shape fails
+with one line naming the array, the shapes and the config fields that differ. A damaged step fails
+with one line (`Damaged`); `load` then falls back to the newest intact step and says which.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable, NamedTuple
+
+import jax
+import numpy as np
+
+from mjx_mbrl.core.config import Config
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be restored; the message is one line."""
+
+
+class Damaged(CheckpointError):
+    """A step whose files are incomplete, unreadable or do not match their checksums."""
+
+
+def _ocp():
+    import orbax.checkpoint as ocp
+
+    return ocp
+
+
+def _manager(directory, create: bool):
+    ocp = _ocp()
+    options = ocp.CheckpointManagerOptions(enable_async_checkpointing=False, create=create, max_to_keep=None)
+    # explicit handlers, so that a fresh process can read metadata before any save or restore
+    handlers = {"state": ocp.StandardCheckpointHandler(), "meta": ocp.JsonCheckpointHandler(),
+                "integrity": ocp.JsonCheckpointHandler()}
+    return ocp.CheckpointManager(Path(directory).resolve(), options=options, item_handlers=handlers)
+
+
+def _digest(x) -> str:
+    x = np.ascontiguousarray(np.asarray(x))
+    h = hashlib.sha256(f"{x.dtype.str}{x.shape}".encode())
+    h.update(memoryview(x).cast("B"))
+    return h.hexdigest()
+
+
+def _digest_json(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True).encode()).hexdigest()
+
+
+def _digests(tree) -> dict[str, str]:
+    from mjx_mbrl.core import devices
+
+    return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(devices.host(tree))}
+
+
+def save(directory, step: int, tree: Any, cfg: Config, meta: dict | None = None) -> None:
+    """Write `tree` (a pytree of arrays), {config, **meta} and their checksums as checkpoint `step`."""
+    ocp = _ocp()
+    payload = json.loads(json.dumps({"config": cfg.to_dict(), **(meta or {})}))  # as it will read back
+    integrity = {"arrays": _digests(tree), "meta": _digest_json(payload)}
+    mngr = _manager(directory, create=True)
+    try:
+        mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave(payload),
+                                                integrity=ocp.args.JsonSave(integrity)))
+        mngr.wait_until_finished()
+    finally:
+        mngr.close()
+
+
+def latest_step(directory) -> int | None:
+    found = steps(directory)
+    return found[-1] if found else None
+
+
+def steps(directory) -> list[int]:
+    """The complete steps in `directory`, oldest first."""
+    if not Path(directory).is_dir():
+        return []
+    mngr = _manager(directory, create=False)
+    try:
+        return sorted(mngr.all_steps())
+    finally:
+        mngr.close()
+
+
+def _integrity(mngr, directory: Path, step: int) -> dict | None:
+    """The step's checksums; None for a step written before they were (nothing to verify)."""
+    if not (directory / str(step) / "integrity").is_dir():
+        return None
+    try:
+        return _ocp_restore(mngr, step, integrity=_ocp().args.JsonRestore())["integrity"]
+    except Exception as e:
+        raise Damaged(f"checkpoint {directory} step {step}: unreadable checksums ({_brief(e)})") from None
+
+
+def checksums(directory, step: int) -> dict | None:
+    """The checksums written with `step`: {"arrays": {name: sha256}, "meta": sha256}."""
+    mngr = _manager(directory, create=False)
+    try:
+        return _integrity(mngr, Path(directory), step)
+    finally:
+        mngr.close()
+
+
+def _ocp_restore(mngr, step, **items):
+    return mngr.restore(step, args=_ocp().args.Composite(**items))
+
+
+def load_meta(directory, step: int | None = None) -> tuple[int, Config, dict]:
+    """(step, config, meta) of checkpoint `step`; by default of the newest step whose meta is intact
+    (a run's config is the same in all its steps). Damaged if that step's meta is not."""
+    directory = Path(directory)
+    if step is None:
+        problem = None
+        for s in reversed(_resolve_steps(directory)):
+            try:
+                return load_meta(directory, s)
+            except Damaged as e:
+                problem = problem or e
+        raise problem
+    mngr = _manager(directory, create=False)
+    try:
+        integrity = _integrity(mngr, directory, step)
+        try:
+            meta = _ocp_restore(mngr, step, meta=_ocp().args.JsonRestore())["meta"]
+        except Exception as e:
+            raise Damaged(f"checkpoint {directory} step {step}: unreadable metadata ({_brief(e)})") from None
+        if integrity is not None and _digest_json(meta) != integrity.get("meta"):
+            raise Damaged(f"checkpoint {directory} step {step}: its metadata does not match its checksum")
+        cfg = Config.from_dict(meta.pop("config"))
+    finally:
+        mngr.close()
+    return step, cfg, meta
+
+
+def restore(directory, template: Any, step: int | None = None, cfg: Config | None = None) -> Any:
+    """Restore checkpoint `step` (default: the latest) into the structure and shapes of `template`
+    (arrays or ShapeDtypeStructs), verifying every array against its checksum. `cfg`, the config
+    the template was built from, names differing fields."""
+    directory = Path(directory)
+    step = _resolve_steps(directory)[-1] if step is None else step
+    mngr = _manager(directory, create=False)
+    try:
+        integrity = _integrity(mngr, directory, step)
+        try:
+            saved = mngr.item_metadata(step)["state"]
+        except Exception as e:
+            raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
+        # a multi-process run stores its batch padded to its device count (Batch.stored): read the
+        # padded arrays and keep the batch's own runs
+        try:
+            batch = _ocp_restore(mngr, step, meta=_ocp().args.JsonRestore())["meta"].get("batch")
+        except Exception:
+            batch = None  # load_meta says what is wrong with it
+        size, stored = (batch["size"], batch["stored"]) if batch else (None, None)
+        if stored != size:
+            template = jax.tree.map(lambda x: jax.ShapeDtypeStruct((stored,) + x.shape[1:], x.dtype)
+                                    if x.shape[:1] == (size,) else x, template)
+        _check_shapes(directory, step, saved, template, cfg)
+        # onto this process's first device, whatever the topology it was saved from (a sweep sharded
+        # over 8 GPUs resumes or serves zero-shot on 1); the runner re-shards what it restores
+        one = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+        abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=one), template)
+        try:
+            with _quiet_on_failure():
+                tree = _ocp_restore(mngr, step, state=_ocp().args.StandardRestore(abstract))["state"]
+        except Exception as e:
+            raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
+    finally:
+        mngr.close()
+    if integrity is not None:
+        have = _digests(tree)
+        bad = sorted(k for k, v in integrity["arrays"].items() if have.get(k) != v)
+        if bad:
+            more = f" (and {len(bad) - 1} more arrays)" if len(bad) > 1 else ""
+            raise Damaged(f"checkpoint {directory} step {step} is damaged: {bad[0]}{more} does not match its checksum")
+    if stored != size:
+        tree = jax.tree.map(lambda x: x[:size] if x.shape[:1] == (stored,) else x, tree)
+    return tree
+
+
+@contextlib.contextmanager
+def _quiet_on_failure():
+    """Orbax reads arrays concurrently under asyncio: when one read fails (a truncated file), the
+    event loop closes while TensorStore still completes the others, and each completion prints a
+    traceback ("Event loop is closed") from its thread; each abandoned read coroutine prints
+    another when it is freed ("Exception ignored in"). Hold what is written to stderr (the file
+    descriptor: the threads write there) while the restore runs and pass it on if it succeeds; if it
+    fails, wait for the stragglers, drop their noise, and from then on drop the abandoned reads'."""
+    sys.stderr.flush()
+    held, saved = tempfile.TemporaryFile(), os.dup(2)
+    os.dup2(held.fileno(), 2)
+    failed = False
+    try:
+        yield
+    except BaseException:
+        failed = True
+        raise
+    finally:
+        if failed:
+            size, still = -1, 0
+            while still < 3:  # until 30 ms pass with nothing new written
+                time.sleep(0.01)
+                now = os.fstat(held.fileno()).st_size
+                still, size = (still + 1 if now == size else 0), now
+            if not getattr(sys.unraisablehook, "drops_orbax_reads", False):
+                sys.unraisablehook = _dropping_orbax_reads(sys.unraisablehook)
+        sys.stderr.flush()
+        os.dup2(saved, 2)
+        os.close(saved)
+        if not failed:
+            held.seek(0)
+            sys.stderr.write(held.read().decode(errors="replace"))
+        held.close()
+
+
+def _dropping_orbax_reads(hook):
+    def drop(unraisable):
+        if getattr(unraisable.object, "__qualname__", "") != "_read_array_index_and_device_put":
+            hook(unraisable)
+    drop.drops_orbax_reads = True
+    return drop
+
+
+class Loaded(NamedTuple):
+    step: int
+    cfg: Config
+    meta: dict
+    tree: Any
+
+
+def load(directory, template_for: Callable[[int, Config, dict], Any], cfg: Config | None = None) -> Loaded:
+    """The newest intact step, restored into `template_for(step, its config, its meta)` (which may
+    raise CheckpointError to refuse the run; that ends the search). Damaged newer steps are skipped
+    with one line on stderr that names them and the step used; no intact step is a CheckpointError."""
+    directory = Path(directory)
+    damaged: list[Damaged] = []
+    for step in reversed(_resolve_steps(directory)):
+        try:
+            _, saved_cfg, meta = load_meta(directory, step)
+            tree = restore(directory, template_for(step, saved_cfg, meta), step, cfg or saved_cfg)
+        except Damaged as e:
+            damaged.append(e)
+            continue
+        if damaged:
+            also = f" (and {len(damaged) - 1} newer damaged steps)" if len(damaged) > 1 else ""
+            print(f"mjx-mbrl: {damaged[0]}{also}; using step {step}, the newest intact one", file=sys.stderr)
+        return Loaded(step, saved_cfg, meta, tree)
+    raise CheckpointError(f"no intact checkpoint in {directory}: all {len(damaged)} steps are damaged (the newest: "
+                          f"{str(damaged[0]).replace(f'checkpoint {directory} ', '')})" if damaged else
+                          f"no complete checkpoint in {directory}")
+
+
+def set_aside(directory, after: int) -> None:
+    """Move the steps newer than `after` (damaged ones that `load` skipped) out of the way, into
+    <directory>-damaged/ (kept for a look), so that the run can write those steps again. With
+    several processes, every one calls this (listing the steps is collective); process 0 moves."""
+    from mjx_mbrl.core import devices
+
+    directory = Path(directory)
+    newer = [s for s in _resolve_steps(directory) if s > after]
+    for step in newer if devices.is_primary() else []:
+        target = directory.with_name(directory.name + "-damaged") / str(step)
+        n = 1
+        while target.exists():
+            target, n = target.with_name(f"{step}.{n}"), n + 1
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(directory / str(step)), str(target))
+    devices.barrier("set_aside")
+
+
+def _resolve_steps(directory: Path) -> list[int]:
+    if not directory.is_dir():
+        raise CheckpointError(f"no checkpoint directory {directory}")
+    found = steps(directory)
+    if not found:
+        raise CheckpointError(f"no complete checkpoint in {directory}")
+    return found
+
+
+def _path_str(path) -> str:
+    parts = []
+    for k in path:
+        for attr in ("key", "name", "idx"):
+            if hasattr(k, attr):
+                parts.append(str(getattr(k, attr)))
+                break
+        else:
+            parts.append(str(k))
+    return ".".join(parts)
+
+
+def _shapes(tree) -> dict[str, tuple]:
+    return {_path_str(p): tuple(getattr(leaf, "shape", ())) for p, leaf in jax.tree_util.tree_leaves_with_path(tree)
+            if leaf is not None}
+
+
+def _check_shapes(directory, step, saved, template, cfg: Config | None) -> None:
+    have, want = _shapes(saved), _shapes(template)
+    problem = None
+    missing = sorted(set(want) - set(have))
+    extra = sorted(set(have) - set(want))
+    if missing:
+        problem = f"it lacks {missing[0]}" + (f" and {len(missing) - 1} more arrays" if len(missing) > 1 else "")
+    elif extra:
+        problem = f"it has {extra[0]}, which the config does not expect"
+    else:
+        for name in sorted(want):
+            if have[name] != want[name]:
+                problem = f"{name} has shape {have[name]}, the config expects {want[name]}"
+                break
+    if problem is None:
+        return
+    differs = ""
+    if cfg is not None:
+        try:
+            _, saved_cfg, _ = load_meta(directory, step)
+            # fields that set array shapes first
+            shape_fields = ("hidden", "history", "capacity", "episode_time", "control_dt")
+            fields = sorted(_diff(saved_cfg.portable_dict(), cfg.portable_dict()),
+                            key=lambda f: not any(s in f.split(" ")[0] for s in shape_fields))
+            if fields:
+                differs = "; config fields that differ: " + ", ".join(fields[:4])
+        except CheckpointError:
+            pass
+    raise CheckpointError(f"checkpoint {directory} step {step} does not fit this model: {problem}{differs}")
+
+
+def _diff(a: dict, b: dict, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        va, vb = a.get(k), b.get(k)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out += _diff(va, vb, f"{prefix}{k}.")
+        elif va != vb:
+            out.append(f"{prefix}{k} (checkpoint {va}, config {vb})")
+    return out
+
+
+def _brief(e: Exception) -> str:
+    text = str(e).split(". See full TensorStore details")[0].strip().splitlines()
+    return f"{type(e).__name__}: {text[0][:160]}" if text else type(e).__name__
+
+
+# -- the learned model with its data ---------------------------------------------------------------
+
+
+def checkpoint_dir(path) -> Path:
+    """A run folder (holding checkpoints/) or the checkpoints folder itself."""
+    path = Path(path)
+    return path / "checkpoints" if (path / "checkpoints").is_dir() else path

@@ -1,0 +1,194 @@
+"""The learning loop (paper Sec. 2): exploration, MPC episodes, and the collect/train alternation as
+pure per-phase functions of a per-seed RunState.
+
+`Knobs` holds what a sweep varies inside one compiled graph (CEM gamma, horizon and iterations,
+the MPC mode, the loss's n, TG on or off) as traced values; a RunState carries its own, so a batch
+of RunStates with different knobs is one vmapped learning run per setting and seed.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_mbrl.plan import cem, controllers, mpc
+from mjx_mbrl.sim import realism, tg
+from mjx_mbrl.core.config import Config
+from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.core.rollout import rollout
+
+
+@struct.dataclass
+class Knobs:
+    plan: cem.Knobs
+    mode: jax.Array  # () int32 index into config.MPC_MODES
+    multi_step: jax.Array  # () int32 the loss's n, <= model.multi_step
+    use_tg: jax.Array  # () bool: the TG on (False: the planner commands leg poses directly)
+    sim: realism.Knobs  # the rough simulator's noise, delay and ranges (unused on the ideal robot)
+
+
+def knobs(cfg: Config) -> Knobs:
+    """The config's own values, built once at the top (runner, sweep, zero-shot) and passed down."""
+    return Knobs(cem.knobs(cfg.cem), mpc.mode_index(cfg.mpc.mode), jnp.int32(cfg.model.multi_step),
+                 jnp.asarray(cfg.tg.enabled), realism.knobs(cfg.sim))
+
+
+@struct.dataclass
+class Episode:
+    obs: jax.Array  # (T + 1, 18): the reset observation, then one per step (as the controller saw it)
+    true_obs: jax.Array  # (T + 1, 18): the same of the true state (== obs on the ideal robot)
+    actions: jax.Array  # (T, 12) as executed (inside the action bounds)
+    length: jax.Array  # () valid transitions: T, or the step of the fall
+    fell: jax.Array  # () bool
+    qpos: jax.Array  # (T + 1, nq) for rendering
+    command: jax.Array  # (T, 8) the motor angles commanded at each step
+
+
+def exploration_actions(key, cfg: Config, steps: int, use_tg):
+    """(steps, 12): the nominal TG action plus smooth noise on residuals and phase rates, clipped
+    to the action bounds (without the TG: noise around the standing pose, rates fixed)."""
+    ex = cfg.explore
+    std = jnp.array([ex.swing_std] * 4 + [ex.extension_std] * 4 + [ex.rate_std] * 4)
+    noise = cem.correlated_noise(key, (steps, 12), ex.gamma)
+    return jnp.clip(tg.nominal_action(cfg.tg) + std * noise, *tg.bounds(cfg.robot, cfg.tg, use_tg))
+
+
+def assemble_episode(state0, actions, obs, true_obs, qpos, done, command) -> Episode:
+    """Assemble an Episode from per-step records; frozen steps after a fall are kept but
+    excluded from `length`."""
+    length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, actions.shape[0])
+    return Episode(obs=jnp.concatenate([state0.obs[None], obs]),
+                   true_obs=jnp.concatenate([state0.true_obs[None], true_obs]), actions=actions, length=length,
+                   fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]), command=command)
+
+
+def _record(s, a):
+    return s.obs, s.true_obs, s.data.qpos, s.done, s.data.ctrl
+
+
+def run_episode(robot: Robot, state0, actions) -> Episode:
+    """Execute recorded actions (T, 12) from a reset state."""
+    _, rec = rollout(robot.step, state0, actions, _record)
+    return assemble_episode(state0, actions, *rec)
+
+
+def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs) -> Episode:
+    k_reset, k_act = jax.random.split(key)
+    return run_episode(robot, robot.reset(k_reset, kn.use_tg, kn.sim),
+                       exploration_actions(k_act, cfg, cfg.episode_steps, kn.use_tg))
+
+
+def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, kn: Knobs):
+    """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
+    is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
+    k_reset, k_plan = jax.random.split(key)
+    state0 = robot.reset(k_reset, kn.use_tg, kn.sim)
+    nominal = tg.nominal_action(cfg.tg)
+    ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
+    initial = jnp.tile(nominal, (cfg.mpc.latency + ctrl.delay, 1))  # the first `delay` rows: before the start
+    res = mpc.episode(cfg.mpc, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, kn.plan, kn.mode,
+                      record=_record)
+    return assemble_episode(state0, res.actions, *res.record), res
+
+
+# -- the learning loop: pure per-phase functions of a per-seed RunState --------------------------------
+
+
+@struct.dataclass
+class RunState:
+    buffer: object  # buffer.Buffer
+    train: object  # dynamics.TrainState
+    key: jax.Array
+    episodes: jax.Array  # () int32 episodes collected
+    env_steps: jax.Array  # () int32 valid transitions collected
+    knobs: Knobs  # this run's setting
+
+
+def phases(cfg: Config) -> list[str]:
+    """explore, then (train, collect) per round, then a last train so the saved model saw all data."""
+    rounds = (cfg.loop.total_episodes - cfg.explore.episodes) // cfg.loop.episodes_per_round
+    return ["explore"] + ["train", "collect"] * rounds + ["train"]
+
+
+def init_run(cfg: Config, model, key, kn: Knobs) -> RunState:
+    from mjx_mbrl.model import buffer, dynamics
+
+    k_model, k_run = jax.random.split(key)
+    spec = model.spec
+    return RunState(
+        buffer=buffer.empty(cfg.buffer.capacity, cfg.episode_steps, spec.obs_dim, spec.act_dim),
+        train=dynamics.init_train_state(model, cfg.model, k_model), key=k_run,
+        episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=kn)
+
+
+def _add(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
+    """Episodes into the buffer, each observed transition paired with the action that produced
+    it when the learner takes its observations to lag by `obs_delay` (model.obs_delay) steps."""
+    from mjx_mbrl.model import buffer
+
+    buf = rs.buffer
+    for i in range(eps.length.shape[0]):
+        buf = buffer.add_episode(buf, eps.obs[i], buffer.pair_actions(eps.actions[i], obs_delay), eps.length[i])
+    return rs.replace(buffer=buf, episodes=rs.episodes + eps.length.shape[0],
+                      env_steps=rs.env_steps + jnp.sum(eps.length))
+
+
+def _episode_keys(rs: RunState, n: int):
+    # one stream per episode index, so that results do not depend on how phases are batched
+    return jax.vmap(lambda i: jax.random.fold_in(rs.key, i))(rs.episodes + jnp.arange(n))
+
+
+def explore_phase(robot: Robot, cfg: Config, rs: RunState):
+    """Initial exploration episodes (vmapped); returns (state, episodes)."""
+    eps = jax.vmap(lambda k: explore_episode(robot, cfg, k, rs.knobs))(_episode_keys(rs, cfg.explore.episodes))
+    return _add(rs, eps, cfg.model.obs_delay), eps
+
+
+def train_phase(model, cfg: Config, rs: RunState):
+    """Retrain the model on everything in the buffer; returns (state, training metrics)."""
+    from mjx_mbrl.model import dynamics
+
+    key = jax.random.fold_in(jax.random.fold_in(rs.key, 1_000_003), rs.episodes)
+    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step)
+    return rs.replace(train=train), metrics
+
+
+def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs):
+    """MPC episodes (vmapped over keys) planned through the learned model with `params`."""
+    ctrl = controllers.model_controller(cfg, model, params, *robot.bounds(kn.use_tg))
+    return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k, kn=kn))(keys)
+
+
+def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
+    """One round of MPC episodes with the current best model (vmapped: the model is fixed within a
+    round); returns (state, episodes, planner results)."""
+    eps, res = model_episodes(robot, model, cfg, rs.train.best, _episode_keys(rs, cfg.loop.episodes_per_round),
+                              rs.knobs)
+    return _add(rs, eps, cfg.model.obs_delay), eps, res
+
+
+def episode_metrics(cfg: Config, ep: Episode) -> dict:
+    """Return, speeds and tracking error of one episode from its observations (true states)."""
+    from mjx_mbrl.model import buffer
+    from mjx_mbrl.core import tasks
+
+    T = ep.actions.shape[0]
+    dt = cfg.robot.control_dt
+    t = jnp.arange(1, T + 1)
+    valid = t <= ep.length
+    hist = jax.vmap(lambda k: buffer.history_at(ep.true_obs, k, cfg.state_frames))(t)
+    rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task, dt)[0])(hist, ep.actions, t)
+    v = ep.true_obs[1:, 0]
+    v_des = tasks.desired_speed(t * dt, cfg.task)
+    const = valid & (t * dt >= cfg.task.ramp_time)
+    mean = lambda x, m: jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
+    yaw_rate = jax.vmap(lambda h: tasks.yaw_rate_deg(h, dt))(hist)
+    # smoothness (Fig. 6d): mean squared change of the commanded motor angles per control step, rad^2
+    dcmd = jnp.mean(jnp.diff(ep.command, axis=0) ** 2, axis=1)
+    # return: the reward integrated over the episode (sum of r dt, 7.5 s at the paper's sizes), the
+    # scale on which the paper's Table 1 values (about -0.4 for a good gait) read as a tracking error
+    return {"return": jnp.sum(jnp.where(valid, rewards, 0.0)) * dt, "mean_speed": mean(v, valid),
+            "mean_speed_const": mean(v, const), "tracking_error": mean(jnp.abs(v - v_des), valid),
+            "mean_yaw_rate_const": mean(yaw_rate, const), "smoothness": mean(dcmd, valid[1:]),
+            "fell": ep.fell, "length": ep.length}

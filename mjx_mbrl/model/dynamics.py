@@ -1,0 +1,328 @@
+"""Learned dynamics: an MLP predicting the state difference, its normaliser, the single- and
+multi-step losses (paper Eq. 1-2), training and open-loop evaluation.
+
+A `Spec` fixes what the model sees and predicts for one kind of observation:
+  features(history (H, D), action (A,)) -> network input
+  delta(obs, next_obs)                 -> the state difference the network predicts
+  next_obs(obs, action, delta)         -> the next observation from a predicted difference
+`MinitaurSpec` is the robot's; `PlainSpec` is a plain vector state (toy systems, tests).
+
+Minitaur choices. The TG phases are known exactly from the action (phi <- phi + omega dt mod
+2 pi, with omega the clipped action, as the robot does), so the model propagates them analytically
+and predicts only the 14 physical components; predicting a wrapping angle would waste capacity and
+add error the planner would then chase. Inputs drop the absolute yaw (the dynamics do not depend
+on heading; the velocity is already in the heading frame) and keep yaw relative to the newest
+frame, and phases enter as sin/cos so that the wrap at 2 pi is smooth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from mjx_mbrl.model import buffer as buf_lib
+from mjx_mbrl.core import obs as O
+from mjx_mbrl.core.config import ModelConfig
+from mjx_mbrl.core.rollout import rollout
+
+TWO_PI = 2.0 * math.pi
+
+
+def _wrap(x):
+    return jnp.mod(x + math.pi, TWO_PI) - math.pi
+
+
+@dataclass(frozen=True)
+class MinitaurSpec:
+    """Observation (18,) = [vel 3, roll, pitch, yaw, motors 8, phases 4]; action (12,)."""
+
+    control_dt: float
+    action_low: tuple[float, ...]
+    action_high: tuple[float, ...]
+    history: int = 4
+    obs_dim: int = O.DIM
+    act_dim: int = 12
+    delta_dim: int = 14
+
+    @classmethod
+    def from_config(cls, cfg) -> "MinitaurSpec":
+        from mjx_mbrl.sim import tg
+
+        low, high = tg.any_bounds(cfg.robot, cfg.tg)
+        return cls(cfg.robot.control_dt, tuple(float(v) for v in low), tuple(float(v) for v in high),
+                   cfg.robot.history)
+
+    def _clip(self, action):
+        return jnp.clip(action, jnp.asarray(self.action_low), jnp.asarray(self.action_high))
+
+    def features(self, history, action):
+        yaw_rel = _wrap(history[:, O.YAW] - history[-1, O.YAW])
+        ph = history[:, O.PHASES]
+        frames = jnp.concatenate(
+            [history[:, : O.YAW], yaw_rel[:, None], history[:, O.MOTORS], jnp.sin(ph), jnp.cos(ph)], axis=1)
+        return jnp.concatenate([frames.reshape(-1), self._clip(action)])
+
+    def delta(self, obs, next_obs):
+        d = next_obs[O.PHYSICAL] - obs[O.PHYSICAL]
+        return d.at[O.YAW].set(_wrap(d[O.YAW]))
+
+    def next_obs(self, obs, action, delta):
+        phys = obs[O.PHYSICAL] + delta
+        phys = phys.at[O.YAW].set(_wrap(phys[O.YAW]))
+        phase = jnp.mod(obs[O.PHASES] + self._clip(action)[8:12] * self.control_dt, TWO_PI)
+        return jnp.concatenate([phys, phase])
+
+
+@dataclass(frozen=True)
+class PlainSpec:
+    """A plain vector state: features = [history flattened, action], delta = next - obs."""
+
+    obs_dim: int
+    act_dim: int
+    history: int = 1
+
+    @property
+    def delta_dim(self) -> int:
+        return self.obs_dim
+
+    def features(self, history, action):
+        return jnp.concatenate([history.reshape(-1), action])
+
+    def delta(self, obs, next_obs):
+        return next_obs - obs
+
+    def next_obs(self, obs, action, delta):
+        return obs + delta
+
+
+_ACT = {"tanh": jnp.tanh, "relu": jax.nn.relu, "swish": jax.nn.swish}
+
+
+class MLP(nn.Module):
+    hidden: tuple[int, ...]
+    out: int
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, x):
+        for h in self.hidden:
+            x = _ACT[self.activation](nn.Dense(h)(x))
+        return nn.Dense(self.out)(x)
+
+
+@struct.dataclass
+class Normalizer:
+    x_mean: jax.Array
+    x_std: jax.Array
+    y_mean: jax.Array
+    y_std: jax.Array
+
+
+@struct.dataclass
+class ModelParams:
+    """Everything a planner needs to run the model: network weights and the normaliser."""
+
+    net: Any
+    norm: Normalizer
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    spec: Any
+    hidden: tuple[int, ...] = (256,)
+    activation: str = "tanh"
+
+    @classmethod
+    def from_config(cls, spec, mcfg: ModelConfig) -> "Dynamics":
+        return cls(spec, tuple(mcfg.hidden), mcfg.activation)
+
+    @property
+    def net(self) -> MLP:
+        return MLP(self.hidden, self.spec.delta_dim, self.activation)
+
+    @property
+    def in_dim(self) -> int:
+        return int(self.spec.features(jnp.zeros((self.spec.history, self.spec.obs_dim)),
+                                      jnp.zeros(self.spec.act_dim)).shape[0])
+
+    def init(self, key) -> ModelParams:
+        net = self.net.init(key, jnp.zeros(self.in_dim))
+        dx, dy = self.in_dim, self.spec.delta_dim
+        norm = Normalizer(jnp.zeros(dx), jnp.ones(dx), jnp.zeros(dy), jnp.ones(dy))
+        return ModelParams(net, norm)
+
+    def delta_normalized(self, mp: ModelParams, history, action):
+        x = (self.spec.features(history, action) - mp.norm.x_mean) / mp.norm.x_std
+        return self.net.apply(mp.net, x)
+
+    def delta(self, mp: ModelParams, history, action):
+        return mp.norm.y_mean + mp.norm.y_std * self.delta_normalized(mp, history, action)
+
+    def advance(self, history, action, delta):
+        """Shift the history (H, D) by the next observation that `delta` implies."""
+        nxt = self.spec.next_obs(history[-1], action, delta)
+        return jnp.concatenate([history[1:], nxt[None]], 0)
+
+    def step(self, mp: ModelParams, history, action):
+        """history (H, D), action (A,) -> the history shifted by the predicted next observation."""
+        return self.advance(history, action, self.delta(mp, history, action))
+
+    def target_normalized(self, mp: ModelParams, obs, next_obs):
+        return (self.spec.delta(obs, next_obs) - mp.norm.y_mean) / mp.norm.y_std
+
+
+# -- losses (Eq. 1 and Eq. 2) --------------------------------------------------------------------
+# Squared errors are measured on normalised differences (each component divided by its data std),
+# i.e. Eq. 1-2 with a diagonal metric, so that angles, speeds and motor angles weigh alike.
+
+
+def single_step_loss(model: Dynamics, mp: ModelParams, history, action, next_obs, valid=None):
+    """Eq. 1. history (B, H, D), action (B, A), next_obs (B, D)."""
+    def one(h, a, nxt):
+        err = model.target_normalized(mp, h[-1], nxt) - model.delta_normalized(mp, h, a)
+        return jnp.sum(err**2)
+    return _masked_mean(jax.vmap(one)(history, action, next_obs), valid)
+
+
+def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None):
+    """Eq. 2. hist0 (B, H, D) true history at t, actions (B, n, A), obs (B, n + 1, D) true
+    observations t .. t + n. Each term compares the true difference s_{t+tau} - s_{t+tau-1} with
+    the model's prediction from its own recursively predicted history; gradients flow through the
+    whole recursion. `steps` (traced, <= n; default n) averages over the first `steps` terms only:
+    the rest is padding."""
+    def one(h0, acts, ob):
+        def body(h, k):
+            pred = model.delta_normalized(mp, h, acts[k])
+            err = model.target_normalized(mp, ob[k], ob[k + 1]) - pred
+            return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
+        _, errs = jax.lax.scan(body, h0, jnp.arange(acts.shape[0]))
+        if steps is None:
+            return jnp.mean(errs)
+        return jnp.sum(jnp.where(jnp.arange(errs.shape[0]) < steps, errs, 0.0)) / steps
+    return _masked_mean(jax.vmap(one)(hist0, actions, obs), valid)
+
+
+def _masked_mean(x, valid):
+    if valid is None:
+        return jnp.mean(x)
+    w = valid.astype(x.dtype)
+    return jnp.sum(x * w) / jnp.maximum(jnp.sum(w), 1.0)
+
+
+# -- normaliser ---------------------------------------------------------------------------------
+
+
+def fit_normalizer(model: Dynamics, buf: buf_lib.Buffer, mask, floor: float = 1e-3) -> Normalizer:
+    """Mean and std of network inputs and targets over the buffer's valid transitions in `mask`."""
+    hist, act, nxt, valid = buf_lib.transitions(buf, model.spec.history, mask)
+    x = jax.vmap(model.spec.features)(hist, act)
+    y = jax.vmap(model.spec.delta)(hist[:, -1], nxt)
+    w = valid.astype(jnp.float32)[:, None]
+    n = jnp.maximum(jnp.sum(w), 1.0)
+
+    def stats(v):
+        mean = jnp.sum(v * w, 0) / n
+        std = jnp.sqrt(jnp.sum(w * (v - mean) ** 2, 0) / n)
+        # a constant input (std ~ 0) is left unscaled rather than blown up
+        return mean, jnp.where(std < floor, 1.0, std)
+
+    (xm, xs), (ym, ys) = stats(x), stats(y)
+    return Normalizer(xm, xs, ym, ys)
+
+
+# -- training -----------------------------------------------------------------------------------
+
+
+@struct.dataclass
+class TrainState:
+    params: ModelParams  # the latest weights (training continues from these)
+    best: ModelParams  # the weights with the lowest validation loss: what the planner uses
+    opt_state: Any
+    updates: jax.Array  # () int32 minibatch updates so far
+
+
+def make_optimizer(mcfg: ModelConfig):
+    return optax.chain(optax.clip_by_global_norm(mcfg.grad_clip), optax.adam(mcfg.learning_rate))
+
+
+def init_train_state(model: Dynamics, mcfg: ModelConfig, key) -> TrainState:
+    mp = model.init(key)
+    return TrainState(mp, mp, make_optimizer(mcfg).init(mp.net), jnp.zeros((), jnp.int32))
+
+
+def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step):
+    """One training phase on everything in the buffer: refit the normaliser, then `epochs` epochs
+    of `steps_per_epoch` Adam updates on uniformly drawn n-step windows; keep the epoch with the
+    lowest loss on the held-out episodes (the training loss if none is held out yet).
+    `multi_step` (a knob, traced, <= mcfg.multi_step) is the loss's n, computed
+    inside windows padded to mcfg.multi_step so that one compile serves several n.
+    Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
+    opt = make_optimizer(mcfg)
+    hist_len = model.spec.history
+    n = mcfg.multi_step  # the windows' (padded) length
+    m = multi_step  # the loss's n
+    train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
+    val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
+    has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0
+    val_mask = jnp.where(has_val, val_mask, train_mask)
+    norm = fit_normalizer(model, buf, train_mask)
+    params = state.params.replace(norm=norm)
+    k_val, k_train = jax.random.split(key)
+    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m)
+
+    def val_loss(mp):
+        return multi_step_loss(model, mp, *val_batch, steps=m)
+
+    def update(carry, k):
+        net, opt_state = carry
+        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m)
+        loss, grads = jax.value_and_grad(
+            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch, steps=m))(net)
+        upd, opt_state = opt.update(grads, opt_state, net)
+        return (optax.apply_updates(net, upd), opt_state), loss
+
+    def epoch(carry, k):
+        net, opt_state, best_net, best_val = carry
+        (net, opt_state), losses = jax.lax.scan(
+            update, (net, opt_state), jax.random.split(k, mcfg.steps_per_epoch))
+        v = val_loss(ModelParams(net, norm))
+        better = v < best_val
+        best_net = jax.tree.map(lambda a, b: jnp.where(better, a, b), net, best_net)
+        return (net, opt_state, best_net, jnp.minimum(v, best_val)), (jnp.mean(losses), v)
+
+    init_val = val_loss(params)
+    (net, opt_state, best_net, best_val), (train_losses, val_losses) = jax.lax.scan(
+        epoch, (params.net, state.opt_state, params.net, init_val), jax.random.split(k_train, mcfg.epochs))
+    new = TrainState(ModelParams(net, norm), ModelParams(best_net, norm), opt_state,
+                     state.updates + mcfg.epochs * mcfg.steps_per_epoch)
+    metrics = {"train_loss": train_losses, "val_loss": val_losses, "best_val_loss": best_val,
+               "initial_val_loss": init_val, "held_out": has_val}
+    return new, metrics
+
+
+# -- evaluation ---------------------------------------------------------------------------------
+
+
+def open_loop(model: Dynamics, mp: ModelParams, hist0, actions):
+    """Predict len(actions) steps ahead from a true history and recorded actions (paper Fig. 6b):
+    hist0 (H, D), actions (T, A) -> predicted observations (T, D)."""
+    _, pred = rollout(lambda h, a: model.step(mp, h, a), hist0, actions, lambda h, a: h[-1])
+    return pred
+
+
+def open_loop_error(model: Dynamics, pred, true):
+    """Per-step, per-component error of predicted (T, D) vs true (T, D) observations, measured as
+    the model's difference between them (angles wrapped): (T, delta_dim)."""
+    return jnp.abs(jax.vmap(model.spec.delta)(true, pred))
+
+
+def build(cfg) -> Dynamics:
+    """The Minitaur dynamics model of a Config."""
+    return Dynamics.from_config(MinitaurSpec.from_config(cfg), cfg.model)

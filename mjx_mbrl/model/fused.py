@@ -1,0 +1,216 @@
+"""The planner's model rollouts fused into one kernel (issue 15).
+
+A CEM iteration rolls P action sequences of H steps through the learned model. Run as XLA ops,
+each of the H steps is a handful of small kernels (features, two matrix products, the next
+observation), so on a GPU one plan (5 x 75 dependent steps) costs launches, not arithmetic. Here
+the model is re-laid out once per plan (`pack`) so that one step is six small matrix products on
+fixed-width tiles, and the whole H-step loop runs inside one Pallas kernel per block of samples
+(`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). `rollout_scan` is the same
+packed step in the package's one rollout primitive (XLA, any device).
+
+The packed step computes exactly what `Dynamics.step` computes for `MinitaurSpec`, rearranged:
+- the normaliser is folded into the weights (x -> (x - m) / s, y -> m + s y);
+- a frame is one 32-wide tile: the 18 observation components and a copy of the 4 phases at
+  18..21, so that sin (14..17) and cos (18..21) of the phases come out of one elementwise pass
+  and the frame's 22 features meet their rows of the first layer in one product per frame;
+- the yaw relative to the newest frame (the one feature that mixes frames) is an outer product.
+The reference is the XLA path of `cem.CEM` with `Dynamics.step`; tests/test_fused.py checks both
+fused rollouts against it (same predictions, returns and elites on the same noise).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_mbrl.core import obs as O
+from mjx_mbrl.core.rollout import rollout
+
+TWO_PI = 2.0 * math.pi
+WIDTH = 32  # lanes of a frame tile (18 observation components + 4 phase copies + padding)
+ACT = 16  # lanes of an action tile (12)
+COS = slice(18, 22)  # where the phase copy sits in a frame tile
+
+
+@struct.dataclass
+class Packed:
+    """A one-hidden-layer model laid out for the fused step (hidden padded to a power of 2)."""
+
+    frame_w: jax.Array  # (F, WIDTH, N) first layer on frame k's tile (normaliser folded)
+    yaw_w: jax.Array  # (F, 1, N) first layer on frame k's yaw relative to the newest frame
+    act_w: jax.Array  # (ACT, N) first layer on the clipped action
+    b1: jax.Array  # (1, N)
+    w2: jax.Array  # (N, WIDTH) second layer into the observation's physical lanes (y_std folded)
+    b2: jax.Array  # (1, WIDTH)
+    masks: jax.Array  # (4, 1, WIDTH) lanes: 0 yaw, 1 phases (sin), 2 phase copies (cos), 3 zero
+
+
+def _pow2(n: int) -> int:
+    return 1 << max(0, (n - 1).bit_length())
+
+
+def supports(model) -> str | None:
+    """Why the fused rollout cannot run this model (None if it can)."""
+    from mjx_mbrl.model.dynamics import MinitaurSpec
+
+    if not isinstance(model.spec, MinitaurSpec):
+        return "it needs the Minitaur's observation layout"
+    if len(model.hidden) != 1:
+        return f"it runs models of one hidden layer, not {len(model.hidden)}"
+    return None
+
+
+def pack(model, mp, dtype=jnp.float32) -> Packed:
+    """Lay out `mp` (ModelParams of a one-hidden-layer Minitaur model) for the fused step."""
+    spec, hist = model.spec, model.spec.history
+    (d0, d1) = (mp.net["params"]["Dense_0"], mp.net["params"]["Dense_1"])
+    w1 = d0["kernel"] / mp.norm.x_std[:, None]  # (in, n)
+    b1 = d0["bias"] - (mp.norm.x_mean / mp.norm.x_std) @ d0["kernel"]
+    n = w1.shape[1]
+    pad = _pow2(max(n, 16)) - n
+    # feature order per frame (MinitaurSpec.features): vel 3, roll, pitch, yaw_rel, motors 8, sin 4, cos 4
+    # a frame's 22 features sit in the lanes of the same index, but for yaw_rel (feature 5)
+    per_frame = w1[: hist * 22].reshape(hist, 22, n)
+    frame_w = jnp.zeros((hist, WIDTH, n)).at[:, :22].set(per_frame).at[:, O.YAW].set(0.0)
+    yaw_w = per_frame[:, O.YAW][:, None]
+    act_w = jnp.zeros((ACT, n)).at[: spec.act_dim].set(w1[hist * 22:])
+    w2 = jnp.zeros((n, WIDTH)).at[:, O.PHYSICAL].set(d1["kernel"] * mp.norm.y_std[None])
+    b2 = jnp.zeros((1, WIDTH)).at[0, O.PHYSICAL].set(d1["bias"] * mp.norm.y_std + mp.norm.y_mean)
+    lane = jnp.arange(WIDTH)
+    masks = jnp.stack([lane == O.YAW, (lane >= 14) & (lane < 18), (lane >= 18) & (lane < 22),
+                       jnp.zeros(WIDTH, bool)]).astype(jnp.float32)[:, None]
+    padn = lambda x, ax: jnp.pad(x, [(0, pad if a == ax else 0) for a in range(x.ndim)])
+    return Packed(padn(frame_w, 2).astype(dtype), padn(yaw_w, 2).astype(dtype), padn(act_w, 1).astype(dtype),
+                  padn(b1[None], 1), padn(w2, 0).astype(dtype), b2, masks)
+
+
+def frame_tiles(history):
+    """(..., F, 18) observations -> (..., F, WIDTH) frame tiles."""
+    pad = jnp.zeros(history.shape[:-1] + (WIDTH - O.DIM - 4,), history.dtype)
+    return jnp.concatenate([history, history[..., O.PHASES], pad], -1)
+
+
+def action_tiles(spec, actions):
+    """Actions (..., 12) -> (clipped action tile (..., ACT), phase increment tile (..., WIDTH)):
+    the spec's clip, and omega dt added to both the phases and their copies."""
+    a = spec._clip(actions)
+    inc = a[..., 8:12] * spec.control_dt
+    zeros = lambda k: jnp.zeros(a.shape[:-1] + (k,), a.dtype)
+    return (jnp.concatenate([a, zeros(ACT - a.shape[-1])], -1),
+            jnp.concatenate([zeros(14), inc, inc, zeros(WIDTH - 22)], -1))
+
+
+def _wrap(x):
+    return jnp.mod(x + math.pi, TWO_PI) - math.pi
+
+
+def step(pk: Packed, frames, a, inc, activation, dot):
+    """One model step on tiles: frames, a tuple of F (B, WIDTH) oldest first; a (B, ACT); inc
+    (B, WIDTH). Returns the new frame (B, WIDTH). `dot(x, w)`: the matrix product to use."""
+    yaw_m, sin_m, cos_m = (pk.masks[i] > 0.5 for i in range(3))
+    yaw = [jnp.sum(f * pk.masks[0], axis=1, keepdims=True) for f in frames]
+    pre = pk.b1 + dot(a, pk.act_w)
+    for k, f in enumerate(frames):
+        tile = jnp.where(sin_m, jnp.sin(f), jnp.where(cos_m, jnp.cos(f), jnp.where(yaw_m, 0.0, f)))
+        pre = pre + dot(tile, pk.frame_w[k]) + _wrap(yaw[k] - yaw[-1]) * pk.yaw_w[k].astype(jnp.float32)
+    raw = frames[-1] + (pk.b2 + dot(activation(pre), pk.w2)) + inc
+    return jnp.where(yaw_m, _wrap(raw), jnp.where(sin_m | cos_m, jnp.mod(raw, TWO_PI), raw))
+
+
+def _dot(dtype):
+    def dot(x, w):
+        return jnp.dot(x.astype(dtype), w.astype(dtype), preferred_element_type=jnp.float32)
+    return dot
+
+
+def rollout_scan(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32):
+    """frames0 (F, WIDTH); a (H, P, ACT), inc (H, P, WIDTH) time-major -> frames (H, P, WIDTH)."""
+    p = a.shape[1]
+    start = tuple(jnp.broadcast_to(f, (p, WIDTH)) for f in frames0)
+
+    def one(fr, x):
+        new = step(pk, fr, x[0], x[1], activation, _dot(dtype))
+        return fr[1:] + (new,)
+
+    _, out = rollout(one, start, (a, inc), lambda fr, x: fr[-1])
+    return out
+
+
+def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
+            activation, dtype, n_frames):
+    block, horizon = a_ref.shape[1], a_ref.shape[0]
+    # the stacked weights stay refs: step() indexes them, which loads one (WIDTH, N) tile at a time
+    pk = Packed(fw_ref, yw_ref, aw_ref[...], b1_ref[...], w2_ref[...], b2_ref[...], m_ref)
+    start = tuple(jnp.zeros((block, WIDTH), jnp.float32) + h_ref[k] for k in range(n_frames))
+
+    def body(t, fr):
+        new = step(pk, fr, a_ref[t], inc_ref[t], activation, _dot(dtype))
+        o_ref[t] = new
+        return fr[1:] + (new,)
+
+    jax.lax.fori_loop(0, horizon, body, start)
+
+
+def rollout_pallas(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32, block: int = 16,
+                   interpret: bool | None = None, num_warps: int = 4):
+    """As `rollout_scan`, with the H-step loop inside one Pallas kernel per `block` samples (the
+    population is padded up to a multiple of it; a power of 2, at least 16)."""
+    from jax.experimental import pallas as pl
+
+    horizon, p = a.shape[:2]
+    block = max(16, min(_pow2(block), _pow2(p)))
+    padded = -(-p // block) * block
+    a = jnp.pad(a, ((0, 0), (0, padded - p), (0, 0)))
+    inc = jnp.pad(inc, ((0, 0), (0, padded - p), (0, 0)))
+    if interpret is None:
+        interpret = jax.default_backend() != "gpu"
+    full = lambda x: pl.BlockSpec(x.shape, lambda i, n=x.ndim: (0,) * n)
+    seq = lambda w: pl.BlockSpec((horizon, block, w), lambda i: (0, i, 0))
+    weights = (pk.frame_w, pk.yaw_w, pk.act_w, pk.b1, pk.w2, pk.b2, pk.masks)
+    h = frames0[:, None, :]
+    kw = {} if interpret else {"compiler_params": _triton_params(num_warps)}
+    out = pl.pallas_call(
+        functools.partial(_kernel, activation=activation, dtype=dtype, n_frames=frames0.shape[0]),
+        out_shape=jax.ShapeDtypeStruct((horizon, padded, WIDTH), jnp.float32),
+        grid=(padded // block,),
+        in_specs=[full(h), seq(ACT), seq(WIDTH)] + [full(w) for w in weights],
+        out_specs=seq(WIDTH), interpret=interpret, **kw,
+    )(h, a, inc, *weights)
+    return out[:, :p]
+
+
+def _triton_params(num_warps: int):
+    from jax.experimental.pallas import triton as plt
+
+    return plt.CompilerParams(num_warps=num_warps, num_stages=1)
+
+
+def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 16):
+    """A batched rollout for `cem.CEM(..., rollout=...)`: (ModelState, samples (P, H, A)) -> the
+    model states after each step, leaves (P, H, ...), as `Dynamics.step` would give them (the
+    state: anything with .history (F, 18) and .t, such as controllers.ModelState)."""
+    from mjx_mbrl.model.dynamics import _ACT
+
+    why = supports(model)
+    if why:
+        raise ValueError(f"the fused rollout cannot run this model: {why}")
+    pk = pack(model, mp, dtype)
+    act = _ACT[model.activation]
+    run = rollout_scan if kernel == "scan" else functools.partial(rollout_pallas, block=block)
+
+    def batch(state, samples):
+        a, inc = action_tiles(model.spec, jnp.swapaxes(samples, 0, 1))
+        f_model = model.spec.history  # the state's history may keep more observations than the model sees
+        out = run(pk, frame_tiles(state.history[-f_model:]), a, inc, act, dtype=dtype)[..., : O.DIM]
+        seq = jnp.concatenate([jnp.broadcast_to(state.history, (out.shape[1],) + state.history.shape),
+                               jnp.swapaxes(out, 0, 1)], 1)  # (P, F + H, 18)
+        f, horizon = state.history.shape[0], samples.shape[1]
+        windows = seq[:, jnp.arange(horizon)[:, None] + 1 + jnp.arange(f)[None]]  # (P, H, F, 18)
+        t = state.t + 1 + jnp.arange(horizon)
+        return state.replace(history=windows, t=jnp.broadcast_to(t, windows.shape[:2]))
+
+    return batch

@@ -1,0 +1,53 @@
+"""The Minitaur's controllers for `mpc.episode`: what the planner plans through (the learned
+dynamics model, or the true MJX simulator as an oracle) and for (the configured task's reward)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_mbrl.model import fused
+from mjx_mbrl.core import tasks
+from mjx_mbrl.core.config import Config
+from mjx_mbrl.plan.cem import CEM
+from mjx_mbrl.plan.mpc import Controller
+
+
+@struct.dataclass
+class ModelState:
+    """What the learned model plans through: the observation history and the step count."""
+
+    history: jax.Array  # (H, obs.DIM)
+    t: jax.Array  # () int32 control steps since the episode began
+
+
+def task_reward(cfg: Config) -> Callable:
+    """reward(state with .history and .t, action): the configured task on the newest observation."""
+    dt = cfg.robot.control_dt
+    return lambda s, a: tasks.reward(s.history, a, s.t * dt, cfg.task, dt)[0]
+
+
+def model_controller(cfg: Config, model, params, low, high) -> Controller:
+    """Plan through the learned dynamics model (the paper's controller); with cem.rollout=fused
+    the planner's rollouts run fused (a Pallas kernel on a GPU, see mjx_mbrl.fused)."""
+    f = model.spec.history  # the model sees the newest f observations; the state may keep more
+
+    def step(s, a):
+        new = model.step(params, s.history[-f:], a)[-1]
+        return ModelState(jnp.concatenate([s.history[1:], new[None]], 0), s.t + 1)
+    batch = None
+    if cfg.cem.rollout == "fused":
+        kernel = "pallas" if jax.default_backend() == "gpu" else "scan"
+        batch = fused.model_rollout(model, params, kernel, jnp.dtype(cfg.cem.fused_dtype), cfg.cem.fused_block)
+    d = cfg.model.obs_delay  # the observation history shows step t - d: mpc.episode catches it up
+    return Controller(observe=lambda rs: ModelState(rs.history, rs.t - d),
+                      planner=CEM(cfg.cem, step, task_reward(cfg), low, high, batch), delay=d)
+
+
+def oracle_controller(cfg: Config, robot) -> Controller:
+    """Plan through the true MJX simulator: an upper bound on what a learned model can give."""
+    return Controller(observe=lambda rs: rs,
+                      planner=CEM(cfg.cem, robot.step, task_reward(cfg), robot.action_low, robot.action_high))

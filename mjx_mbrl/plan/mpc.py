@@ -1,0 +1,92 @@
+"""Receding-horizon control with planning latency (paper Sec. 3.3, Fig. 2), one episode as one scan.
+
+Every K control steps (a cycle starting at step t) the planner starts; its plan is ready L steps
+later, and until then the previous plan keeps executing. Modes:
+  ideal  no latency: the plan applies from the state it was computed on (L = 0);
+  sync   plan from the observed s_t, apply from t + L (Fig. 2a);
+  async  plan from s_hat_{t+L}: s_t rolled forward through the planner's model with the actions
+         that will execute during the latency, apply from t + L (Fig. 2b).
+The controller is generic: the environment (true robot, or a toy system) and the planner's model
+(learned dynamics, or the true simulator as an oracle) are passed in as functions.
+
+The mode is a traced value (an index into MPC_MODES), so that a sweep compares modes inside one
+compiled graph: every cycle keeps a queue of L = mpc.latency actions, and the mode selects which
+start state the plan is made from and which actions execute.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mjx_mbrl.plan import cem
+from mjx_mbrl.core.config import MPC_MODES, MPCConfig
+from mjx_mbrl.core.rollout import rollout
+
+
+@struct.dataclass
+class Controller:
+    """The planner's side: how it sees the environment, and the planner (which holds what it plans
+    through, cem.CEM.step, and for, cem.CEM.reward)."""
+
+    observe: Callable = struct.field(pytree_node=False)  # env state -> planner state
+    planner: cem.CEM = None
+    # control steps the observed planner state lags the env: every cycle first rolls it forward
+    # through the last `delay` executed actions (observe(env) must describe step t - delay)
+    delay: int = struct.field(pytree_node=False, default=0)
+
+
+@struct.dataclass
+class EpisodeResult:
+    record: object  # record(env state, action) per executed step, (T, ...)
+    actions: jax.Array  # (T, A) executed
+    rewards: jax.Array  # (T,) reward of each executed step on the true state
+
+
+def mode_index(name: str) -> jax.Array:
+    return jnp.int32(MPC_MODES.index(name))
+
+
+IDEAL, SYNC, ASYNC = (MPC_MODES.index(m) for m in ("ideal", "sync", "async"))
+
+
+def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: cem.PlannerState, steps: int,
+            initial_actions, kn: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
+    """Run `steps` control steps of MPC on the environment.
+
+    initial_actions (D + L, A), D = ctrl.delay: the first D stand for the actions before the
+    episode's start (what a delayed observation is caught up through at first), the other L execute
+    while the first plan is computed (ideal mode: never); ps0 is the first plan's start (warm start
+    and key: cycle c plans with fold_in(ps0.key, c)); kn the CEM knobs; mode an index into
+    MPC_MODES (traced)."""
+    K, L, D = timing.replan_every, timing.latency, ctrl.delay
+    cycles = math.ceil(steps / K)
+    planner = ctrl.planner
+
+    def cycle(carry, c):
+        env, queue, ps, recent = carry
+        observed = ctrl.observe(env)
+        if D:  # the observation shows step t - D: catch up with the D actions executed since
+            observed = rollout(planner.step, observed, recent)[0]
+        predicted = rollout(planner.step, observed, queue)[0]
+        start = jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
+        ps, res = planner.plan(ps, start, kn)
+        plan = res.mean
+        executed = jnp.where(mode == IDEAL, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
+
+        def env_record(s, a):
+            return record(s, a), planner.reward(ctrl.observe(s), a)
+
+        env, (rec, rew) = rollout(env_step, env, executed, env_record)
+        recent = jnp.concatenate([recent, executed], 0)[executed.shape[0]:]
+        return (env, plan[K - L: K], planner.warm_start(ps, K, kn.horizon), recent), (rec, executed, rew)
+
+    initial_actions = jnp.asarray(initial_actions)
+    init = (env0, initial_actions[D: D + L], ps0, initial_actions[:D])
+    _, (rec, acts, rew) = jax.lax.scan(cycle, init, jnp.arange(cycles))
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])[:steps]
+    return EpisodeResult(record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew))

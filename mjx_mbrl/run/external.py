@@ -1,0 +1,144 @@
+"""Learning on an external robot (issue 17): the paper's protocol with the robot outside the JAX
+graph, stepped from Python through gymnasium's interface (hostenv.py): PyBullet's Minitaur, or a
+real one. The pure pieces are the in-graph learner's own: loop.exploration_actions, loop's buffer
+update and train_phase, loop.episode_metrics; MPC episodes run through realtime.run_virtual (exact
+latency) with the same planner. One run (one seed); a checkpoint after every phase.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.model import dynamics
+from mjx_mbrl.learn import loop
+from mjx_mbrl.run import realtime
+from mjx_mbrl.core.config import Config
+
+
+def episode_from_log(cfg: Config, first_obs, first_true, actions, obs, true_obs, fell: bool) -> loop.Episode:
+    """A host episode as loop.Episode (steps after a fall repeat the last, outside `length`)."""
+    T, n = cfg.episode_steps, len(actions)
+    pad = lambda rows, first: np.concatenate([[first], rows, np.repeat(rows[-1:], T - n, 0)]).astype(np.float32)
+    acts = np.concatenate([actions, np.repeat(actions[-1:], T - n, 0)]).astype(np.float32)
+    return loop.Episode(obs=pad(np.asarray(obs), first_obs), true_obs=pad(np.asarray(true_obs), first_true),
+                        actions=acts, length=np.int32(n), fell=np.bool_(fell),
+                        qpos=np.zeros((T + 1, 1), np.float32), command=np.zeros((T, 8), np.float32))
+
+
+def explore_episode(env, cfg: Config, key) -> loop.Episode:
+    k_reset, k_act = jax.random.split(key)
+    actions = np.asarray(loop.exploration_actions(k_act, cfg, cfg.episode_steps, True))
+    obs0, info0 = env.reset(seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)))
+    seen, true = [], []
+    fell = False
+    for a in actions:
+        o, _, fell, trunc, info = env.step(a)
+        seen.append(o)
+        true.append(info["true_obs"])
+        if fell or trunc:
+            break
+    return episode_from_log(cfg, obs0, info0["true_obs"], actions[: len(seen)], seen, true, fell)
+
+
+class _Recorder:
+    """Wraps an env to keep the true observations run_virtual does not log."""
+
+    def __init__(self, env):
+        self.env, self.true, self.first = env, [], None
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self.true, self.first = [], (obs, info["true_obs"])
+        return obs, info
+
+    def step(self, action):
+        out = self.env.step(action)
+        self.true.append(out[4]["true_obs"])
+        return out
+
+
+def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episode:
+    k_reset, k_plan = jax.random.split(key)
+    planner.restart(k_plan)
+    rec = _Recorder(env)
+    log = realtime.run_virtual(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps,
+                               cfg.state_frames, seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)),
+                               delay=cfg.model.obs_delay)
+    fell = len(log.actions) < cfg.episode_steps
+    return episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true, fell)
+
+
+def learn(cfg: Config, env, out: Path, seed: int = 0, progress: bool = True) -> list[dict]:
+    """The protocol of loop.phases(cfg) on `env`; metrics.jsonl and a checkpoint per phase in `out`."""
+    out = Path(out)
+    if checkpoint.latest_step(out / "checkpoints") is not None:
+        raise checkpoint.CheckpointError(f"{out / 'checkpoints'} already holds a run; choose another --out "
+                                         "(--robot pybullet does not resume yet)")
+    model = dynamics.build(cfg)
+    kn = loop.knobs(cfg)
+    rs = jax.jit(lambda k: loop.init_run(cfg, model, k, kn))(jax.random.PRNGKey(seed))
+    train = jax.jit(lambda r: loop.train_phase(model, cfg, r)[0])
+    add = jax.jit(lambda r, e: loop._add(r, e, cfg.model.obs_delay))
+    metrics = jax.jit(jax.vmap(lambda e: loop.episode_metrics(cfg, e)))
+    planner = realtime.Planner(cfg, model, rs.train.best)
+    rows: list[dict] = []
+    plan = loop.phases(cfg)
+    bar = results.progress_bar(len(plan), 0, progress)
+    with results.exclusive(out):
+        for i, kind in enumerate(plan):
+            t0 = time.perf_counter()
+            bar.set_description(f"{kind:>7} (episodes {int(rs.episodes)}/{cfg.loop.total_episodes})")
+            if kind == "train":
+                rs = train(rs)
+            else:
+                n = cfg.explore.episodes if kind == "explore" else cfg.loop.episodes_per_round
+                keys = jax.random.split(jax.random.fold_in(rs.key, int(rs.episodes)), n)
+                planner.params = rs.train.best
+                eps = [explore_episode(env, cfg, k) if kind == "explore" else mpc_episode(env, planner, cfg, k)
+                       for k in keys]
+                batch = jax.tree.map(lambda *x: jnp.stack(x), *eps)
+                first, before = int(rs.episodes), int(rs.env_steps)
+                rs = add(rs, batch)
+                rows += results.episode_rows(jax.tree.map(lambda x: x[None], metrics(batch)), batch.length[None],
+                                             first, np.array([before]), kind)
+                results.write_jsonl(out / "metrics.jsonl", rows)
+            jax.block_until_ready(rs)
+            checkpoint.save(out / "checkpoints", i + 1, jax.tree.map(lambda x: x[None], rs), cfg,
+                            {"next_phase": i + 1, "rows": rows, "seeds": 1, "labels": [{"seed": 0}], "phases": plan,
+                             "robot": type(env).__name__})
+            bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s")
+            bar.update(1)
+    bar.close()
+    print(f"learned on {type(env).__name__}: {len(rows)} episodes", file=sys.stderr)
+    return rows
+
+
+def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
+    """One MPC episode of a trained model on `env`: on the wall clock (control and planning
+    threads, realtime.run_realtime) or on a virtual clock. Returns the episode's metrics and, on the
+    wall clock, the plan latencies and deadline counts."""
+    model = dynamics.build(cfg)
+    planner = realtime.Planner(cfg, model, params, key=jax.random.PRNGKey(seed))
+    # one plan ahead, so that the first one on the wall clock is not a compile
+    planner.replan(np.zeros((cfg.state_frames, 18)), 0, np.zeros((cfg.mpc.latency, 12)))
+    planner.restart(jax.random.PRNGKey(seed))
+    rec = _Recorder(env)
+    run = realtime.run_realtime if on_wall_clock else realtime.run_virtual
+    kw = {"dt": cfg.robot.control_dt} if on_wall_clock else {}
+    t0 = time.perf_counter()
+    log = run(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps, cfg.state_frames,
+              seed=seed, delay=cfg.model.obs_delay, **kw)
+    wall = time.perf_counter() - t0
+    ep = episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true,
+                          len(log.actions) < cfg.episode_steps)
+    m = jax.tree.map(float, loop.episode_metrics(cfg, jax.tree.map(jnp.asarray, ep)))
+    return {"clock": "wall" if on_wall_clock else "virtual", "wall_s": round(wall, 2),
+            "return": round(m["return"], 4), "mean_speed_const": round(m["mean_speed_const"], 4),
+            "fell": bool(m["fell"]), "latency_steps_used": sorted(set(log.plan_latency_steps)), **log.summary()}

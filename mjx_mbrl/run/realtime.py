@@ -1,0 +1,235 @@
+"""Off the graph (issue 17): the paper's asynchronous controller (Sec. 3.3, Fig. 2b) driving an
+external, stateful robot or simulator through gymnasium's interface, on a real or a virtual clock.
+
+Every K control steps (at step t) the planner takes the newest observation history, predicts the
+state at t + L with the learned model and the L actions already scheduled for t .. t + L - 1,
+plans from it, and its plan is scheduled from step t + L on. The control side applies, at every
+step, whatever the schedule holds for that step; it never waits for the planner.
+
+- `run_virtual`: a virtual clock. The environment waits while the planner works and the latency
+  is exactly L steps, so a run is reproducible and equals `mpc.episode`'s async mode step for step.
+- `run_realtime`: two threads on the wall clock. The control thread steps the environment every
+  `dt` seconds; the planning thread plans from the newest observation with L set from the plan
+  latencies it has measured so far (their maximum, rounded up to whole steps, at least the
+  configured mpc.latency). A plan that lands after the step it was meant to start at has missed
+  its deadline: its first entries are already past and are dropped (counted), and until a plan
+  lands the schedule's last action repeats (counted as steps without a plan).
+
+`Planner` wraps the jitted CEM with the latency prediction; any object with the same `init` and
+`replan` works (tests use a planner whose delay is known).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Log:
+    """What one episode did: per step the action applied and the observation after it."""
+
+    actions: list = field(default_factory=list)
+    obs: list = field(default_factory=list)
+    rewards: list = field(default_factory=list)
+    plan_latency_s: list = field(default_factory=list)  # wall time of each plan
+    plan_start_step: list = field(default_factory=list)  # the step whose observation each plan used
+    plan_latency_steps: list = field(default_factory=list)  # L each plan was made for
+    late_entries: int = 0  # planned actions dropped because their step had passed
+    steps_without_plan: int = 0  # steps that repeated the schedule's last action
+    overruns: int = 0  # control steps that started late on the wall clock
+
+    def summary(self) -> dict:
+        lat = np.asarray(self.plan_latency_s) * 1e3
+        return {"steps": len(self.actions), "plans": len(lat), "late_entries": self.late_entries,
+                "steps_without_plan": self.steps_without_plan, "overruns": self.overruns,
+                "plan_ms_median": round(float(np.median(lat)), 2) if lat.size else None,
+                "plan_ms_p95": round(float(np.percentile(lat, 95)), 2) if lat.size else None,
+                "plan_ms_max": round(float(lat.max()), 2) if lat.size else None}
+
+
+class Planner:
+    """The learned model's CEM planner for a host loop: `replan(history (F, 18), t, queue (L, 12))`
+    -> the plan (H, 12) from the state predicted for step t + L. `params` (the model's weights) can
+    be replaced between plans, and L can change, without a new compile."""
+
+    def __init__(self, cfg, model, params, use_tg: bool = True, key=None):
+        import jax
+        import jax.numpy as jnp
+
+        from mjx_mbrl.plan import cem, controllers
+        from mjx_mbrl.sim import tg
+        from mjx_mbrl.core.rollout import rollout
+
+        self.cfg, self.params = cfg, params
+        low, high = tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg))
+        kn = cem.knobs(cfg.cem)
+        self.nominal = np.asarray(tg.nominal_action(cfg.tg))
+        make = lambda p: controllers.model_controller(cfg, model, p, low, high).planner
+        ps = make(params).init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
+                               jax.random.PRNGKey(0) if key is None else key)
+        # committed, as every plan's output is: jit compiles committed and uncommitted inputs apart
+        self._commit = lambda x: jax.device_put(x, jax.local_devices()[0])
+        self._ps = self._commit(ps)
+
+        self.max_latency = cfg.cem.horizon - cfg.mpc.replan_every  # a plan must outlast its cycle
+
+        @jax.jit
+        def replan(ps, params, history, t, queue, n):
+            planner = make(params)
+
+            def step(s, x):  # the queue is padded to max_latency rows; rows from n on are skipped
+                i, a = x
+                return jax.tree.map(lambda new, old: jnp.where(i < n, new, old), planner.step(s, a), s)
+            start = rollout(step, controllers.ModelState(history, t), (jnp.arange(self.max_latency), queue))[0]
+            ps, res = planner.plan(ps, start, kn)
+            return planner.warm_start(ps, cfg.mpc.replan_every, kn.horizon), res.mean
+
+        self._replan = replan
+
+    def replan(self, history, t: int, queue) -> np.ndarray:
+        """queue: (L, 12) the actions that run before the plan lands, L <= max_latency (one compile
+        for every L)."""
+        import jax.numpy as jnp
+
+        queue = np.asarray(queue, np.float32).reshape(-1, 12)
+        if len(queue) > self.max_latency:
+            raise ValueError(f"a latency of {len(queue)} steps leaves the plan nothing to do (at most {self.max_latency})")
+        padded = np.concatenate([queue, np.zeros((self.max_latency - len(queue), 12), np.float32)])
+        self._ps, plan = self._replan(self._ps, self.params, jnp.asarray(history, jnp.float32), jnp.int32(t),
+                                      jnp.asarray(padded), jnp.int32(len(queue)))
+        return np.asarray(plan)
+
+    def restart(self, key) -> None:
+        """A new episode: the warm start back to the nominal gait, the key stream from `key`."""
+        import jax.numpy as jnp
+
+        self._ps = self._commit(self._ps.replace(mean=jnp.tile(jnp.asarray(self.nominal), (self.cfg.cem.horizon, 1)),
+                                                 key=key, count=jnp.zeros((), jnp.int32)))  # std: reset by warm starts
+
+
+def _history(frames: list, n: int) -> np.ndarray:
+    return np.stack(frames[-n:])
+
+
+def run_virtual(env, planner, replan_every: int, latency: int, steps: int, frames: int, seed=None,
+                options=None, delay: int = 0) -> Log:
+    """One episode on a virtual clock: exactly `latency` steps between a plan's observation and
+    its first action. Equals mpc.episode(mode=async) given the same planner and environment.
+    delay: control steps the observations lag the robot (model.obs_delay); each plan then predicts
+    from step t - delay through the `delay` actions applied since."""
+    K, L, D = replan_every, latency, delay
+    obs, _ = env.reset(seed=seed, options=options)
+    seen = [np.asarray(obs)] * frames
+    schedule = {s: planner.nominal for s in range(-D, L)}  # before the start: the nominal gait
+    log = Log()
+    for t in range(steps):
+        if t % K == 0:
+            queue = np.stack([schedule[s] for s in range(t - D, t + L)]) if L + D else np.zeros((0, 12))
+            t0 = time.perf_counter()
+            plan = planner.replan(_history(seen, frames), t - D, queue)
+            log.plan_latency_s.append(time.perf_counter() - t0)
+            log.plan_start_step.append(t)
+            log.plan_latency_steps.append(L)
+            for j in range(len(plan)):
+                schedule[t + L + j] = plan[j]
+        action = schedule[t]
+        obs, reward, terminated, truncated, _ = env.step(action)
+        seen.append(np.asarray(obs))
+        log.actions.append(np.asarray(action))
+        log.obs.append(np.asarray(obs))
+        log.rewards.append(float(reward))
+        if terminated or truncated:
+            break
+    return log
+
+
+class _Shared:
+    """What the two threads share, behind one lock."""
+
+    def __init__(self, frames, first_obs, nominal, latency, delay):
+        self.lock = threading.Lock()
+        self.seen = [np.asarray(first_obs)] * frames
+        self.step = 0  # the next step the control thread will apply
+        self.schedule = {s: nominal for s in range(-delay, latency)}
+        self.done = False
+        self.new_obs = threading.Condition(self.lock)
+
+
+def run_realtime(env, planner, replan_every: int, latency: int, steps: int, frames: int, dt: float,
+                 seed=None, options=None, delay: int = 0) -> Log:
+    """One episode on the wall clock: the control thread steps `env` every `dt` s; the planning
+    thread plans whenever a cycle starts (every `replan_every` steps), for the latency it has
+    measured (at least `latency` steps); `delay` as in run_virtual."""
+    K, D = replan_every, delay
+    obs, _ = env.reset(seed=seed, options=options)
+    sh = _Shared(frames, obs, planner.nominal, latency, D)
+    log = Log()
+    measured = [0.0]
+
+    def planning():
+        next_cycle = 0
+        while True:
+            with sh.new_obs:
+                while sh.step < next_cycle and not sh.done:
+                    sh.new_obs.wait()
+                if sh.done:
+                    return
+                t = sh.step  # plan from the newest observation (step t's)
+                hist = _history(sh.seen, frames)
+                L = min(max(latency, math.ceil(max(measured) / dt - 1e-9)), getattr(planner, "max_latency", 10**9) - D)
+                queue = np.stack([sh.schedule.get(s, sh.schedule[max(sh.schedule)]) for s in range(t - D, t + L)])
+            t0 = time.perf_counter()
+            plan = planner.replan(hist, t - D, queue)
+            took = time.perf_counter() - t0
+            with sh.lock:
+                measured.append(took)
+                log.plan_latency_s.append(took)
+                log.plan_start_step.append(t)
+                log.plan_latency_steps.append(L)
+                now = sh.step
+                for j in range(len(plan)):
+                    s = t + L + j
+                    if s < now:
+                        log.late_entries += 1
+                    else:
+                        sh.schedule[s] = plan[j]
+            next_cycle = t + K
+
+    thread = threading.Thread(target=planning, name="planner", daemon=True)
+    thread.start()
+    tick = time.perf_counter()
+    try:
+        for t in range(steps):
+            with sh.lock:
+                if t in sh.schedule:
+                    action = sh.schedule[t]
+                else:
+                    action = sh.schedule[max(s for s in sh.schedule if s < t)]
+                    log.steps_without_plan += 1
+            obs, reward, terminated, truncated, _ = env.step(action)
+            with sh.new_obs:
+                sh.seen.append(np.asarray(obs))
+                sh.step = t + 1
+                sh.new_obs.notify_all()
+            log.actions.append(np.asarray(action))
+            log.obs.append(np.asarray(obs))
+            log.rewards.append(float(reward))
+            if terminated or truncated:
+                break
+            tick += dt
+            wait = tick - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+            else:
+                log.overruns += 1
+    finally:
+        with sh.new_obs:
+            sh.done = True
+            sh.new_obs.notify_all()
+        thread.join(timeout=10)
+    return log

@@ -1,0 +1,213 @@
+"""Host side of the learning loop: runs the pure phases of loop.py for K seeds (vmapped), with a
+progress bar, an orbax checkpoint after every phase, metrics.jsonl, plots and a video.
+
+A killed run resumes (`resume=True`) from the last complete checkpoint; because every phase is a
+deterministic function of the checkpointed state, the resumed run's metrics equal those of an
+uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.core import devices
+from mjx_mbrl.model import dynamics
+from mjx_mbrl.learn import loop
+from mjx_mbrl.core.config import Config, ConfigError
+from mjx_mbrl.core.devices import Batch
+from mjx_mbrl.io.render import render_or_warn
+from mjx_mbrl.sim.robot import Robot
+
+
+class Runner:
+    """The learning loop's phases, jitted and vmapped over a batch of RunStates (seeds, or a sweep's
+    settings x seeds), sharded over the local devices (see Batch)."""
+
+    def __init__(self, cfg: Config, size: int):
+        self.cfg, self.size = cfg, size
+        self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
+        self.model = dynamics.build(cfg)
+        self.batch = Batch(size)
+        r, m = self.robot, self.model
+        self.explore = self.batch.jit(lambda rs: loop.explore_phase(r, cfg, rs))
+        self.train = self.batch.jit(lambda rs: loop.train_phase(m, cfg, rs))
+        self.collect = self.batch.jit(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2])
+        self.metrics = results.episode_metrics_fn(cfg)
+
+    @staticmethod
+    @functools.lru_cache(maxsize=4)
+    def cached(cfg: Config, size: int) -> "Runner":
+        """One Runner (and so one set of compiled phases) per (config, batch size) in a process:
+        a resumed or repeated run in the same process compiles nothing again."""
+        return Runner(cfg, size)
+
+    def compile_ahead(self, rs) -> None:
+        """Compile the train and collect phases in background threads now (rs: a batch of
+        RunStates of the shapes they will get), so that their compiles overlap exploration."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(2, thread_name_prefix="compile")
+        for phase in (self.train, self.collect):
+            if phase.ahead is None:
+                phase.compile_ahead(pool, rs)
+        pool.shutdown(wait=False)
+
+    def init(self, keys, kn: loop.Knobs):
+        """RunStates for a batch of keys (size,) and knobs (size, ...)."""
+        return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, kn)
+
+    def template(self):
+        keys = jax.ShapeDtypeStruct((self.size, 2), jnp.uint32)
+        kn = jax.tree.map(lambda x: jax.ShapeDtypeStruct((self.size,) + x.shape, x.dtype), loop.knobs(self.cfg))
+        return jax.eval_shape(self.init, keys, kn)
+
+
+def seed_keys(seed0: int, seeds: int):
+    """Run keys of seeds 0..seeds-1: the same for every setting of a sweep (common random numbers)."""
+    return jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed0), s))(jnp.arange(seeds))
+
+
+def seed_knobs(cfg: Config, seeds: int) -> loop.Knobs:
+    """The config's knobs for a batch of `seeds` runs of one setting: (seeds, ...)."""
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
+
+
+def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool = True, video: bool = True,
+        seed0: int = 0, on_saved=None) -> list[dict]:
+    """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl).
+    on_saved(phases done), if given, is called after each phase's checkpoint and metrics are written."""
+    kn = seed_knobs(cfg, seeds)
+    labels = [{"seed": s} for s in range(seeds)]
+    with results.exclusive(out):
+        runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
+                                on_saved=on_saved)
+        if devices.is_primary():
+            _results(cfg, runner, Path(out), rows, video)
+    return rows
+
+
+def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resume: bool = False,
+          progress: bool = True, desc: str = "", on_saved=None):
+    """Every phase of the learning loop for a batch of runs (keys (B,), knobs (B, ...)); labels[b]
+    names run b in the metrics rows. Checkpoints after every phase into out/checkpoints;
+    resume=True continues from the last one; on_saved(phases done) after each. Returns (runner,
+    final RunStates, rows)."""
+    ckpt_dir = out / "checkpoints"
+    plan = loop.phases(cfg)
+    runner = Runner.cached(cfg, len(labels))
+    rows: list[dict] = []
+    start = 0
+    key_list = np.asarray(keys).tolist()  # the runs' keys: another --seed gives other keys
+    if resume and checkpoint.latest_step(ckpt_dir) is not None:
+        def template_for(step, saved_cfg, meta):
+            changed = saved_cfg.differences(cfg)
+            if changed:
+                raise checkpoint.CheckpointError(
+                    f"{ckpt_dir} was written with another config ({', '.join(changed)} differ); rerun without "
+                    f"--resume or with the same arguments")
+            if meta.get("labels") != labels or meta.get("keys", key_list) != key_list:
+                raise checkpoint.CheckpointError(
+                    f"{ckpt_dir} was written for other runs (grid, seed count or --seed); rerun without "
+                    f"--resume or with the same arguments")
+            return runner.template()
+
+        step, _, meta, rs = checkpoint.load(ckpt_dir, template_for, cfg)
+        checkpoint.set_aside(ckpt_dir, step)
+        rows, start = meta["rows"], meta["next_phase"]
+        results.write_jsonl(out / "metrics.jsonl", rows)  # the kill may have come between checkpoint and metrics
+        print(f"resuming after phase {start}/{len(plan)} ({plan[start - 1]})", file=sys.stderr)
+    elif ckpt_dir.exists() and checkpoint.latest_step(ckpt_dir) is not None:
+        raise checkpoint.CheckpointError(f"{ckpt_dir} already holds a run: pass --resume to continue it, "
+                                         f"or choose another --out")
+    else:
+        rs = runner.init(keys, kn)
+    out.mkdir(parents=True, exist_ok=True)
+    runner.compile_ahead(rs)
+    bar = results.progress_bar(len(plan), start, progress)
+    for i in range(start, len(plan)):
+        kind = plan[i]
+        bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
+        t0 = time.perf_counter()
+        if kind == "train":
+            rs, tm = runner.train(rs)
+            info = {"best_val_loss": [round(float(v), 4) for v in np.asarray(tm["best_val_loss"])]}
+        else:
+            first = int(rs.episodes[0])
+            rs, eps = (runner.explore(rs) if kind == "explore" else runner.collect(rs))
+            before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
+            new_rows = results.episode_rows(runner.metrics(eps), eps.length, first, before, kind, labels)
+            rows += new_rows
+            newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
+            info = {"returns": [r["return"] for r in newest],
+                    "speed(m/s)": [round(r["mean_speed_const"], 2) for r in newest]}
+            results.save_rollout(out, eps, first, cfg.robot)
+        jax.block_until_ready(rs)
+        checkpoint.save(ckpt_dir, i + 1, runner.batch.stored(rs), cfg,
+                        {"next_phase": i + 1, "rows": rows, "seeds": len(labels), "labels": labels, "phases": plan,
+                         "keys": key_list, **runner.batch.meta()})
+        results.write_jsonl(out / "metrics.jsonl", rows)
+        bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
+            f"{k}={v}" for k, v in info.items()))
+        bar.update(1)
+        if on_saved is not None:
+            on_saved(i + 1)
+    bar.close()
+    return runner, rs, rows
+
+
+def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bool) -> None:
+    from mjx_mbrl.io import plots
+
+    plots.plot_learning_curve(out / "learning_curve.png", rows)
+    data = np.load(out / "rollout_latest.npz")
+    obs, qpos = data["true_obs"][0, -1], data["qpos"][0, -1]
+    plots.plot_speed_tracking(out / "speed_tracking.png", cfg, obs)
+    plots.plot_gait(out / "gait.png", cfg, obs)
+    if video:
+        render_or_warn(out / "last_episode.mp4", runner.robot.mj_model, qpos, cfg.robot.control_dt)
+
+
+# -- loading a trained run -------------------------------------------------------------------------------
+
+
+def _refuse_unless_model(ckpt: Path, meta: dict) -> None:
+    """Refuses a policy checkpoint or one without a seed count."""
+    if "policy" in meta:
+        raise checkpoint.CheckpointError(
+            f"{ckpt} is a policy checkpoint (mjx-mbrl baseline --algo {meta['policy']['algo']}), not a model "
+            f"checkpoint (mjx-mbrl train)")
+    if not meta.get("seeds"):
+        raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
+
+
+def load_run(path):
+    """(config, RunState of all training seeds, meta) from a `train` checkpoint alone: its newest
+    intact step (a damaged newer one is skipped with one line on stderr)."""
+    ckpt = checkpoint.checkpoint_dir(path)
+
+    def template_for(step, cfg, meta):
+        _refuse_unless_model(ckpt, meta)
+        return Runner(cfg, meta["seeds"]).template()
+
+    _, cfg, meta, rs = checkpoint.load(ckpt, template_for)
+    return cfg, rs, meta
+
+
+def trained_config(path, overrides=()) -> Config:
+    """A `train` checkpoint's config with `overrides` ("section.field=value") applied, validated;
+    the model's shape must stay as trained."""
+    ckpt = checkpoint.checkpoint_dir(path)
+    _, trained, meta = checkpoint.load_meta(ckpt)
+    _refuse_unless_model(ckpt, meta)
+    cfg = trained.override(list(overrides)).validate()
+    if dynamics.build(cfg) != dynamics.build(trained):
+        raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
+    return cfg
