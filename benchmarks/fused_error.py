@@ -30,7 +30,7 @@ def main(path: str, steps: int = 75) -> dict:
     hist = model.spec.history
     errs = {k: [] for k in ("reference", "float32", "bfloat16")}
     dev = {k: [] for k in ("float32", "bfloat16")}
-    for s in range(meta["seeds"]):
+    for s in range(meta.runs):
         mp = jax.tree.map(lambda x: x[s], rs.train.best)
         buf = jax.tree.map(lambda x: x[s], rs.buffer)
         last = (int(buf.count) - 1) % buf.capacity
@@ -50,7 +50,7 @@ def main(path: str, steps: int = 75) -> dict:
                 errs[name].append(np.mean(np.abs(v - true)))
                 dev[name].append(np.abs(v - ref))
     out = {"bench": "fused_error", "device": str(jax.devices()[0].device_kind), "kernel": kernel,
-           "seeds": meta["seeds"], "windows": len(errs["reference"]), "steps": steps,
+           "seeds": meta.runs, "windows": len(errs["reference"]), "steps": steps,
            "mae_vs_truth": {k: round(float(np.mean(v)), 4) for k, v in errs.items()},
            "dev_from_reference_mean": {k: float(f"{np.mean(v):.3g}") for k, v in dev.items()},
            "dev_from_reference_max": {k: float(f"{np.max(v):.3g}") for k, v in dev.items()}}

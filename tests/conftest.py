@@ -46,7 +46,8 @@ def run_robot(robot):
 def smoke_run(tmp_path_factory):
     """A whole smoke-preset learning run for 2 seeds: (out folder, metrics rows)."""
     from mjx_mbrl.run import runner
+    from mjx_mbrl.run.host import Options
 
     out = tmp_path_factory.mktemp("run") / "smoke"
-    rows = runner.run(Config.smoke().validate(), 2, out, progress=False)
+    rows = runner.run(Config.smoke().validate(), 2, Options(out, progress=False))
     return out, rows

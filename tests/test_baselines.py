@@ -11,6 +11,7 @@ import pytest
 from mjx_mbrl.baselines import brax_train as baselines
 from mjx_mbrl.cli import main as cli
 from mjx_mbrl.core.config import Config
+from mjx_mbrl.run.host import Options
 
 STEPS = {"ppo": 2000, "sac": 400}
 
@@ -32,7 +33,7 @@ def trained(request, tmp_path_factory):
     algo = request.param
     out = tmp_path_factory.mktemp(algo) / "run"
     cfg = Config.smoke().validate()
-    summary = baselines.run(cfg, algo, STEPS[algo], 1, out, progress=False)
+    summary = baselines.run(cfg, algo, STEPS[algo], 1, Options(out, progress=False))
     return algo, cfg, out, summary
 
 
@@ -53,7 +54,7 @@ def test_policy_checkpoint_round_trip(trained):
     """The restored policy replays the run's final evaluation episodes exactly."""
     algo, cfg, out, _ = trained
     cfg2, algo2, stacked, meta = baselines.load_policy(out)
-    assert algo2 == algo and meta["seeds"] == 1 and cfg2 == cfg
+    assert algo2 == algo and meta.done == 1 and cfg2 == cfg
     saved = np.load(out / "rollout_latest.npz")
     keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 55_555 + s), 4))(
         jnp.arange(1))
@@ -72,17 +73,17 @@ def test_resume_adds_seeds_and_keeps_the_first(trained, tmp_path):
     shutil.copytree(out, copy)
     before = (out / "metrics.jsonl").read_text().splitlines()
     with pytest.raises(Exception, match="--resume"):
-        baselines.run(cfg, algo, STEPS[algo], 2, copy, progress=False, video=False)
-    baselines.run(cfg, algo, STEPS[algo], 2, copy, resume=True, progress=False, video=False)
+        baselines.run(cfg, algo, STEPS[algo], 2, Options(copy, progress=False, video=False))
+    baselines.run(cfg, algo, STEPS[algo], 2, Options(copy, resume=True, progress=False, video=False))
     after = (copy / "metrics.jsonl").read_text().splitlines()
     assert after[: len(before)] == before and {json.loads(l)["seed"] for l in after} == {0, 1}
     _, _, stacked, meta = baselines.load_policy(copy)
-    assert meta["seeds"] == 2
+    assert meta.done == 2
     first = baselines.load_policy(out)[2]
     for a, b in zip(jax.tree.leaves(first), jax.tree.leaves(stacked)):
         np.testing.assert_array_equal(np.asarray(a)[0], np.asarray(b)[0])
     with pytest.raises(Exception, match="other arguments"):
-        baselines.run(cfg, algo, STEPS[algo] * 2, 2, copy, resume=True, progress=False, video=False)
+        baselines.run(cfg, algo, STEPS[algo] * 2, 2, Options(copy, resume=True, progress=False, video=False))
 
 
 def test_zero_shot_and_render_take_a_policy(trained, tmp_path, capsys):
@@ -118,7 +119,7 @@ def test_bad_input_is_refused_in_one_line(trained, tmp_path, capsys):
     from mjx_mbrl.io import checkpoint
 
     model_run = tmp_path / "model_run"  # what `train` writes, minus the arrays: its meta has no policy
-    checkpoint.save(model_run / "checkpoints", 1, {"x": jnp.zeros(1)}, cfg, {"seeds": 1, "rows": []})
+    checkpoint.save(model_run / "checkpoints", 1, {"x": jnp.zeros(1)}, cfg, checkpoint.RunMeta("model", 1, runs=1))
     o = tmp_path / "o"
     _one_line_refusal(capsys, ["baseline", "--algo", "dqn", "--steps", "5000", "--out", str(o)], match="--algo", out=o)
     _one_line_refusal(capsys, ["baseline", "--algo", "ppo", "--steps", "39", "--preset", "smoke", "--out", str(o)],

@@ -39,7 +39,7 @@ model = dynamics.build(cfg)
 params = jax.tree.map(lambda x: x[1], state.train.best)   # seed 1: weights + normaliser
 history, action = np.load({str(tmp_path / 'hist.npy')!r}), np.load({str(tmp_path / 'action.npy')!r})
 np.save({str(tmp_path / 'pred.npy')!r}, np.asarray(model.delta(params, history, action)))
-print(meta["seeds"], len(meta["rows"]), int(state.env_steps[1]))
+print(meta.runs, len(meta.rows), int(state.env_steps[1]))
 """
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert r.returncode == 0, r.stderr
@@ -52,9 +52,9 @@ def test_save_and_restore_every_array(tmp_path, cfg):
     rng = np.random.default_rng(0)
     tree = {"a": jnp.asarray(rng.normal(size=(3, 5)), jnp.float32), "b": {"c": jnp.arange(7, dtype=jnp.int32)},
             "d": jnp.asarray(rng.uniform(size=4) > 0.5)}
-    C.save(tmp_path / "c", 3, tree, cfg, {"note": "x"})
+    C.save(tmp_path / "c", 3, tree, cfg, C.RunMeta("model", 3, extra={"note": "x"}))
     step, saved_cfg, meta = C.load_meta(tmp_path / "c")
-    assert step == 3 and saved_cfg == cfg and meta["note"] == "x"
+    assert step == 3 and saved_cfg == cfg and meta == C.RunMeta("model", 3, extra={"note": "x"})
     back = C.restore(tmp_path / "c", jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), tree))
     for x, y in zip(jax.tree.leaves(tree), jax.tree.leaves(back)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
@@ -65,6 +65,6 @@ def test_wrong_shape_is_refused_in_one_line(smoke_run):
     cfg, _, meta = runner.load_run(out)
     other = cfg.replace(model=ModelConfig(**{**cfg.model.__dict__, "hidden": (8,)}))
     with pytest.raises(C.CheckpointError) as e:
-        C.restore(out / "checkpoints", runner.Runner(other, meta["seeds"]).template(), None, other)
+        C.restore(out / "checkpoints", runner.Runner(other, meta.runs).template(), None, other)
     msg = str(e.value)
     assert "\n" not in msg and "Dense_0" in msg and "(32" in msg and "model.hidden" in msg

@@ -26,7 +26,7 @@ def test_protocol_on_pybullet_writes_rows_and_a_loadable_checkpoint(pybullet_run
     assert [r["kind"] for r in rows] == ["explore", "collect", "collect", "collect"]
     assert all(0 < r["length"] <= 100 for r in rows) and rows[-1]["env_steps"] == sum(r["length"] for r in rows)
     cfg, rs, meta = runner.load_run(pybullet_run)
-    assert meta["robot"] == "PyBulletMinitaur" and int(rs.episodes[0]) == 4
+    assert meta.robot == "PyBulletMinitaur" and int(rs.episodes[0]) == 4
     # the model was trained on PyBullet's data: its normaliser holds the data's statistics
     assert float(np.abs(np.asarray(rs.train.best.norm.x_mean)).max()) > 0.1
 

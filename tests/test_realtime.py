@@ -80,22 +80,26 @@ def test_virtual_clock_with_late_observations_predicts_from_the_observed_step():
             assert applied[c + L] == 1000.0 * (t + 1)  # its plan's first entry applies at c + L
 
 
-def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg):
+@pytest.mark.parametrize("delay", [0, 3])
+def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg, delay):
     """Same model, keys and timing: the host loop's actions equal the in-graph async episode's
-    (to float rounding: one jitted step at a time vs a scan of them)."""
+    (to float rounding: one jitted step at a time vs a scan of them); with observations 3 steps
+    late (the rough simulator's delay, a learner that knows it), both catch each late
+    observation up through the same actions (one MPC cycle, mpc.plan_cycle, on both clocks)."""
     model = D.build(cfg)
     params = model.init(jax.random.PRNGKey(3))
-    kn = loop.knobs(cfg)
     key = jax.random.PRNGKey(11)
-    robot = runner.Runner.cached(cfg, 1).robot
     steps = 3 * cfg.mpc.replan_every
-    c = cfg.override([f"task.episode_time={steps * cfg.robot.control_dt}"]).validate()
+    c = cfg.override([f"task.episode_time={steps * cfg.robot.control_dt}", f"model.obs_delay={delay}",
+                      f"sim.obs_delay={delay}"]).validate()
+    kn = loop.knobs(c)
+    robot = runner.Runner.cached(c, 1).robot
     eps, _ = jax.jit(lambda k: loop.model_episodes(robot, model, c, params, k[None], kn))(key)
     k_reset, k_plan = jax.random.split(key)
     env = MjxMinitaur(c)
     planner = realtime.Planner(c, model, params, key=k_plan)
     log = realtime.run_virtual(env, planner, c.mpc.replan_every, c.mpc.latency, steps, c.state_frames,
-                               options={"key": k_reset})
+                               options={"key": k_reset}, delay=delay)
     np.testing.assert_allclose(np.asarray(log.actions), np.asarray(eps.actions[0]), atol=1e-4)
     np.testing.assert_allclose(np.asarray(log.obs), np.asarray(eps.obs[0, 1:]), atol=1e-4)
 

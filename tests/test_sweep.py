@@ -15,7 +15,9 @@ from mjx_mbrl.plan import cem
 from mjx_mbrl.cli import main as cli
 from mjx_mbrl.model import dynamics as D
 from mjx_mbrl.learn import loop
+from mjx_mbrl.io import checkpoint as C
 from mjx_mbrl.run import runner, sweep
+from mjx_mbrl.run.host import Options
 from mjx_mbrl.core.config import CEMConfig, Config, ConfigError, ModelConfig
 
 
@@ -100,7 +102,7 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     trained, rs, _ = runner.load_run(out_run)
     grid = sweep.parse_grid(trained, ["gamma=0.2,0.8", "iterations=1,2"], "planner")
     assert len(grid.settings) == 4
-    res = sweep.planner(grid, out_run, seeds=2, episodes=1, out=tmp_path / "sw", progress=False)
+    res = sweep.planner(grid, out_run, seeds=2, episodes=1, opts=Options(tmp_path / "sw", progress=False))
     rows = [json.loads(l) for l in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
     robot = runner.Runner(trained, 1).robot
     model = D.build(trained)
@@ -136,7 +138,7 @@ def learning_sweep(tmp_path_factory):
     base = Config.smoke().validate()
     grid = sweep.parse_grid(base, ["n=1", "tg=false"], "learning", each=True)
     out = tmp_path_factory.mktemp("learning") / "sw"
-    return grid, out, sweep.learning(grid, seeds=2, out=out, progress=False)
+    return grid, out, sweep.learning(grid, seeds=2, opts=Options(out, progress=False))
 
 
 def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
@@ -151,7 +153,7 @@ def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
     labels = [{"seed": b % 2, "copy": b // 2} for b in range(6)]
     for i, setting in enumerate(grid.settings):
         kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (6,) + x.shape), loop.knobs(setting))
-        _, _, ref = runner.learn(setting, keys, kn, labels, tmp_path / f"one{i}", progress=False)
+        ref = runner.learn(runner.LearnJob(setting, keys, kn, labels), Options(tmp_path / f"one{i}", progress=False)).rows
         ref = [r for r in ref if r["copy"] == 0]
         mine = [r for r in rows if r["setting"] == i]
         assert len(mine) == len(ref) == 2 * base.loop.total_episodes
@@ -215,8 +217,8 @@ def test_planner_sweep_resumes_on_4_devices(smoke_run, tmp_path):
             "--seeds", "2", "--episodes", "2", "--no-progress"]
     r = spawn([args + ["--out", str(tmp_path / "a")]], devices=4, stop_after=1)
     assert r.returncode == 3, r.stderr[-2000:]
-    state = json.loads((tmp_path / "a" / "sweep_state.json").read_text())
-    assert state["done"] == [[0, 0]] and len(state["rows"]) == 6
+    _, _, meta = C.load_meta(tmp_path / "a" / "checkpoints")
+    assert meta.kind == "planner-sweep" and meta.done == 1 and len(meta.rows) == 6
     # in one process: the same --out without --resume is refused, then resumed; then uninterrupted
     r = spawn([args + ["--out", str(tmp_path / "a")], args + ["--out", str(tmp_path / "a"), "--resume"],
                args + ["--out", str(tmp_path / "b")]], devices=4)

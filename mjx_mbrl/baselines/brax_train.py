@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.run import host
 from mjx_mbrl.learn import loop
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core.rollout import rollout
@@ -190,81 +191,82 @@ def make_env(cfg: Config):
 # -- the `mjx-mbrl baseline` run ------------------------------------------------------------------------
 
 
-def run(cfg: Config, algo: str, steps: int, seeds: int, out: Path, resume: bool = False, progress: bool = True,
-        video: bool = True, seed0: int = 0, final_episodes: int = 4) -> dict:
-    """Train `seeds` policies one after another; checkpoint after each seed (a killed run resumes
-    with the next seed). Writes metrics.jsonl (one row per evaluation), checkpoints/,
-    learning_curve.png, rollout_latest.npz, final_policy.mp4 and summary.json into `out`."""
-    from mjx_mbrl.io import plots
-    from mjx_mbrl.io.render import render_or_warn
+class BaselineJob(host.Job):
+    """`seeds` Brax trainings one after another: one host-loop step per seed, a checkpoint of the
+    policies so far after each (a killed run resumes with the next seed)."""
 
-    check_args(cfg, algo, steps, seeds)
-    out = Path(out)
-    with results.exclusive(out):
-        ckpt = out / "checkpoints"
-        env = make_env(cfg)
-        labels = {"algo": algo, "steps": steps, "seed0": seed0}
-        done_params, rows = [], []
-        if checkpoint.latest_step(ckpt) is not None:
-            if not resume:
-                raise checkpoint.CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, "
-                                                 f"or choose another --out")
-            def template_for(step, saved_cfg, meta):
-                _refuse_unless_policy(ckpt, meta)
-                changed = saved_cfg.differences(cfg) + [f"--{k.rstrip('0')}" for k in labels
-                                                        if meta["policy"].get(k) != labels[k]]
-                if changed:
-                    raise checkpoint.CheckpointError(f"{ckpt} was written with other arguments or config "
-                                                     f"({', '.join(changed)} differ); rerun without --resume or "
-                                                     f"with the same arguments")
-                return _stack_template(params_template(cfg, algo, env), step)
+    kind, unit = "policy", "seed"
 
-            step, _, meta, stacked = checkpoint.load(ckpt, template_for, cfg)
-            checkpoint.set_aside(ckpt, step)
-            done_params = [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(step)]
-            rows = meta["rows"]
-        bar = results.progress_bar(steps * seeds, len(done_params) * steps, progress, unit="step")
-        t_start = time.perf_counter()
-        for s in range(len(done_params), seeds):
-            bar.set_description(f"{algo} seed {s}")
-            t0 = time.perf_counter()
+    def __init__(self, cfg: Config, algo: str, steps: int, seeds: int, seed0: int, final_episodes: int = 4):
+        check_args(cfg, algo, steps, seeds)
+        self.cfg, self.algo, self.total, self.seed0, self.final_episodes = cfg, algo, steps, seed0, final_episodes
+        self.env = make_env(cfg)
+        self.steps = [f"{algo} seed {s}" for s in range(seeds)]
+        self.labels = [{"algo": algo, "seed": s} for s in range(seeds)]
+        self.ident = {"algo": algo, "steps": steps, "seed0": seed0}
+        self.t_start = time.perf_counter()
 
-            def on_eval(n, metrics, s=s):
-                row = {"algo": algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
-                rows.append(row)
-                results.write_jsonl(out / "metrics.jsonl", rows)
-                bar.n = s * steps + min(n, steps)
-                bar.set_postfix_str(f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
-                bar.refresh()
+    def init(self):
+        return []
 
-            done_params.append(train_seed(cfg, algo, env, steps, seed0 + s, on_eval))
-            stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
-            checkpoint.save(ckpt, s + 1, stacked, cfg, {"policy": labels, "seeds": s + 1, "rows": rows})
-        bar.close()
-        wall = time.perf_counter() - t_start
-        stacked = jax.tree.map(lambda *x: jnp.stack(x), *done_params)
-        keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(seed0), 55_555 + s),
-                                                   final_episodes))(jnp.arange(seeds))
+    def resumes(self, meta) -> bool:  # more seeds than before: the finished ones stay
+        return meta.steps == self.steps[: len(meta.steps)] and meta.done <= len(self.steps)
+
+    def template(self, done, meta):
+        return _stack_template(params_template(self.cfg, self.algo, self.env), done)
+
+    def stored(self, done_params):
+        return jax.tree.map(lambda *x: jnp.stack(x), *done_params)
+
+    def restored(self, stacked, meta):
+        return [jax.tree.map(lambda x, i=i: x[i], stacked) for i in range(meta.done)]
+
+    def step(self, s, done_params, emit):
+        t0 = time.perf_counter()
+
+        def on_eval(n, metrics):
+            row = {"algo": self.algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
+            emit([row], f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
+
+        params = train_seed(self.cfg, self.algo, self.env, self.total, self.seed0 + s, on_eval)
+        return done_params + [params], [], ""
+
+    def finish(self, res: host.Result, opts: host.Options) -> dict:
+        from mjx_mbrl.io import plots
+        from mjx_mbrl.io.render import render_or_warn
+
+        cfg, algo, env, rows, out = self.cfg, self.algo, self.env, res.rows, Path(opts.out)
+        seeds = len(self.steps)
+        wall = time.perf_counter() - self.t_start
+        stacked = self.stored(res.state)
+        keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(self.seed0), 55_555 + s),
+                                                   self.final_episodes))(jnp.arange(seeds))
         eps = evaluate(cfg, algo, env, stacked, keys)
         m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))
         m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
-
         results.save_rollout(out, eps, 0, cfg.robot)
         plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")
         files = ["metrics.jsonl", "checkpoints", "learning_curve.png", "rollout_latest.npz", "summary.json"]
-        if video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
-                                    cfg.robot.control_dt):
+        if opts.video and render_or_warn(out / "final_policy.mp4", env.robot.mj_model, np.asarray(eps.qpos[0, 0]),
+                                         cfg.robot.control_dt):
             files.append("final_policy.mp4")
-        summary = {"algo": algo, "task": cfg.task.name, "tg": cfg.tg.enabled, "seeds": seeds, "steps": steps,
+        summary = {"algo": algo, "task": cfg.task.name, "tg": cfg.tg.enabled, "seeds": seeds, "steps": self.total,
                    "env_steps": max(r["env_steps"] for r in rows) if rows else 0, "wall_s": round(wall, 1),
-                   "final": {"episodes_per_seed": final_episodes,
+                   "final": {"episodes_per_seed": self.final_episodes,
                              "return": _round(m["fall_return"].mean()), "task_return": _round(m["return"].mean()),
                              "mean_speed_const": _round(m["mean_speed_const"].mean()),
                              "falls": int(m["fell"].sum()),
                              "return_per_seed": [_round(v) for v in m["fall_return"].mean(1)]},
                    "files": files}
         results.write_json(out / "summary.json", summary)
-    return summary
+        return summary
+
+
+def run(cfg: Config, algo: str, steps: int, seeds: int, opts: host.Options, final_episodes: int = 4) -> dict:
+    """Train `seeds` policies one after another through the host loop. Writes metrics.jsonl (one row
+    per evaluation), checkpoints/, learning_curve.png, rollout_latest.npz, final_policy.mp4 and
+    summary.json into opts.out; returns the summary."""
+    return host.run(BaselineJob(cfg, algo, steps, seeds, opts.seed, final_episodes), opts).output
 
 
 def _round(x) -> float:
@@ -277,13 +279,13 @@ def _stack_template(template, n: int):
 
 def is_policy(path) -> bool:
     """Whether `path` (a run folder or its checkpoints/) holds a `baseline` policy checkpoint."""
+    meta = checkpoint.load_meta(checkpoint.checkpoint_dir(path))[2]
+    return meta is not None and meta.kind == "policy"
 
-    return "policy" in checkpoint.load_meta(checkpoint.checkpoint_dir(path))[2]
 
-
-def _refuse_unless_policy(ckpt: Path, meta: dict) -> None:
+def _refuse_unless_policy(ckpt: Path, meta) -> None:
     """Refuses a model checkpoint."""
-    if "policy" not in meta:
+    if meta is None or meta.kind != "policy":
         raise checkpoint.CheckpointError(f"{ckpt} is a model checkpoint (mjx-mbrl train), not a policy checkpoint "
                                          f"(mjx-mbrl baseline)")
 
@@ -292,7 +294,7 @@ def policy_source(path, task: str, seeds: int, keys, overrides=()):
     """A `baseline` policy checkpoint for `run.zeroshot.zero_shot`: each evaluation seed k runs
     training seed k mod N's policy on `task`."""
     cfg, algo, stacked, meta = load_policy(path, list(overrides) + [f"task.name={task}"])
-    n_train = meta["seeds"]
+    n_train = meta.done
     params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], stacked)
     env = make_env(cfg)
     return cfg, lambda: evaluate(cfg, algo, env, params, keys), env.robot.mj_model, f"the {algo.upper()} policy", n_train
@@ -306,10 +308,10 @@ def load_policy(path, overrides=()):
 
     def template_for(step, trained, meta):
         _refuse_unless_policy(ckpt, meta)
-        return _stack_template(params_template(trained, meta["policy"]["algo"], make_env(trained)), step)
+        return _stack_template(params_template(trained, meta.ident["algo"], make_env(trained)), meta.done)
 
     _, trained, meta, params = checkpoint.load(ckpt, template_for)
-    algo = meta["policy"]["algo"]
+    algo = meta.ident["algo"]
     cfg = trained.override(list(overrides)).validate()
     env, env0 = make_env(cfg), make_env(trained)
     if (env.observation_size, env.action_size) != (env0.observation_size, env0.action_size):

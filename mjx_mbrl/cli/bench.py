@@ -182,34 +182,33 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
 
     import numpy as np
 
-    from mjx_mbrl.io import checkpoint, results
     from mjx_mbrl.learn import loop
-    from mjx_mbrl.run.runner import Runner, seed_keys, seed_knobs
+    from mjx_mbrl.run import host
+    from mjx_mbrl.run.runner import LearnJob, seed_keys, seed_knobs
 
     directory = Path(directory)
     shutil.rmtree(directory, ignore_errors=True)
-    directory.mkdir(parents=True)
     t0 = time.perf_counter()
-    runner = Runner(cfg, seeds)
-    rs = jax.block_until_ready(runner.init(seed_keys(0, seeds), seed_knobs(cfg, seeds)))
-    if ahead:
-        runner.compile_ahead(rs)
-    setup = time.perf_counter() - t0
-    calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
-    io, rows = [], []
-    for i, kind in enumerate(loop.phases(cfg)):
-        t0 = time.perf_counter()
-        rs, out = getattr(runner, kind)(rs)
-        jax.block_until_ready((rs, out))
-        calls[kind].append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        if kind != "train":
-            rows = results.episode_rows(runner.metrics(out), out.length, 0, np.zeros(seeds), kind)
-            results.save_rollout(directory, out, 0, cfg.robot)
-            results.write_jsonl(directory / "metrics.jsonl", rows)
-        checkpoint.save(directory / "checkpoints", i + 1, rs, cfg, {})
-        io.append(time.perf_counter() - t0)
+    job = LearnJob(cfg, seed_keys(0, seeds), seed_knobs(cfg, seeds), [{"seed": s} for s in range(seeds)])
+    if not ahead:
+        job.prepare = lambda rs: None
+    init = job.init
+    job.init = lambda: jax.block_until_ready(init())
+    prepare = job.prepare
+    setup_s = []
+
+    def timed_prepare(rs):  # the setup: building the phases, the first state and the compiles started ahead
+        prepare(rs)
+        setup_s.append(time.perf_counter() - t0)
+    job.prepare = timed_prepare
+    res = host.run(job, host.Options(directory, progress=False, video=False))
     shutil.rmtree(directory, ignore_errors=True)
+    setup = setup_s[0]
+    calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
+    for tm in res.timings:
+        calls[tm["step"]].append(tm["run_s"])
+    io = [tm["io_s"] for tm in res.timings]
+    rows = res.rows
 
     def phase(name):
         c = calls[name]
@@ -223,7 +222,7 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     sim = bench_step(cfg, batch, cfg.mpc.replan_every * cycles, repeats=2)
     collect_later = phase("collect")["later_s"]
     plan_s = cycles * plan["median_ms"] / 1e3
-    last = [r for r in rows if r["episode"] == rows[-1]["episode"]]  # the last phase's last episode
+    last = [r for r in rows if r["episode"] == rows[-1]["episode"]]  # the last episode
     return {"bench": "protocol", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "phases": len(loop.phases(cfg)), "compile_ahead": ahead,
             "rollout": cfg.cem.rollout, "setup_s": round(setup, 2),

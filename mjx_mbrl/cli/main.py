@@ -8,6 +8,7 @@ from pathlib import Path
 
 from mjx_mbrl.io.checkpoint import CheckpointError
 from mjx_mbrl.core.config import PRESETS, ConfigError
+from mjx_mbrl.run.fields import fields_help
 
 
 def _int_list(text: str) -> list[int]:
@@ -92,6 +93,8 @@ def _train_args(sub) -> None:
     t.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     t.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--tensorboard", action="store_true",
+                    help="also write the metrics rows as TensorBoard scalars (OUT/tensorboard/<run>/)")
     t.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a config field, e.g. --set cem.horizon=50 (repeatable)")
     t.add_argument("--robot", choices=["mjx", "pybullet"], default="mjx",
@@ -176,6 +179,8 @@ def _baseline_args(sub) -> None:
     bl.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     bl.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
     bl.add_argument("--no-progress", action="store_true", help="no progress bar")
+    bl.add_argument("--tensorboard", action="store_true",
+                    help="also write the metrics rows as TensorBoard scalars (OUT/tensorboard/<run>/)")
     bl.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                     help="override a config field, e.g. --set ppo.num_envs=2048 or --set tg.enabled=false "
                          "(the raw-motor variant: 8 leg-pose commands, no TG) (repeatable)")
@@ -190,17 +195,7 @@ def _sweep_args(sub) -> None:
                     "  --kind planner   one trained model (--checkpoint from `train`), --episodes evaluation\n"
                     "                   episodes per setting and seed (Table 1)\n"
                     "  --kind learning  the whole learning run per setting and seed (Fig. 6a; from --preset)\n"
-                    "Sweepable fields (alias or config name):\n"
-                    "  n = model.multi_step    loss steps (1: single-step loss)  [learning only]\n"
-                    "  gamma = cem.gamma       CEM noise smoothing in [0, 1)\n"
-                    "  horizon = cem.horizon   CEM horizon in control steps (6 ms each: 75 = 450 ms)\n"
-                    "  iterations = cem.iterations\n"
-                    "  mode = mpc.mode         ideal | sync | async\n"
-                    "  tg = tg.enabled         true | false (false: plan leg poses directly) [learning only]\n"
-                    "  obs_delay = sim.obs_delay      observation delay, control steps (rough simulator)\n"
-                    "  motor_model = sim.motor_model  true | false: DC-motor torque-speed limits\n"
-                    "  noise_vel = sim.noise_vel, noise_rpy = sim.noise_rpy, noise_motor = sim.noise_motor\n"
-                    "                          observation noise std (m/s, rad, rad)\n"
+                    "Sweepable fields (alias or config name):\n" + fields_help() + "\n"
                     "Writes results.csv (one row per setting and seed), summary.csv (mean, std over seeds),\n"
                     "table.md (Table 1 layout), summary.json and PNGs (learning_curves.png, and where the\n"
                     "grid varies them fig6b_open_loop.png, fig6c_speed_tracking.png, fig6d_swing.png).\n"
@@ -223,6 +218,8 @@ def _sweep_args(sub) -> None:
                    help="compile one graph per distinct (horizon, iterations, n) instead of padding to the largest")
     w.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.add_argument("--tensorboard", action="store_true",
+                    help="also write the metrics rows as TensorBoard scalars (OUT/tensorboard/<run>/)")
     _distributed_args(w)
 
 
@@ -375,7 +372,7 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
         if args.verb == "sweep":
             return _sweep(args, on_saved)
         if args.verb == "baseline":
-            return _baseline(args)
+            return _baseline(args, on_saved)
         if args.verb == "bench":
             return _bench(args)
         if args.verb == "drive":
@@ -390,6 +387,15 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
         print(f"mjx-mbrl: {e.strerror or e}{f': {e.filename}' if e.filename else ''}", file=sys.stderr)
         return 1
     return 1
+
+
+def _options(args, on_saved=None, out=None):
+    """The host loop's options from the common flags."""
+    from mjx_mbrl.run.host import Options
+
+    return Options(Path(out or args.out), resume=getattr(args, "resume", False),
+                   progress=not getattr(args, "no_progress", False), video=not getattr(args, "no_video", False),
+                   seed=args.seed, on_saved=on_saved, tensorboard=getattr(args, "tensorboard", False))
 
 
 def _zero_shot(args) -> int:
@@ -419,8 +425,8 @@ def _sweep(args, on_saved=None) -> int:
             print("mjx-mbrl: --kind planner needs --checkpoint (a train --out folder)", file=sys.stderr)
             return 2
         grid = sweep.parse_grid(trained_config(args.checkpoint, args.set), args.grid, "planner", args.each)
-        result = sweep.planner(grid, args.checkpoint, args.seeds, args.episodes, args.out, args.resume,
-                               not args.no_progress, not args.no_pad, args.seed, on_saved)
+        result = sweep.planner(grid, args.checkpoint, args.seeds, args.episodes, _options(args, on_saved),
+                               pad=not args.no_pad)
     else:
         from mjx_mbrl.core.config import preset
 
@@ -428,8 +434,7 @@ def _sweep(args, on_saved=None) -> int:
             print("mjx-mbrl: --kind learning trains from scratch; --checkpoint is for --kind planner", file=sys.stderr)
             return 2
         grid = sweep.parse_grid(preset(args.preset).override(args.set).validate(), args.grid, "learning", args.each)
-        result = sweep.learning(grid, args.seeds, args.out, args.resume, not args.no_progress, not args.no_pad,
-                                args.seed, on_saved)
+        result = sweep.learning(grid, args.seeds, _options(args, on_saved), pad=not args.no_pad)
     from mjx_mbrl.core.devices import is_primary
 
     if is_primary():
@@ -439,14 +444,13 @@ def _sweep(args, on_saved=None) -> int:
     return 0
 
 
-def _baseline(args) -> int:
+def _baseline(args, on_saved=None) -> int:
     from mjx_mbrl.baselines import brax_train as baselines
     from mjx_mbrl.core.config import preset
 
     cfg = preset(args.preset).override(args.set + ([f"task.name={args.task}"] if args.task else [])).validate()
     out = args.out or Path(f"runs/baseline_{args.algo}")
-    summary = baselines.run(cfg, args.algo, args.steps, args.seeds, out, resume=args.resume,
-                            progress=not args.no_progress, video=not args.no_video, seed0=args.seed)
+    summary = baselines.run(cfg, args.algo, args.steps, args.seeds, _options(args, on_saved, out))
     print(_dumps({"out": str(out), **summary}))
     return 0
 
@@ -479,8 +483,8 @@ def _train(args, on_saved=None) -> int:
     if args.robot == "pybullet":
         from mjx_mbrl.run import external, hostenv
 
-        if args.seeds != 1 or args.resume:
-            print("mjx-mbrl: --robot pybullet runs one seed and does not resume yet", file=sys.stderr)
+        if args.seeds != 1:
+            print("mjx-mbrl: --robot pybullet runs one seed", file=sys.stderr)
             return 2
         if args.distributed or args.coordinator:
             print("mjx-mbrl: --robot pybullet runs in one process", file=sys.stderr)
@@ -490,10 +494,9 @@ def _train(args, on_saved=None) -> int:
         except (ImportError, ValueError) as e:
             print(f"mjx-mbrl: {e}", file=sys.stderr)
             return 2
-        rows = external.learn(cfg, env, args.out, args.seed, progress=not args.no_progress)
+        rows = external.learn(cfg, env, _options(args, on_saved))
     else:
-        rows = run(cfg, args.seeds, args.out, resume=args.resume, progress=not args.no_progress,
-                   video=not args.no_video, seed0=args.seed, on_saved=on_saved)
+        rows = run(cfg, args.seeds, _options(args, on_saved))
     from mjx_mbrl.core.devices import is_primary
 
     if not is_primary():

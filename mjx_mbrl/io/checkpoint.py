@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -35,6 +36,45 @@ class CheckpointError(RuntimeError):
 
 class Damaged(CheckpointError):
     """A step whose files are incomplete, unreadable or do not match their checksums."""
+
+
+KINDS = ("model", "policy", "planner-sweep")
+
+
+@dataclass(frozen=True)
+class RunMeta:
+    """What a checkpoint step says of its run besides the config: written by the host loop
+    (run/host.py) alone, read by resume, load_run, zero-shot, sweep --checkpoint and restore."""
+
+    kind: str  # one of KINDS: a learned model's runs (train, learning sweep), Brax policies, a planner sweep
+    done: int  # host-loop steps done (phases, seeds, or (group, episode) batches)
+    steps: list = field(default_factory=list)  # every step's name, in order
+    rows: list = field(default_factory=list)  # the metrics rows so far (metrics.jsonl)
+    runs: int = 0  # runs in the checkpoint's batch (seeds, or settings x seeds; a policy run: seeds done)
+    labels: list = field(default_factory=list)  # labels[b] heads run b's rows
+    ident: dict = field(default_factory=dict)  # besides the config, what a resumed run must match
+    robot: str = "mjx"  # the robot the data came from (mjx, or the host robot's class)
+    prior: dict | None = None  # train --init-from: the run the model started from
+    batch: dict | None = None  # devices.Batch.meta(): how the batch is stored over processes
+    extra: dict = field(default_factory=dict)  # the job's own counters (a planner sweep's wall time)
+
+    def __post_init__(self):
+        if self.kind not in KINDS:
+            raise ValueError(f"RunMeta.kind: unknown {self.kind!r}")
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, d: dict) -> "RunMeta":
+        if "kind" not in d:  # written before the typed record (2026-12-17): translate its keys
+            policy = d.get("policy")
+            d = {"kind": "policy" if policy else "model", "done": d.get("next_phase", d.get("seeds", 0)),
+                 "steps": d.get("phases", []), "rows": d.get("rows", []), "runs": d.get("seeds", 0),
+                 "labels": d.get("labels", []), "ident": {**(policy or {}), **({"keys": d["keys"]} if "keys" in d else {})},
+                 "robot": d.get("robot", "mjx"), "batch": d.get("batch")}
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})
 
 
 def _ocp():
@@ -69,10 +109,10 @@ def _digests(tree) -> dict[str, str]:
     return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(devices.host(tree))}
 
 
-def save(directory, step: int, tree: Any, cfg: Config, meta: dict | None = None) -> None:
+def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None) -> None:
     """Write `tree` (a pytree of arrays), {config, **meta} and their checksums as checkpoint `step`."""
     ocp = _ocp()
-    payload = json.loads(json.dumps({"config": cfg.to_dict(), **(meta or {})}))  # as it will read back
+    payload = json.loads(json.dumps({"config": cfg.to_dict(), **(meta.to_json() if meta else {})}))  # as it reads back
     integrity = {"arrays": _digests(tree), "meta": _digest_json(payload)}
     mngr = _manager(directory, create=True)
     try:
@@ -122,7 +162,7 @@ def _ocp_restore(mngr, step, **items):
     return mngr.restore(step, args=_ocp().args.Composite(**items))
 
 
-def load_meta(directory, step: int | None = None) -> tuple[int, Config, dict]:
+def load_meta(directory, step: int | None = None) -> tuple[int, Config, RunMeta]:
     """(step, config, meta) of checkpoint `step`; by default of the newest step whose meta is intact
     (a run's config is the same in all its steps). Damaged if that step's meta is not."""
     directory = Path(directory)
@@ -146,7 +186,7 @@ def load_meta(directory, step: int | None = None) -> tuple[int, Config, dict]:
         cfg = Config.from_dict(meta.pop("config"))
     finally:
         mngr.close()
-    return step, cfg, meta
+    return step, cfg, RunMeta.from_json(meta) if meta else None
 
 
 def restore(directory, template: Any, step: int | None = None, cfg: Config | None = None) -> Any:
@@ -241,11 +281,11 @@ def _dropping_orbax_reads(hook):
 class Loaded(NamedTuple):
     step: int
     cfg: Config
-    meta: dict
+    meta: RunMeta
     tree: Any
 
 
-def load(directory, template_for: Callable[[int, Config, dict], Any], cfg: Config | None = None) -> Loaded:
+def load(directory, template_for: Callable[[int, Config, RunMeta], Any], cfg: Config | None = None) -> Loaded:
     """The newest intact step, restored into `template_for(step, its config, its meta)` (which may
     raise CheckpointError to refuse the run; that ends the search). Damaged newer steps are skipped
     with one line on stderr that names them and the step used; no intact step is a CheckpointError."""

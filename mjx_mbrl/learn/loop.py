@@ -122,7 +122,7 @@ def init_run(cfg: Config, model, key, kn: Knobs) -> RunState:
         episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=kn)
 
 
-def _add(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
+def add_episodes(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
     """Episodes into the buffer, each observed transition paired with the action that produced
     it when the learner takes its observations to lag by `obs_delay` (model.obs_delay) steps."""
     from mjx_mbrl.model import buffer
@@ -134,15 +134,16 @@ def _add(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
                       env_steps=rs.env_steps + jnp.sum(eps.length))
 
 
-def _episode_keys(rs: RunState, n: int):
-    # one stream per episode index, so that results do not depend on how phases are batched
+def episode_keys(rs: RunState, n: int):
+    """(n, 2): the keys of the next n episodes, one stream per episode index, so that results do not
+    depend on how phases are batched, nor on which robot (MJX in the graph, a host robot) runs them."""
     return jax.vmap(lambda i: jax.random.fold_in(rs.key, i))(rs.episodes + jnp.arange(n))
 
 
 def explore_phase(robot: Robot, cfg: Config, rs: RunState):
     """Initial exploration episodes (vmapped); returns (state, episodes)."""
-    eps = jax.vmap(lambda k: explore_episode(robot, cfg, k, rs.knobs))(_episode_keys(rs, cfg.explore.episodes))
-    return _add(rs, eps, cfg.model.obs_delay), eps
+    eps = jax.vmap(lambda k: explore_episode(robot, cfg, k, rs.knobs))(episode_keys(rs, cfg.explore.episodes))
+    return add_episodes(rs, eps, cfg.model.obs_delay), eps
 
 
 def train_phase(model, cfg: Config, rs: RunState):
@@ -163,9 +164,9 @@ def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs):
 def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
     """One round of MPC episodes with the current best model (vmapped: the model is fixed within a
     round); returns (state, episodes, planner results)."""
-    eps, res = model_episodes(robot, model, cfg, rs.train.best, _episode_keys(rs, cfg.loop.episodes_per_round),
+    eps, res = model_episodes(robot, model, cfg, rs.train.best, episode_keys(rs, cfg.loop.episodes_per_round),
                               rs.knobs)
-    return _add(rs, eps, cfg.model.obs_delay), eps, res
+    return add_episodes(rs, eps, cfg.model.obs_delay), eps, res
 
 
 def episode_metrics(cfg: Config, ep: Episode) -> dict:

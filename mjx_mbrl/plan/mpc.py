@@ -54,6 +54,34 @@ def mode_index(name: str) -> jax.Array:
 IDEAL, SYNC, ASYNC = (MPC_MODES.index(m) for m in ("ideal", "sync", "async"))
 
 
+def plan_start(step: Callable, observed, recent, queue, mode, valid=None):
+    """Where a cycle's plan starts. `observed` (the planner's view of the env) shows step t - D:
+    catch it up through `recent` (D, A), the actions executed since; in async mode, predict the
+    state at t + L through `queue` (L, A), the actions that execute while the plan is computed
+    (only its first `valid` rows, when given: a host queue padded to its longest). Other modes
+    plan from the caught-up observation."""
+    if recent.shape[0]:
+        observed = rollout(step, observed, recent)[0]
+    if valid is None:
+        predicted = rollout(step, observed, queue)[0]
+    else:
+        def masked(s, x):
+            i, a = x
+            return jax.tree.map(lambda new, old: jnp.where(i < valid, new, old), step(s, a), s)
+        predicted = rollout(masked, observed, (jnp.arange(queue.shape[0]), queue))[0]
+    return jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
+
+
+def plan_cycle(planner: cem.CEM, ps: cem.PlannerState, observed, recent, queue, kn: cem.Knobs, mode, replan_every: int,
+               valid=None):
+    """One MPC cycle's planning, the same in the graph (`episode`) and on the host (run/realtime.py):
+    the plan's start (`plan_start`), the plan, and the planner state warm-started for the cycle
+    `replan_every` steps later. Returns (next planner state, plan (H, A))."""
+    start = plan_start(planner.step, observed, recent, queue, mode, valid)
+    ps, res = planner.plan(ps, start, kn)
+    return planner.warm_start(ps, replan_every, kn.horizon), res.mean
+
+
 def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: cem.PlannerState, steps: int,
             initial_actions, kn: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
     """Run `steps` control steps of MPC on the environment.
@@ -69,13 +97,7 @@ def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: 
 
     def cycle(carry, c):
         env, queue, ps, recent = carry
-        observed = ctrl.observe(env)
-        if D:  # the observation shows step t - D: catch up with the D actions executed since
-            observed = rollout(planner.step, observed, recent)[0]
-        predicted = rollout(planner.step, observed, queue)[0]
-        start = jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
-        ps, res = planner.plan(ps, start, kn)
-        plan = res.mean
+        ps, plan = plan_cycle(planner, ps, ctrl.observe(env), recent, queue, kn, mode, K)
         executed = jnp.where(mode == IDEAL, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
 
         def env_record(s, a):
@@ -83,7 +105,7 @@ def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: 
 
         env, (rec, rew) = rollout(env_step, env, executed, env_record)
         recent = jnp.concatenate([recent, executed], 0)[executed.shape[0]:]
-        return (env, plan[K - L: K], planner.warm_start(ps, K, kn.horizon), recent), (rec, executed, rew)
+        return (env, plan[K - L: K], ps, recent), (rec, executed, rew)
 
     initial_actions = jnp.asarray(initial_actions)
     init = (env0, initial_actions[D: D + L], ps0, initial_actions[:D])

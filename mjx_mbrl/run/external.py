@@ -18,7 +18,7 @@ import numpy as np
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
-from mjx_mbrl.run import realtime
+from mjx_mbrl.run import host, realtime
 from mjx_mbrl.core.config import Config
 
 
@@ -32,9 +32,9 @@ def episode_from_log(cfg: Config, first_obs, first_true, actions, obs, true_obs,
                         qpos=np.zeros((T + 1, 1), np.float32), command=np.zeros((T, 8), np.float32))
 
 
-def explore_episode(env, cfg: Config, key) -> loop.Episode:
+def explore_episode(env, cfg: Config, key, use_tg: bool) -> loop.Episode:
     k_reset, k_act = jax.random.split(key)
-    actions = np.asarray(loop.exploration_actions(k_act, cfg, cfg.episode_steps, True))
+    actions = np.asarray(loop.exploration_actions(k_act, cfg, cfg.episode_steps, use_tg))
     obs0, info0 = env.reset(seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)))
     seen, true = [], []
     fell = False
@@ -75,49 +75,69 @@ def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episod
     return episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true, fell)
 
 
-def learn(cfg: Config, env, out: Path, seed: int = 0, progress: bool = True) -> list[dict]:
-    """The protocol of loop.phases(cfg) on `env`; metrics.jsonl and a checkpoint per phase in `out`."""
-    out = Path(out)
-    if checkpoint.latest_step(out / "checkpoints") is not None:
-        raise checkpoint.CheckpointError(f"{out / 'checkpoints'} already holds a run; choose another --out "
-                                         "(--robot pybullet does not resume yet)")
-    model = dynamics.build(cfg)
-    kn = loop.knobs(cfg)
-    rs = jax.jit(lambda k: loop.init_run(cfg, model, k, kn))(jax.random.PRNGKey(seed))
-    train = jax.jit(lambda r: loop.train_phase(model, cfg, r)[0])
-    add = jax.jit(lambda r, e: loop._add(r, e, cfg.model.obs_delay))
-    metrics = jax.jit(jax.vmap(lambda e: loop.episode_metrics(cfg, e)))
-    planner = realtime.Planner(cfg, model, rs.train.best)
-    rows: list[dict] = []
-    plan = loop.phases(cfg)
-    bar = results.progress_bar(len(plan), 0, progress)
-    with results.exclusive(out):
-        for i, kind in enumerate(plan):
-            t0 = time.perf_counter()
-            bar.set_description(f"{kind:>7} (episodes {int(rs.episodes)}/{cfg.loop.total_episodes})")
-            if kind == "train":
-                rs = train(rs)
-            else:
-                n = cfg.explore.episodes if kind == "explore" else cfg.loop.episodes_per_round
-                keys = jax.random.split(jax.random.fold_in(rs.key, int(rs.episodes)), n)
-                planner.params = rs.train.best
-                eps = [explore_episode(env, cfg, k) if kind == "explore" else mpc_episode(env, planner, cfg, k)
-                       for k in keys]
-                batch = jax.tree.map(lambda *x: jnp.stack(x), *eps)
-                first, before = int(rs.episodes), int(rs.env_steps)
-                rs = add(rs, batch)
-                rows += results.episode_rows(jax.tree.map(lambda x: x[None], metrics(batch)), batch.length[None],
-                                             first, np.array([before]), kind)
-                results.write_jsonl(out / "metrics.jsonl", rows)
-            jax.block_until_ready(rs)
-            checkpoint.save(out / "checkpoints", i + 1, jax.tree.map(lambda x: x[None], rs), cfg,
-                            {"next_phase": i + 1, "rows": rows, "seeds": 1, "labels": [{"seed": 0}], "phases": plan,
-                             "robot": type(env).__name__})
-            bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s")
-            bar.update(1)
-    bar.close()
-    print(f"learned on {type(env).__name__}: {len(rows)} episodes", file=sys.stderr)
-    return rows
+class HostRobotJob(host.Job):
+    """The protocol of loop.phases(cfg) on a host robot `env` (one run): the in-graph learner's
+    own pieces (loop.init_run, loop.add_episodes, loop.train_phase, loop.episode_keys, the TG
+    switch), with its episodes stepped from Python."""
+
+    kind = "model"
+
+    def __init__(self, cfg: Config, env, seed: int = 0):
+        self.cfg, self.env = cfg, env
+        self.model = dynamics.build(cfg)
+        self.kn = loop.knobs(cfg)
+        self.key = jax.random.PRNGKey(seed)
+        self.steps, self.labels = loop.phases(cfg), [{"seed": 0}]
+        self.ident = {"keys": [np.asarray(self.key).tolist()]}
+        self.robot = type(env).__name__
+        self._init = jax.jit(lambda k: loop.init_run(cfg, self.model, k, self.kn))
+        self._train = jax.jit(lambda r: loop.train_phase(self.model, cfg, r)[0])
+        self._add = jax.jit(lambda r, e: loop.add_episodes(r, e, cfg.model.obs_delay))
+        self._keys = jax.jit(loop.episode_keys, static_argnums=1)
+        self._metrics = jax.jit(jax.vmap(lambda e: loop.episode_metrics(cfg, e)))
+        self.planner = None
+
+    def init(self):
+        return self._init(self.key)
+
+    def template(self, done, meta):
+        return jax.tree.map(lambda x: jax.ShapeDtypeStruct((1,) + x.shape, x.dtype), jax.eval_shape(self._init, self.key))
+
+    def stored(self, rs):
+        return jax.tree.map(lambda x: x[None], rs)
+
+    def restored(self, tree, meta):
+        return jax.tree.map(lambda x: x[0], tree)
+
+    def prepare(self, rs) -> None:
+        self.planner = realtime.Planner(self.cfg, self.model, rs.train.best, use_tg=self.cfg.tg.enabled)
+
+    def describe(self, i, rs) -> str:
+        return f"{self.steps[i]:>7} (episodes {int(rs.episodes)}/{self.cfg.loop.total_episodes})"
+
+    def step(self, i, rs, emit):
+        kind, cfg = self.steps[i], self.cfg
+        if kind == "train":
+            return self._train(rs), [], ""
+        n = cfg.explore.episodes if kind == "explore" else cfg.loop.episodes_per_round
+        self.planner.params = rs.train.best
+        use_tg = bool(cfg.tg.enabled)
+        eps = [explore_episode(self.env, cfg, k, use_tg) if kind == "explore" else mpc_episode(self.env, self.planner, cfg, k)
+               for k in self._keys(rs, n)]
+        batch = jax.tree.map(lambda *x: jnp.stack(x), *eps)
+        first, before = int(rs.episodes), int(rs.env_steps)
+        rs = self._add(rs, batch)
+        rows = results.episode_rows(jax.tree.map(lambda x: x[None], self._metrics(batch)), batch.length[None],
+                                    first, np.array([before]), kind)
+        return rs, rows, f"speed(m/s)={[r['mean_speed_const'] for r in rows]}"
+
+    def finish(self, res, opts) -> None:
+        print(f"learned on {self.robot}: {len(res.rows)} episodes", file=sys.stderr)
+
+
+def learn(cfg: Config, env, opts: host.Options) -> list[dict]:
+    """The learning protocol on `env`: metrics.jsonl and a checkpoint per phase in opts.out; resumable."""
+    return host.run(HostRobotJob(cfg, env, opts.seed), opts).rows
 
 
 def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:

@@ -26,7 +26,8 @@ from mjx_mbrl.sim.robot import Robot
 class MjxMinitaur(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, cfg: Config, use_tg: bool = True):
+    def __init__(self, cfg: Config, use_tg: bool | None = None):
+        use_tg = cfg.tg.enabled if use_tg is None else use_tg  # by default as the config says
         self.cfg, self.dt = cfg, cfg.robot.control_dt
         self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
         kn = loop.knobs(cfg)
@@ -131,8 +132,9 @@ class PyBulletMinitaur(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, cfg: Config, use_tg: bool = True, accurate_motor_model: bool = True,
+    def __init__(self, cfg: Config, use_tg: bool | None = None, accurate_motor_model: bool = True,
                  time_step: float = 0.001):
+        use_tg = cfg.tg.enabled if use_tg is None else use_tg  # by default as the config says
         import pybullet
         import pybullet_data
         from pybullet_utils import bullet_client

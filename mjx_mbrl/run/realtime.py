@@ -53,19 +53,19 @@ class Log:
 
 
 class Planner:
-    """The learned model's CEM planner for a host loop: `replan(history (F, 18), t, queue (L, 12))`
-    -> the plan (H, 12) from the state predicted for step t + L. `params` (the model's weights) can
+    """The learned model's CEM planner for a host loop: `replan(history (F, 18), t, queue (D + L, 12))`
+    -> the plan (H, 12) from the state predicted for step t + D + L (mpc.plan_cycle, as in the graph). `params` (the model's weights) can
     be replaced between plans, and L can change, without a new compile."""
 
-    def __init__(self, cfg, model, params, use_tg: bool = True, key=None):
+    def __init__(self, cfg, model, params, use_tg: bool | None = None, key=None):
         import jax
         import jax.numpy as jnp
 
-        from mjx_mbrl.plan import cem, controllers
+        from mjx_mbrl.plan import cem, controllers, mpc
         from mjx_mbrl.sim import tg
-        from mjx_mbrl.core.rollout import rollout
 
         self.cfg, self.params = cfg, params
+        use_tg = cfg.tg.enabled if use_tg is None else use_tg  # by default as the config says
         low, high = tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg))
         kn = cem.knobs(cfg.cem)
         self.nominal = np.asarray(tg.nominal_action(cfg.tg))
@@ -78,22 +78,22 @@ class Planner:
 
         self.max_latency = cfg.cem.horizon - cfg.mpc.replan_every  # a plan must outlast its cycle
 
+        delay = cfg.model.obs_delay  # the first `delay` queue rows: actions since the late observation
+        self.delay = delay
+
         @jax.jit
         def replan(ps, params, history, t, queue, n):
+            # the queue is padded to max_latency rows; its rows from n on are skipped
             planner = make(params)
-
-            def step(s, x):  # the queue is padded to max_latency rows; rows from n on are skipped
-                i, a = x
-                return jax.tree.map(lambda new, old: jnp.where(i < n, new, old), planner.step(s, a), s)
-            start = rollout(step, controllers.ModelState(history, t), (jnp.arange(self.max_latency), queue))[0]
-            ps, res = planner.plan(ps, start, kn)
-            return planner.warm_start(ps, cfg.mpc.replan_every, kn.horizon), res.mean
+            return mpc.plan_cycle(planner, ps, controllers.ModelState(history, t), queue[:delay], queue[delay:], kn,
+                                  mpc.ASYNC, cfg.mpc.replan_every, valid=n - delay)
 
         self._replan = replan
 
     def replan(self, history, t: int, queue) -> np.ndarray:
-        """queue: (L, 12) the actions that run before the plan lands, L <= max_latency (one compile
-        for every L)."""
+        """history: the newest observations, of step t; queue: (D + L, 12), the D = model.obs_delay
+        actions applied since step t (the observation's lag), then the L that run before the plan
+        lands; D + L <= max_latency (one compile for every L). The cycle is mpc.plan_cycle's."""
         import jax.numpy as jnp
 
         queue = np.asarray(queue, np.float32).reshape(-1, 12)

@@ -9,8 +9,6 @@ uninterrupted one.
 from __future__ import annotations
 
 import functools
-import sys
-import time
 from pathlib import Path
 
 import jax
@@ -18,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.run import host
 from mjx_mbrl.core import devices
 from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
@@ -80,87 +79,71 @@ def seed_knobs(cfg: Config, seeds: int) -> loop.Knobs:
     return jax.tree.map(lambda x: jnp.broadcast_to(x, (seeds,) + x.shape), loop.knobs(cfg))
 
 
-def run(cfg: Config, seeds: int, out: Path, resume: bool = False, progress: bool = True, video: bool = True,
-        seed0: int = 0, on_saved=None) -> list[dict]:
-    """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl).
-    on_saved(phases done), if given, is called after each phase's checkpoint and metrics are written."""
-    kn = seed_knobs(cfg, seeds)
-    labels = [{"seed": s} for s in range(seeds)]
-    with results.exclusive(out):
-        runner, _, rows = learn(cfg, seed_keys(seed0, seeds), kn, labels, Path(out), resume, progress,
-                                on_saved=on_saved)
-        if devices.is_primary():
-            _results(cfg, runner, Path(out), rows, video)
-    return rows
+class LearnJob(host.Job):
+    """The learning loop's phases (loop.phases) for a batch of runs: keys (B,), knobs (B, ...);
+    labels[b] names run b in the metrics rows."""
 
+    kind = "model"
 
-def learn(cfg: Config, keys, kn: loop.Knobs, labels: list[dict], out: Path, resume: bool = False,
-          progress: bool = True, desc: str = "", on_saved=None):
-    """Every phase of the learning loop for a batch of runs (keys (B,), knobs (B, ...)); labels[b]
-    names run b in the metrics rows. Checkpoints after every phase into out/checkpoints;
-    resume=True continues from the last one; on_saved(phases done) after each. Returns (runner,
-    final RunStates, rows)."""
-    ckpt_dir = out / "checkpoints"
-    plan = loop.phases(cfg)
-    runner = Runner.cached(cfg, len(labels))
-    rows: list[dict] = []
-    start = 0
-    key_list = np.asarray(keys).tolist()  # the runs' keys: another --seed gives other keys
-    if resume and checkpoint.latest_step(ckpt_dir) is not None:
-        def template_for(step, saved_cfg, meta):
-            changed = saved_cfg.differences(cfg)
-            if changed:
-                raise checkpoint.CheckpointError(
-                    f"{ckpt_dir} was written with another config ({', '.join(changed)} differ); rerun without "
-                    f"--resume or with the same arguments")
-            if meta.get("labels") != labels or meta.get("keys", key_list) != key_list:
-                raise checkpoint.CheckpointError(
-                    f"{ckpt_dir} was written for other runs (grid, seed count or --seed); rerun without "
-                    f"--resume or with the same arguments")
-            return runner.template()
+    def __init__(self, cfg: Config, keys, kn: loop.Knobs, labels: list[dict], desc: str = ""):
+        self.cfg, self.kn, self.labels, self.desc = cfg, kn, labels, desc
+        self.keys = keys
+        self.steps = loop.phases(cfg)
+        self.ident = {"keys": np.asarray(keys).tolist()}  # the runs' keys: another --seed gives other keys
+        self.runner = Runner.cached(cfg, len(labels))
+        self.out: Path | None = None  # where rollouts go: set by learn()
+        self.figures = False  # at the end: learning curve, Fig. 4b/4c plots and the video (train)
 
-        step, _, meta, rs = checkpoint.load(ckpt_dir, template_for, cfg)
-        checkpoint.set_aside(ckpt_dir, step)
-        rows, start = meta["rows"], meta["next_phase"]
-        results.write_jsonl(out / "metrics.jsonl", rows)  # the kill may have come between checkpoint and metrics
-        print(f"resuming after phase {start}/{len(plan)} ({plan[start - 1]})", file=sys.stderr)
-    elif ckpt_dir.exists() and checkpoint.latest_step(ckpt_dir) is not None:
-        raise checkpoint.CheckpointError(f"{ckpt_dir} already holds a run: pass --resume to continue it, "
-                                         f"or choose another --out")
-    else:
-        rs = runner.init(keys, kn)
-    out.mkdir(parents=True, exist_ok=True)
-    runner.compile_ahead(rs)
-    bar = results.progress_bar(len(plan), start, progress)
-    for i in range(start, len(plan)):
-        kind = plan[i]
-        bar.set_description(f"{desc}{kind:>7} (episodes {int(rs.episodes[0])}/{cfg.loop.total_episodes})")
-        t0 = time.perf_counter()
+    def init(self):
+        return self.runner.init(self.keys, self.kn)
+
+    def template(self, done, meta):
+        return self.runner.template()
+
+    def stored(self, rs):
+        return self.runner.batch.stored(rs)
+
+    def batch_meta(self) -> dict:
+        return self.runner.batch.meta()["batch"]
+
+    def prepare(self, rs) -> None:
+        self.runner.compile_ahead(rs)
+
+    def describe(self, i, rs) -> str:
+        return f"{self.desc}{self.steps[i]:>7} (episodes {int(rs.episodes[0])}/{self.cfg.loop.total_episodes})"
+
+    def step(self, i, rs, emit):
+        kind, runner = self.steps[i], self.runner
         if kind == "train":
             rs, tm = runner.train(rs)
-            info = {"best_val_loss": [round(float(v), 4) for v in np.asarray(tm["best_val_loss"])]}
-        else:
-            first = int(rs.episodes[0])
-            rs, eps = (runner.explore(rs) if kind == "explore" else runner.collect(rs))
-            before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
-            new_rows = results.episode_rows(runner.metrics(eps), eps.length, first, before, kind, labels)
-            rows += new_rows
-            newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
-            info = {"returns": [r["return"] for r in newest],
-                    "speed(m/s)": [round(r["mean_speed_const"], 2) for r in newest]}
-            results.save_rollout(out, eps, first, cfg.robot)
-        jax.block_until_ready(rs)
-        checkpoint.save(ckpt_dir, i + 1, runner.batch.stored(rs), cfg,
-                        {"next_phase": i + 1, "rows": rows, "seeds": len(labels), "labels": labels, "phases": plan,
-                         "keys": key_list, **runner.batch.meta()})
-        results.write_jsonl(out / "metrics.jsonl", rows)
-        bar.set_postfix_str(f"{time.perf_counter() - t0:.0f}s " + " ".join(
-            f"{k}={v}" for k, v in info.items()))
-        bar.update(1)
-        if on_saved is not None:
-            on_saved(i + 1)
-    bar.close()
-    return runner, rs, rows
+            return rs, [], "best_val_loss=" + str([round(float(v), 4) for v in np.asarray(tm["best_val_loss"])])
+        first = int(rs.episodes[0])
+        rs, eps = (runner.explore(rs) if kind == "explore" else runner.collect(rs))
+        before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
+        new_rows = results.episode_rows(runner.metrics(eps), eps.length, first, before, kind, self.labels)
+        newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
+        results.save_rollout(self.out, eps, first, self.cfg.robot)
+        note = (f"returns={[r['return'] for r in newest]} "
+                f"speed(m/s)={[round(r['mean_speed_const'], 2) for r in newest]}")
+        return rs, new_rows, note
+
+
+    def finish(self, res: host.Result, opts: host.Options) -> None:
+        if self.figures and devices.is_primary():
+            _results(self.cfg, self.runner, Path(opts.out), res.rows, opts.video)
+
+
+def run(cfg: Config, seeds: int, opts: host.Options) -> list[dict]:
+    """The whole learning run for `seeds` seeds; returns the metrics rows (also in metrics.jsonl)."""
+    job = LearnJob(cfg, seed_keys(opts.seed, seeds), seed_knobs(cfg, seeds), [{"seed": s} for s in range(seeds)])
+    job.figures = True
+    return learn(job, opts).rows
+
+
+def learn(job: LearnJob, opts: host.Options) -> host.Result:
+    """Every phase of the learning loop for the job's runs, through the host loop."""
+    job.out = Path(opts.out)
+    return host.run(job, opts)
 
 
 def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bool) -> None:
@@ -178,13 +161,13 @@ def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bo
 # -- loading a trained run -------------------------------------------------------------------------------
 
 
-def _refuse_unless_model(ckpt: Path, meta: dict) -> None:
+def _refuse_unless_model(ckpt: Path, meta) -> None:
     """Refuses a policy checkpoint or one without a seed count."""
-    if "policy" in meta:
+    if meta is not None and meta.kind == "policy":
         raise checkpoint.CheckpointError(
-            f"{ckpt} is a policy checkpoint (mjx-mbrl baseline --algo {meta['policy']['algo']}), not a model "
+            f"{ckpt} is a policy checkpoint (mjx-mbrl baseline --algo {meta.ident['algo']}), not a model "
             f"checkpoint (mjx-mbrl train)")
-    if not meta.get("seeds"):
+    if meta is None or meta.kind != "model" or not meta.runs:
         raise checkpoint.CheckpointError(f"{ckpt} is not a `mjx-mbrl train` checkpoint (no seed count)")
 
 
@@ -195,7 +178,7 @@ def load_run(path):
 
     def template_for(step, cfg, meta):
         _refuse_unless_model(ckpt, meta)
-        return Runner(cfg, meta["seeds"]).template()
+        return Runner(cfg, meta.runs).template()
 
     _, cfg, meta, rs = checkpoint.load(ckpt, template_for)
     return cfg, rs, meta

@@ -1,19 +1,9 @@
 """Ablation sweeps (paper Table 1 and Fig. 6): a grid of settings x K seeds as one vmapped, jitted
 computation per phase, its batch axis sharded over the local devices.
 
-Sweepable fields (alias = config field):
-  n = model.multi_step   the multi-step loss's n (1 is the single-step loss)     learning only
-  gamma = cem.gamma      time correlation of the CEM noise (Eq. 3)
-  horizon = cem.horizon  CEM planning horizon, control steps (6 ms each)
-  iterations = cem.iterations
-  mode = mpc.mode        ideal | sync | async
-  tg = tg.enabled        true | false (false: the planner commands the leg pose directly)  learning only
-  obs_delay = sim.obs_delay      observation delay, control steps (the rough simulator, realism.py)
-  motor_model = sim.motor_model  true | false: the DC motor's torque-speed limits
-  noise_vel = sim.noise_vel      observation noise std, m/s
-  noise_rpy = sim.noise_rpy      rad
-  noise_motor = sim.noise_motor  rad
-Each setting is a traced `loop.Knobs`; values that change array shapes (horizon, iterations, n)
+Sweepable fields: run/fields.py (`FIELDS`, the one table).
+Each setting is a traced `loop.Knobs`; values that change array shapes (horizon, iterations, n,
+obs_delay)
 run padded to the grid's largest and masked, so one compile serves the whole grid (`pad=False`
 instead compiles once per distinct shape, to measure what padding costs).
 
@@ -31,7 +21,6 @@ test_sweep.py shows how); seed-to-seed spread dwarfs the difference.
 from __future__ import annotations
 
 import itertools
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,18 +32,11 @@ import numpy as np
 from mjx_mbrl.core import devices
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import results
-from mjx_mbrl.run import runner
+from mjx_mbrl.run import host, runner
+from mjx_mbrl.run.fields import ALIAS_OF, ALIASES, BY_NAME, FIELDS, LEARNING_ONLY, SHAPED, SWEEPABLE  # noqa: F401
 from mjx_mbrl.core.devices import Batch
 from mjx_mbrl.core.config import Config, ConfigError
 
-ALIASES = {"n": "model.multi_step", "gamma": "cem.gamma", "horizon": "cem.horizon",
-           "iterations": "cem.iterations", "mode": "mpc.mode", "tg": "tg.enabled",
-           "obs_delay": "sim.obs_delay", "motor_model": "sim.motor_model", "noise_vel": "sim.noise_vel",
-           "noise_rpy": "sim.noise_rpy", "noise_motor": "sim.noise_motor"}
-SWEEPABLE = tuple(ALIASES.values())
-ALIAS_OF = {f: a for a, f in ALIASES.items()}
-SHAPED = ("cem.horizon", "cem.iterations", "model.multi_step", "sim.obs_delay")
-LEARNING_ONLY = ("model.multi_step", "tg.enabled")
 KINDS = ("planner", "learning")
 METRICS = ("return", "mean_speed_const", "tracking_error", "smoothness")
 # the paper's Table 1 (return, 5 episodes), horizon in control steps of 6 ms (150 ms = 25 steps)
@@ -161,33 +143,28 @@ def _batch(grid: Grid, idx: list[int], seeds: int, seed0: int):
 # -- learning sweeps ---------------------------------------------------------------------------------
 
 
-def learning(grid: Grid, seeds: int, out: Path, resume: bool = False, progress: bool = True,
-             pad: bool = True, seed0: int = 0, on_saved=None) -> dict:
-    """The whole learning run for every setting x seed. Checkpoints every phase; resumable.
-    on_saved(phases done in the current group) after each checkpoint."""
+def learning(grid: Grid, seeds: int, opts: host.Options, pad: bool = True) -> dict:
+    """The whole learning run for every setting x seed, one host-loop job per compiled group
+    (out/runs/group<g>: checkpoints every phase, resumable), then the sweep's tables and figures."""
+    out = Path(opts.out)
     with results.exclusive(out):
-        return _learning(grid, seeds, Path(out), resume, progress, pad, seed0, on_saved)
-
-
-def _learning(grid: Grid, seeds: int, out: Path, resume, progress, pad, seed0, on_saved) -> dict:
-    t0 = time.perf_counter()
-    rows, finals = [], {}
-    for g, (static, idx) in enumerate(groups(grid, pad)):
-        kn, keys, labels = _batch(grid, idx, seeds, seed0)
-        gdir = out / "runs" / f"group{g}"
-        run, rs, grows = runner.learn(static, keys, kn, labels, gdir, resume, progress, desc=f"group {g}: ",
-                                     on_saved=on_saved)
-        rows += grows
-        best = devices.host(rs.train.best)  # the figures below run in each process on its own copy
-        for b, lab in enumerate(labels):
-            finals[(lab["setting"], lab["seed"])] = (run, jax.tree.map(lambda x: x[b], best), b, g)
-    wall = time.perf_counter() - t0
-    results.write_jsonl(out / "metrics.jsonl", rows)
-    devices.barrier("sweep outputs")  # process 0's files (rollouts) are all written
-    last = grid.base.loop.episodes_per_round
-    final = _final_rows(grid, rows, lambda r: r["episode"] >= grid.base.loop.total_episodes - last)
-    extra = _learning_figures(grid, seeds, out, rows, finals, seed0)
-    return _write_outputs(grid, "learning", final, out, wall, extra)
+        t0 = time.perf_counter()
+        rows, finals = [], {}
+        for g, (static, idx) in enumerate(groups(grid, pad)):
+            kn, keys, labels = _batch(grid, idx, seeds, opts.seed)
+            job = runner.LearnJob(static, keys, kn, labels, desc=f"group {g}: ")
+            res = runner.learn(job, opts.at(out / "runs" / f"group{g}"))
+            rows += res.rows
+            best = devices.host(res.state.train.best)  # the figures below run in each process on its own copy
+            for b, lab in enumerate(labels):
+                finals[(lab["setting"], lab["seed"])] = (job.runner, jax.tree.map(lambda x: x[b], best), b, g)
+        wall = time.perf_counter() - t0
+        results.write_jsonl(out / "metrics.jsonl", rows)
+        devices.barrier("sweep outputs")  # process 0's files (rollouts) are all written
+        last = grid.base.loop.episodes_per_round
+        final = _final_rows(grid, rows, lambda r: r["episode"] >= grid.base.loop.total_episodes - last)
+        extra = _learning_figures(grid, seeds, out, rows, finals, opts.seed)
+        return _write_outputs(grid, "learning", final, out, wall, extra)
 
 
 def _learning_figures(grid: Grid, seeds: int, out: Path, rows, finals, seed0) -> dict:
@@ -269,79 +246,83 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
 # -- planner sweeps ----------------------------------------------------------------------------------
 
 
-def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, resume: bool = False,
-            progress: bool = True, pad: bool = True, seed0: int = 0, on_saved=None) -> dict:
-    """`episodes` evaluation episodes per setting and seed through a trained model. Results are saved
-    after every episode batch (then on_saved(batches done), if given); resumable."""
-    with results.exclusive(out):
-        return _planner(grid, checkpoint_path, seeds, episodes, Path(out), resume, progress, pad, seed0, on_saved)
+class PlannerJob(host.Job):
+    """A planner sweep's evaluation: one step per (group, episode), every setting x seed of the group
+    planning one episode through the trained model (seed k through training seed k mod N's)."""
 
+    kind, unit, x_axis = "planner-sweep", "episode batch", "episode"
 
-def _planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, resume, progress, pad, seed0,
-             on_saved) -> dict:
-    from mjx_mbrl.model import dynamics
-    from mjx_mbrl.sim.robot import Robot
+    def __init__(self, grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, pad: bool, seed0: int):
+        from mjx_mbrl.core.config import Config
 
-    _, rs, meta = runner.load_run(checkpoint_path)
-    n_train = meta["seeds"]
-    state_file = out / "sweep_state.json"
-    ident = {"kind": "planner", "checkpoint": str(Path(checkpoint_path).resolve()), "seeds": seeds,
-             "episodes": episodes, "settings": [grid.label(i) for i in range(len(grid.settings))],
-             "base": grid.base.portable_dict(), "seed0": seed0, "pad": pad}
-    ident = json.loads(json.dumps(ident))  # as it reads back from the state file
-    state = {"ident": ident, "done": [], "rows": [], "wall_s": 0.0}
-    if state_file.exists():
-        saved = json.loads(state_file.read_text())
-        if not resume:
-            raise ConfigError(f"{out} already holds a sweep: pass --resume to continue it, or choose another --out")
-        if saved["ident"] != ident:
-            raise ConfigError(f"{out} holds a sweep with other arguments; rerun without --resume or with the same ones")
-        state = saved
-    gs = groups(grid, pad)
-    todo = [(g, e) for g in range(len(gs)) for e in range(episodes) if [g, e] not in state["done"]]
-    bar = results.progress_bar(len(gs) * episodes, len(state["done"]), progress, unit="episode batch")
-    base = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # evaluation streams unlike training's
-    prepared = {}  # per group, built once: its batch and compiled functions
-    for g, e in todo:
-        static, idx = gs[g]
-        if g not in prepared:
-            kn, _, labels = _batch(grid, idx, seeds, seed0)
+        self.grid, self.seeds, self.out, self.seed0 = grid, seeds, Path(out), seed0
+        _, self.rs, meta = runner.load_run(checkpoint_path)
+        self.n_train = meta.runs
+        self.groups = groups(grid, pad)
+        self.cfg: Config = grid.base
+        self.todo = [(g, e) for g in range(len(self.groups)) for e in range(episodes)]
+        self.steps = [f"group {g} episode {e}" for g, e in self.todo]
+        self.labels = [lab for _, idx in self.groups for lab in _batch(grid, idx, seeds, seed0)[2]]
+        self.ident = {"checkpoint": str(Path(checkpoint_path).resolve()), "seeds": seeds, "episodes": episodes,
+                      "settings": [grid.label(i) for i in range(len(grid.settings))], "seed0": seed0, "pad": pad}
+        self.prepared = {}  # per group, built once: its batch and compiled functions
+        self.base_key = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # streams unlike training's
+
+    def init(self):
+        return {"wall_s": np.float32(0.0)}
+
+    def template(self, done, meta):
+        return {"wall_s": jax.ShapeDtypeStruct((), np.float32)}
+
+    def _prepared(self, g: int):
+        from mjx_mbrl.model import dynamics
+        from mjx_mbrl.sim.robot import Robot
+
+        if g not in self.prepared:
+            static, idx = self.groups[g]
+            kn, _, labels = _batch(self.grid, idx, self.seeds, self.seed0)
             seed_of = jnp.array([lab["seed"] for lab in labels])
-            params = jax.tree.map(lambda x: x[seed_of % n_train], rs.train.best)
+            params = jax.tree.map(lambda x: x[seed_of % self.n_train], self.rs.train.best)
             robot, model = Robot(static.robot, static.tg, static.sim, static.state_frames), dynamics.build(static)
             episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
-            prepared[g] = (kn, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
-        kn, labels, seed_of, params, episodes_fn, metrics_fn = prepared[g]
-        keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(base, s), e))(seed_of)
-        bar.set_description(f"group {g} episode {e}")
+            self.prepared[g] = (kn, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
+        return self.prepared[g]
+
+    def step(self, i, state, emit):
+        g, e = self.todo[i]
+        kn, labels, seed_of, params, episodes_fn, metrics_fn = self._prepared(g)
+        keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(self.base_key, s), e))(seed_of)
         t0 = time.perf_counter()
         eps = episodes_fn(params, kn, keys)
         m = metrics_fn(jax.tree.map(lambda x: x[:, None], eps))
         jax.block_until_ready(m)
-        state["wall_s"] += time.perf_counter() - t0
-        rows = results.episode_rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner", labels)
-        state["rows"] += rows
-        state["done"].append([g, e])
+        wall = float(state["wall_s"]) + time.perf_counter() - t0
+        rows = results.episode_rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner",
+                                    labels)
         if e == 0:  # runs in order (setting, seed) of the group's settings
-            results.save_rollout(out, jax.tree.map(lambda x: x[:, None], eps), 0, static.robot,
+            results.save_rollout(self.out, jax.tree.map(lambda x: x[:, None], eps), 0, self.groups[g][0].robot,
                                  f"rollout_group{g}.npz")
-        results.write_json(state_file, state)
-        bar.update(1)
-        if on_saved is not None:
-            on_saved(len(state["done"]))
-    bar.close()
-    rows = state["rows"]
-    results.write_jsonl(out / "metrics.jsonl", rows)
-    devices.barrier("sweep outputs")  # process 0's files (rollouts) are all written
-    final = _final_rows(grid, rows, lambda r: True)
-    rollouts = {}
-    for g, (_, idx) in enumerate(gs):
-        data = np.load(out / f"rollout_group{g}.npz")
-        for j, i in enumerate(idx):
-            rollouts[i] = data["true_obs"][j * seeds, 0]
-    _mode_and_tg_figures(grid, out, rollouts)
-    return _write_outputs(grid, "planner", final, out, state["wall_s"], {})
+        return {"wall_s": np.float32(wall)}, rows, ""
+
+    def finish(self, res: host.Result, opts: host.Options) -> dict:
+        grid, out = self.grid, self.out
+        devices.barrier("sweep outputs")  # process 0's files (rollouts) are all written
+        final = _final_rows(grid, res.rows, lambda r: True)
+        rollouts = {}
+        for g, (_, idx) in enumerate(self.groups):
+            data = np.load(out / f"rollout_group{g}.npz")
+            for j, i in enumerate(idx):
+                rollouts[i] = data["true_obs"][j * self.seeds, 0]
+        _mode_and_tg_figures(grid, out, rollouts)
+        return _write_outputs(grid, "planner", final, out, float(res.state["wall_s"]), {})
+
+
+def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, opts: host.Options, pad: bool = True) -> dict:
+    """`episodes` evaluation episodes per setting and seed through a trained model, a checkpoint
+    after every episode batch (then opts.on_saved(batches done)); resumable."""
+    job = PlannerJob(grid, checkpoint_path, seeds, episodes, opts.out, pad, opts.seed)
+    return host.run(job, opts).output
 
 
 # -- outputs ---------------------------------------------------------------------------------------
@@ -411,8 +392,7 @@ def _sort_key(v):
 
 
 def _title(field: str) -> str:
-    return {"cem.horizon": "horizon (ms)", "cem.iterations": "# iterations", "cem.gamma": "smoothing gamma",
-            "model.multi_step": "loss steps n", "mpc.mode": "MPC mode", "tg.enabled": "TG"}[field]
+    return BY_NAME[field].title
 
 
 def _write_outputs(grid: Grid, kind: str, final: list[dict], out: Path, wall: float, extra: dict) -> dict:

@@ -25,7 +25,7 @@ def model_source(path, task: str, seeds: int, keys, overrides=()):
     mj_model, what, training seeds). Evaluation seed k uses training seed k mod N's model."""
     _, rs, meta = runner.load_run(path)
     cfg = runner.trained_config(path, list(overrides) + [f"task.name={task}"])
-    n_train = meta["seeds"]
+    n_train = meta.runs
     robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames), dynamics.build(cfg)
     params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
     kn = loop.knobs(cfg)

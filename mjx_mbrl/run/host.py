@@ -1,0 +1,240 @@
+"""The one host loop. Every long run (`train` on MJX or a host robot, both sweep kinds' evaluation
+and learning, `baseline`, `bench protocol`) is a `Job`: a list of named steps over a state. This
+loop alone holds the run folder's lock, checks and performs resume, drives the progress bar, saves
+a checkpoint after every step, writes metrics.jsonl (and TensorBoard scalars) and calls
+`on_saved`.
+
+A step is a deterministic function of the checkpointed state, so a run killed at any point and
+resumed from its newest intact checkpoint writes the same rows as one never killed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+
+from mjx_mbrl.core.config import Config
+from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.io.checkpoint import CheckpointError, RunMeta
+
+
+@dataclass(frozen=True)
+class Options:
+    """How a run is hosted (what the CLI's common flags set)."""
+
+    out: Path
+    resume: bool = False
+    progress: bool = True
+    video: bool = True
+    seed: int = 0  # the runs' key streams start from PRNGKey(seed)
+    on_saved: Callable[[int], None] | None = None  # after each step's checkpoint and rows (steps done)
+    tensorboard: bool = False  # also write the rows as TensorBoard scalars into out/tensorboard
+
+    def at(self, out) -> "Options":
+        """The same options for another folder (a sweep's group)."""
+        return Options(Path(out), self.resume, self.progress, self.video, self.seed, self.on_saved, self.tensorboard)
+
+
+class Job:
+    """What the loop runs. Subclasses set the attributes and implement `init`, `template` and `step`."""
+
+    cfg: Config  # saved with every checkpoint; a resume must match it
+    kind: str  # checkpoint.KINDS
+    steps: list[str]  # the steps' names, in order
+    labels: list[dict]  # labels[b] heads run b's rows
+    ident: dict = {}  # besides the config, what a resumed run must match (JSON)
+    robot: str = "mjx"
+    prior: dict | None = None
+    unit: str = "phase"
+    x_axis: str = "env_steps"  # the row field TensorBoard steps along (rows without it: their index)
+
+    def init(self) -> Any:
+        """The state before the first step."""
+        raise NotImplementedError
+
+    def template(self, done: int, meta: RunMeta) -> Any:
+        """The abstract checkpointed tree after `done` steps (what `stored` gives then)."""
+        raise NotImplementedError
+
+    def step(self, i: int, state, emit: Callable) -> tuple[Any, list[dict], str]:
+        """Run step i: (new state, its metrics rows, a progress note). emit(rows, note) hands rows
+        over before the step ends (a long step's evaluations); they are then not returned again."""
+        raise NotImplementedError
+
+    def describe(self, i: int, state) -> str:
+        return self.steps[i]
+
+    def stored(self, state) -> Any:
+        """The tree a checkpoint holds of `state`."""
+        return state
+
+    def restored(self, tree, meta: RunMeta) -> Any:
+        """The state from a checkpoint's tree (inverse of `stored`)."""
+        return tree
+
+    def prepare(self, state) -> None:
+        """Before the first step to run (fresh or resumed), e.g. compiles started ahead."""
+
+    def extra(self, state) -> dict:
+        """The job's own counters, kept in the checkpoint's meta."""
+        return {}
+
+    def resumes(self, meta: RunMeta) -> bool:
+        """Whether a checkpoint of these runs (besides the config) is this job's to continue."""
+        return meta.labels == self.labels and meta.steps == list(self.steps)
+
+    def finish(self, res: "Result", opts: Options) -> Any:
+        """After the last step, still holding the folder: figures, summaries (Result.output)."""
+
+
+@dataclass
+class Result:
+    state: Any
+    rows: list[dict]
+    meta: RunMeta | None
+    timings: list[dict] = field(default_factory=list)  # per step run here: {"step", "run_s", "io_s"}
+    output: Any = None  # what job.finish returned
+
+
+def run(job: Job, opts: Options) -> Result:
+    """Every step of `job` not done yet, with a checkpoint in opts.out/checkpoints after each."""
+    with results.exclusive(opts.out):
+        res = _run(job, opts)
+        res.output = job.finish(res, opts)
+        return res
+
+
+def _meta(job: Job, done: int, rows: list[dict], state, batch: dict | None) -> RunMeta:
+    return RunMeta(kind=job.kind, done=done, steps=list(job.steps), rows=rows, runs=len(job.labels),
+                   labels=job.labels, ident=job.ident, robot=job.robot, prior=job.prior, batch=batch,
+                   extra=job.extra(state))
+
+
+def _run(job: Job, opts: Options) -> Result:
+    out = Path(opts.out)
+    ckpt = out / "checkpoints"
+    rows: list[dict] = []
+    start, meta = 0, None
+    if checkpoint.latest_step(ckpt) is not None:
+        if not opts.resume:
+            raise CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, or choose another --out")
+        step, _, meta, tree = checkpoint.load(ckpt, lambda s, c, m: _template_for(job, ckpt, c, m), job.cfg)
+        checkpoint.set_aside(ckpt, step)
+        state, rows, start = job.restored(tree, meta), list(meta.rows), meta.done
+        if start < len(job.steps):
+            print(f"resuming after step {start}/{len(job.steps)} ({job.steps[start - 1]})", file=sys.stderr)
+    else:
+        state = job.init()
+    out.mkdir(parents=True, exist_ok=True)
+    # the kill may have come between a checkpoint and its rows: the checkpoint's rows are the truth
+    results.write_jsonl(out / "metrics.jsonl", rows)
+    board = _Board(out, job) if opts.tensorboard else None
+    if board:
+        board.restart(rows)
+    job.prepare(state)
+    bar = results.progress_bar(len(job.steps), start, opts.progress, unit=job.unit)
+    timings = []
+
+    def emit(new: list[dict], note: str = "") -> None:
+        rows.extend(new)
+        results.write_jsonl(out / "metrics.jsonl", rows)
+        if board:
+            board.add(new)
+        if note:
+            bar.set_postfix_str(note)
+            bar.refresh()
+
+    try:
+        for i in range(start, len(job.steps)):
+            bar.set_description(job.describe(i, state))
+            t0 = time.perf_counter()
+            state, new, note = job.step(i, state, emit)
+            jax.block_until_ready(state)
+            t1 = time.perf_counter()
+            rows.extend(new)
+            meta = _meta(job, i + 1, rows, state, getattr(job, "batch_meta", lambda: None)())
+            checkpoint.save(ckpt, i + 1, job.stored(state), job.cfg, meta)
+            results.write_jsonl(out / "metrics.jsonl", rows)
+            if board:
+                board.add(new)
+            timings.append({"step": job.steps[i], "run_s": t1 - t0, "io_s": time.perf_counter() - t1})
+            bar.set_postfix_str(f"{t1 - t0:.0f}s {note}".strip())
+            bar.update(1)
+            if opts.on_saved is not None:
+                opts.on_saved(i + 1)
+    finally:
+        bar.close()
+        if board:
+            board.close()
+    return Result(state, rows, meta, timings)
+
+
+def _template_for(job: Job, ckpt: Path, saved_cfg: Config, meta: RunMeta):
+    changed = saved_cfg.differences(job.cfg)
+    if changed:
+        raise CheckpointError(f"{ckpt} was written with another config ({', '.join(changed)} differ); rerun "
+                              f"without --resume or with the same arguments")
+    what = {"model": "model checkpoint (mjx-mbrl train)", "policy": "policy checkpoint (mjx-mbrl baseline)",
+            "planner-sweep": "planner sweep's checkpoint (mjx-mbrl sweep --kind planner)"}
+    if meta is not None and meta.kind != job.kind:
+        raise CheckpointError(f"{ckpt} is a {what[meta.kind]}, not a {what[job.kind]}")
+    if meta is None or meta.ident != _json(job.ident) or not job.resumes(meta) \
+            or meta.robot != job.robot or meta.prior != _json(job.prior):
+        raise CheckpointError(f"{ckpt} was written for other runs or other arguments (grid, seed count, --seed, "
+                              f"steps, robot or prior); rerun without --resume or with the same arguments")
+    return job.template(meta.done, meta)
+
+
+def _json(x):
+    import json
+
+    return json.loads(json.dumps(x))  # as it reads back from a checkpoint (tuples as lists)
+
+
+def run_name(label: dict) -> str:
+    """A run's TensorBoard folder: its label's fields (e.g. 'seed=0', 'setting=1,n=5,seed=0')."""
+    return ",".join(f"{k}={v}" for k, v in label.items()) or "run"
+
+
+class _Board:
+    """TensorBoard scalars of the rows: one event folder per run (label), one tag per numeric field,
+    stepped along the job's x_axis. Rewritten from the checkpoint's rows on resume, so that the
+    events equal metrics.jsonl whatever a kill cut off."""
+
+    def __init__(self, out: Path, job: Job):
+        self.dir, self.job, self.writers = out / "tensorboard", job, {}
+
+    def restart(self, rows: list[dict]) -> None:
+        import shutil
+
+        if results.is_primary():
+            shutil.rmtree(self.dir, ignore_errors=True)
+        self.add(rows)
+
+    def add(self, rows: list[dict]) -> None:
+        if not results.is_primary():
+            return
+        from tensorboardX import SummaryWriter
+
+        label_keys = set().union(*(lab.keys() for lab in self.job.labels)) if self.job.labels else {"seed"}
+        for r in rows:
+            name = run_name({k: r[k] for k in r if k in label_keys})
+            if name not in self.writers:
+                self.writers[name] = SummaryWriter(str(self.dir / name), flush_secs=1)
+            w = self.writers[name]
+            x = r.get(self.job.x_axis, r.get("episode", 0))
+            for k, v in r.items():
+                if k in label_keys or k == self.job.x_axis or isinstance(v, str) or v is None:
+                    continue
+                w.add_scalar(k, float(v), int(x))
+        for w in self.writers.values():
+            w.flush()
+
+    def close(self) -> None:
+        for w in self.writers.values():
+            w.close()
