@@ -49,5 +49,5 @@ def smoke_run(tmp_path_factory):
     from mjx_mbrl.run.host import Options
 
     out = tmp_path_factory.mktemp("run") / "smoke"
-    rows = runner.run(Config.smoke().validate(), 2, Options(out, progress=False))
+    rows = runner.run(Config.smoke().validate(), 2, Options(out, progress=False, tensorboard=True))
     return out, rows

@@ -4,6 +4,7 @@ run's (so MJX zero-shot planning can reuse a model learned in PyBullet), and bad
 
 import json
 
+import jax
 import numpy as np
 import pytest
 
@@ -50,3 +51,52 @@ def test_a_second_run_into_the_same_folder_is_refused(pybullet_run, capsys):
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "already holds a run" in err
     assert (pybullet_run / "metrics.jsonl").read_bytes() == before
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_a_pybullet_run_stopped_after_a_phase_resumes_to_the_same_rows(pybullet_run, tmp_path, capsys):
+    """Stopped right after its second checkpoint (exploration, then training), then resumed with
+    --resume: the same rows as the run never stopped (PyBullet is deterministic given the seeds),
+    and the same final model."""
+    out = tmp_path / "run"
+    args = ["train", "--robot", "pybullet", "--preset", "smoke", "--out", str(out), "--no-progress"]
+
+    def stop(done):
+        if done == 2:
+            raise _Stop
+    with pytest.raises(_Stop):
+        cli.main(args, on_saved=stop)
+    assert len((out / "metrics.jsonl").read_text().splitlines()) == 1  # the exploration episode
+    assert cli.main(args + ["--resume"]) == 0
+    assert "resuming after step 2/4" in capsys.readouterr().err
+    assert (out / "metrics.jsonl").read_text() == (pybullet_run / "metrics.jsonl").read_text()
+    _, rs, _ = runner.load_run(out)
+    _, ref, _ = runner.load_run(pybullet_run)
+    for a, b in zip(jax.tree.leaves(rs.train.best), jax.tree.leaves(ref.train.best)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_tg_enabled_false_explores_pybullet_without_the_tg(tmp_path):
+    """--set tg.enabled=false reaches the PyBullet run: the host robot takes leg poses (its action
+    space is the direct one) and the exploration episode's actions hold every phase rate at the
+    fixed nominal value, as the in-graph learner's do (with the TG they vary around it)."""
+    from mjx_mbrl.core.config import Config
+    from mjx_mbrl.run.hostenv import PyBulletMinitaur
+    from mjx_mbrl.sim import tg
+
+    out = tmp_path / "notg"
+    assert cli.main(["train", "--robot", "pybullet", "--preset", "smoke", "--set", "tg.enabled=false",
+                     "--set", "loop.total_episodes=1", "--out", str(out), "--no-progress"]) == 0
+    cfg, rs, _ = runner.load_run(out)
+    n = int(rs.buffer.length[0, 0])
+    rates = np.asarray(rs.buffer.actions[0, 0, :n, 8:])
+    assert n > 10 and np.all(rates == np.float32(cfg.tg.nominal_rate))
+    legs = np.asarray(rs.buffer.actions[0, 0, :n, :8])
+    low, high = (np.asarray(b) for b in tg.direct_bounds(cfg.robot, cfg.tg))
+    assert np.all(legs >= low[:8]) and np.all(legs <= high[:8]) and legs.std() > 0.01
+    env = PyBulletMinitaur(Config.smoke().override(["tg.enabled=false"]).validate())
+    np.testing.assert_array_equal(env.action_space.low, low)
+    env.close()

@@ -1,0 +1,68 @@
+"""The one host loop (run/host.py): TensorBoard scalars equal metrics.jsonl (read back with an
+event-file reader written here from the TFRecord format, not tensorboardX's writer code), and a
+planner sweep over every sweepable field of the table (fields.FIELDS) writes its table.md."""
+
+import json
+import struct
+
+import pytest
+
+from mjx_mbrl.cli import main as cli
+from mjx_mbrl.run import fields
+
+
+def read_events(folder):
+    """{tag: [(step, value)]} of every scalar in the event files under `folder` (TFRecord: a length,
+    its CRC, the Event proto, its CRC; CRCs not checked)."""
+    from tensorboardX.proto import event_pb2
+
+    out = {}
+    for f in sorted(folder.glob("events.out.tfevents.*")):
+        data, i = f.read_bytes(), 0
+        while i < len(data):
+            (n,) = struct.unpack("<Q", data[i: i + 8])
+            ev = event_pb2.Event.FromString(data[i + 12: i + 12 + n])
+            i += 12 + n + 4
+            for v in ev.summary.value:
+                out.setdefault(v.tag, []).append((ev.step, v.simple_value))
+    return out
+
+
+def test_tensorboard_scalars_equal_metrics_rows(smoke_run):
+    """The shared smoke run writes with --tensorboard: one folder per seed, one tag per metric,
+    each row's value at its env_steps."""
+    out, rows = smoke_run
+    runs = sorted(p.name for p in (out / "tensorboard").iterdir())
+    assert runs == ["seed=0", "seed=1"]
+    for s in (0, 1):
+        ev = read_events(out / "tensorboard" / f"seed={s}")
+        mine = [r for r in rows if r["seed"] == s]
+        assert {"return", "mean_speed_const", "fell", "length", "episode"} <= set(ev)
+        for tag in ("return", "mean_speed_const", "tracking_error", "fell", "episode"):
+            assert [st for st, _ in ev[tag]] == [r["env_steps"] for r in mine]
+            assert [v for _, v in ev[tag]] == pytest.approx([float(r[tag]) for r in mine], rel=1e-6, abs=1e-7)
+
+
+def test_planner_sweep_over_every_sweepable_field_writes_its_table(smoke_run, tmp_path, capsys):
+    """One value off the base for every field a planner sweep takes (--each: one padded group,
+    one compile), 1 seed x 1 episode: its table.md has a table per field under the table's title;
+    the learning-only fields are refused in one line naming --kind learning."""
+    planner_fields = [f for f in fields.FIELDS if not f.learning_only]
+    other = {"gamma": "0.3", "horizon": "16", "iterations": "1", "mode": "sync", "obs_delay": "2",
+             "motor_model": "true", "noise_vel": "0.02", "noise_rpy": "0.005", "noise_motor": "0.002"}
+    assert set(other) == {f.alias for f in planner_fields}
+    out = tmp_path / "sw"
+    grid = sum((["--grid", f"{a}={v}"] for a, v in other.items()), [])
+    assert cli.main(["sweep", "--kind", "planner", "--checkpoint", str(smoke_run[0]), "--each", *grid,
+                     "--seeds", "1", "--episodes", "1", "--out", str(out), "--no-progress"]) == 0
+    printed = json.loads(capsys.readouterr().out.splitlines()[-1])
+    assert printed["settings"] == 1 + len(other)
+    table = (out / "table.md").read_text()
+    for f in planner_fields:
+        assert f"| {f.title} |" in table, f.name
+    for f in fields.FIELDS:
+        if f.learning_only:
+            assert cli.main(["sweep", "--kind", "planner", "--checkpoint", str(smoke_run[0]), "--grid", f"{f.alias}=1",
+                             "--out", str(tmp_path / "no")]) == 2
+            err = capsys.readouterr().err.strip()
+            assert "\n" not in err and "--kind learning" in err
