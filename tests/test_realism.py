@@ -115,14 +115,14 @@ def test_randomized_physics_inside_ranges_and_per_seed(rough):
     robot, _ = rough
     kn = _knobs(friction=(0.5, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.7, 1.3), motor_strength=(0.8, 1.1))
     states = jax.jit(jax.vmap(lambda k: robot.reset(k, True, kn)))(jax.random.split(jax.random.PRNGKey(4), 64))
-    ph = jax.device_get(states.sim.physics)
+    ph = jax.device_get(states.rough.physics)
     for x, (lo, hi) in ((ph.friction, (0.5, 1.5)), (ph.base_mass, (0.8, 1.2)), (ph.base_inertia, (0.7, 1.3)),
                         (ph.motor_strength, (0.8, 1.1))):
         assert lo <= x.min() and x.max() <= hi
         assert x.max() - x.min() > 0.5 * (hi - lo)  # spread over the range, not one value
         assert len(np.unique(x)) == x.size
     # the episode's MuJoCo model carries them: mass of the base scaled, friction of the toe pairs
-    m = realism.model_for(robot._torque_model, jax.tree.map(lambda x: x[0], states.sim.physics), robot.base_body,
+    m = realism.model_for(robot._torque_model, jax.tree.map(lambda x: x[0], states.rough.physics), robot.base_body,
                           robot._nominal)
     assert np.isclose(float(m.body_mass[robot.base_body]), float(robot.mj_model.body_mass[robot.base_body]) * ph.base_mass[0])
     np.testing.assert_allclose(m.pair_friction[:, 0], robot.mj_model.pair_friction[:, 0] * ph.friction[0], rtol=1e-6)

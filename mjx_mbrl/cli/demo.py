@@ -19,7 +19,7 @@ from mjx_mbrl.sim.robot import Robot
 
 def tg_episode(robot: Robot, key, steps: int) -> loop.Episode:
     """The nominal TG action (zero residuals, nominal rate) from a reset state, one jitted scan."""
-    return loop.run_episode(robot, robot.reset(key, robot.tg.enabled), jnp.tile(tg.nominal_action(robot.tg), (steps, 1)))
+    return loop.run_episode(robot, robot.reset(key, robot.tg_cfg.enabled), jnp.tile(tg.nominal_action(robot.tg_cfg), (steps, 1)))
 
 
 def run_demo(preset_name: str, out: Path, seconds: float, seed: int, video: bool = True) -> dict:

@@ -42,7 +42,7 @@ class RobotState:
     done: jax.Array  # () bool: fallen or nan; a done state no longer changes
     use_tg: jax.Array  # () bool: the TG shapes the leg commands (False: the "without TG" ablation)
     true_obs: jax.Array  # (18,) the true state's observation (== obs on the ideal robot)
-    sim: realism.State | None  # the rough robot's own state (None on the ideal robot)
+    rough: realism.State | None  # the rough robot's own state (None on the ideal robot)
 
 
 def quat_to_rpy(q):
@@ -99,13 +99,14 @@ def _rough_physics(model, data, target, strength, motor_model, kp, kv, qpos_idx,
 class Robot:
     """Holds the (static) model; its methods are pure functions of their arguments."""
 
-    def __init__(self, cfg: RobotConfig, tg_cfg: TGConfig, sim: SimConfig = SimConfig(), frames: int | None = None):
-        """frames: observations the state's history keeps (default cfg.history; Config.state_frames
+    def __init__(self, robot_cfg: RobotConfig, tg_cfg: TGConfig, sim_cfg: SimConfig = SimConfig(),
+                 frames: int | None = None):
+        """frames: observations the state's history keeps (default robot_cfg.history; Config.state_frames
         when a task looks further back)."""
-        self.cfg, self.tg, self.sim = cfg, tg_cfg, sim
-        self.frames = cfg.history if frames is None else frames
-        self.mj_model, self.model, self.substeps, self._physics, self._forward = _simulator(
-            cfg.xml_path, cfg.control_dt)
+        self.robot_cfg, self.tg_cfg, self.sim_cfg = robot_cfg, tg_cfg, sim_cfg
+        self.frames = robot_cfg.history if frames is None else frames
+        self.mj_model, self.mjx_model, self.substeps, self._physics, self._forward = _simulator(
+            robot_cfg.xml_path, robot_cfg.control_dt)
         m = self.mj_model
         adr = lambda name: int(m.jnt_qposadr[m.joint(name).id])
         self.motor_qpos = jnp.array([adr(f"motor_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
@@ -114,11 +115,11 @@ class Robot:
             [int(m.jnt_dofadr[m.joint(f"motor_{ab}_{n}").id]) for n in legs.LEGS for ab in "ab"])
         self.toe_site = [m.site(f"toe_{n}").id for n in legs.LEGS]
         self.toe_radius = float(m.geom("toe_fl").size[0])
-        self.action_low, self.action_high = tg.action_bounds(cfg)
-        self._data0 = mjx.make_data(self.model, device=jax.local_devices()[0])
-        if sim.enabled:
+        self.action_low, self.action_high = tg.action_bounds(robot_cfg)
+        self._data0 = mjx.make_data(self.mjx_model, device=jax.local_devices()[0])
+        if sim_cfg.enabled:
             self.base_body = m.body("base").id
-            tm, self.kp, self.kv, self.saturation = _torque_model(cfg.xml_path)
+            tm, self.kp, self.kv, self.saturation = _torque_model(robot_cfg.xml_path)
             self._torque_model = tm
             self._nominal = (tm.pair_friction, tm.body_mass, tm.body_inertia)
 
@@ -137,17 +138,17 @@ class Robot:
         qpos = qpos.at[self.motor_qpos].set(motors)
         return qpos.at[self.knee_qpos].set(jnp.stack([qa, qb], -1).reshape(8))
 
-    def reset(self, key, use_tg, sim: realism.Knobs | None = None) -> RobotState:
+    def reset(self, key, use_tg, sim_knobs: realism.Knobs | None = None) -> RobotState:
         """A standing robot at the TG's initial phases, with small random perturbations. use_tg
-        (a knob, may be traced) selects the action space for the whole episode; `sim` (knobs) the
+        (a knob, may be traced) selects the action space for the whole episode; `sim_knobs` the
         rough robot's noise, delay and physics ranges (default: the robot's SimConfig; unused on
         the ideal robot)."""
-        c = self.cfg
+        c = self.robot_cfg
         use_tg = jnp.asarray(use_tg, bool)
         k_yaw, k_mot, k_ph, k_drop = jax.random.split(key, 4)
         u = lambda k, n, w: jax.random.uniform(k, n, minval=-w, maxval=w)
-        phase = jnp.mod(tg.initial_phase(self.tg) + u(k_ph, (4,), c.init_phase), tg.TWO_PI)
-        swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg, use_tg)
+        phase = jnp.mod(tg.initial_phase(self.tg_cfg) + u(k_ph, (4,), c.init_phase), tg.TWO_PI)
+        swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg_cfg, use_tg)
         motors = legs.leg_to_motor(swing, ext) + u(k_mot, (8,), c.init_motor)
         qpos = self.pose_qpos(motors, (0.0, 0.0, u(k_yaw, (), c.init_yaw)))
         drop = jax.random.uniform(k_drop, (), maxval=c.init_drop)
@@ -155,14 +156,14 @@ class Robot:
         data = self._forward(data)
         true = self.observe(data, phase)
         obs, rough = true, None
-        if self.sim.enabled:
-            kn = realism.knobs(self.sim) if sim is None else sim
-            rough, obs = realism.observe(realism.init(jax.random.fold_in(key, 1), kn, self.sim, true), true, 0)
+        if self.sim_cfg.enabled:
+            kn = realism.knobs(self.sim_cfg) if sim_knobs is None else sim_knobs
+            rough, obs = realism.observe(realism.init(jax.random.fold_in(key, 1), kn, self.sim_cfg, true), true, 0)
             obs = obs.at[PHASES].set(phase)
         false = jnp.zeros((), bool)
         state = RobotState(
             data=data, phase=phase, obs=obs, history=jnp.tile(obs, (self.frames, 1)),
-            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, use_tg=use_tg, true_obs=true, sim=rough)
+            t=jnp.zeros((), jnp.int32), fallen=false, nan=false, done=false, use_tg=use_tg, true_obs=true, rough=rough)
         # Every leaf made to depend on the key (values unchanged): under vmap the whole state is then
         # batched from the start, and lax.scan's batching rule batches an episode's body once instead
         # of again for each carry that turns batched (halves tracing a vmapped episode of MJX).
@@ -170,14 +171,14 @@ class Robot:
 
     def bounds(self, use_tg):
         """Action bounds (low (12,), high (12,)) with or without the TG."""
-        return tg.bounds(self.cfg, self.tg, use_tg)
+        return tg.bounds(self.robot_cfg, self.tg_cfg, use_tg)
 
     def clip_action(self, action, use_tg):
         return jnp.clip(action, *self.bounds(use_tg))
 
     def motor_targets(self, phase, action, use_tg):
         """Desired motor angles (8,) for the TG phases (4,) and a clipped action (12,)."""
-        swing, ext = tg.leg_command(phase, action, self.cfg, self.tg, use_tg)
+        swing, ext = tg.leg_command(phase, action, self.robot_cfg, self.tg_cfg, use_tg)
         return legs.leg_to_motor(swing, ext)
 
     def step(self, state: RobotState, action) -> RobotState:
@@ -185,29 +186,29 @@ class Robot:
         bad_action = ~jnp.all(jnp.isfinite(action))
         action = self.clip_action(jnp.nan_to_num(action), state.use_tg)
         ctrl = self.motor_targets(state.phase, action, state.use_tg)
-        if self.sim.enabled:
-            ph = state.sim.physics
+        if self.sim_cfg.enabled:
+            ph = state.rough.physics
             model = realism.model_for(self._torque_model, ph, self.base_body, self._nominal)
-            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, state.sim.kn.motor_model, self.kp, self.kv,
-                                  self.motor_qpos, self.motor_qvel, self.sim, self.saturation, self.substeps)
+            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, state.rough.kn.motor_model, self.kp, self.kv,
+                                  self.motor_qpos, self.motor_qvel, self.sim_cfg, self.saturation, self.substeps)
         else:
             data = self._physics(state.data.replace(ctrl=ctrl))
-        phase = tg.advance(state.phase, action[8:12], self.cfg.control_dt)
+        phase = tg.advance(state.phase, action[8:12], self.robot_cfg.control_dt)
         nan = bad_action | ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # Keep the last finite physics state so that nothing downstream sees NaN; the flag says why.
         data = jax.tree.map(lambda new, old: jnp.where(nan, old, new), data, state.data)
         true = self.observe(data, phase)
         obs, rough = true, None
-        if self.sim.enabled:
-            rough, obs = realism.observe(state.sim, true, state.t + 1)
+        if self.sim_cfg.enabled:
+            rough, obs = realism.observe(state.rough, true, state.t + 1)
             obs = obs.at[PHASES].set(phase)  # the TG phases are the controller's own, never stale
         rpy = true[RPY]
-        fallen = (jnp.max(jnp.abs(rpy[:2])) > self.cfg.fall_angle) | (data.qpos[2] < self.cfg.fall_height)
+        fallen = (jnp.max(jnp.abs(rpy[:2])) > self.robot_cfg.fall_angle) | (data.qpos[2] < self.robot_cfg.fall_height)
         new = RobotState(
             data=data, phase=phase, obs=obs,
             history=jnp.concatenate([state.history[1:], obs[None]], 0),
             t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, use_tg=state.use_tg, true_obs=true,
-            sim=rough)
+            rough=rough)
         return jax.tree.map(lambda n, o: jnp.where(state.done, o, n), new, state)
 
     def observe(self, data: mjx.Data, phase) -> jax.Array:
