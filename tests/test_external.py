@@ -71,7 +71,7 @@ def test_a_pybullet_run_stopped_after_a_phase_resumes_to_the_same_rows(pybullet_
         cli.main(args, on_saved=stop)
     assert len((out / "metrics.jsonl").read_text().splitlines()) == 1  # the exploration episode
     assert cli.main(args + ["--resume"]) == 0
-    assert "resuming after step 2/4" in capsys.readouterr().err
+    assert "resuming after phase 2/4" in capsys.readouterr().err
     assert (out / "metrics.jsonl").read_text() == (pybullet_run / "metrics.jsonl").read_text()
     _, rs, _ = runner.load_run(out)
     _, ref, _ = runner.load_run(pybullet_run)

@@ -127,7 +127,7 @@ def _run(job: Job, opts: Options) -> Result:
         checkpoint.set_aside(ckpt, step)
         state, rows, start = job.restored(tree, meta), list(meta.rows), meta.done
         if start < len(job.steps):
-            print(f"resuming after step {start}/{len(job.steps)} ({job.steps[start - 1]})", file=sys.stderr)
+            print(f"resuming after {job.unit} {start}/{len(job.steps)} ({job.steps[start - 1]})", file=sys.stderr)
     else:
         state = job.init()
     out.mkdir(parents=True, exist_ok=True)

@@ -145,14 +145,20 @@ class PyBulletMinitaur(gym.Env):
         if self.repeat < 1 or not math.isclose(self.repeat * time_step, self.dt, rel_tol=1e-6):
             raise ValueError(f"robot.control_dt ({self.dt}) is not a whole number of PyBullet steps of {time_step} s")
         self.client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
-        self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
-        self.client.setPhysicsEngineParameter(numSolverIterations=60)
-        self.client.setTimeStep(time_step)
-        self.client.setGravity(0, 0, -9.81)
-        self.client.loadURDF("plane.urdf")
         kw = ({"accurate_motor_model_enabled": True, "motor_kp": 1.0, "motor_kd": 0.015}
               if accurate_motor_model else {"pd_control_enabled": True})
-        self.minitaur = mod.Minitaur(self.client, urdf_root=pybullet_data.getDataPath(), time_step=time_step, **kw)
+
+        def build():  # the world from nothing: an episode owes nothing to the ones before it
+            c = self.client
+            c.resetSimulation()
+            c.setAdditionalSearchPath(pybullet_data.getDataPath())
+            c.setPhysicsEngineParameter(numSolverIterations=60)
+            c.setTimeStep(time_step)
+            c.setGravity(0, 0, -9.81)
+            c.loadURDF("plane.urdf")
+            self.minitaur = mod.Minitaur(c, urdf_root=pybullet_data.getDataPath(), time_step=time_step, **kw)
+        self._build = build
+        build()
         low, high = (np.asarray(b, np.float32) for b in tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg)))
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (O.DIM,), np.float32)
         self.action_space = gym.spaces.Box(low, high, dtype=np.float32)
@@ -177,7 +183,9 @@ class PyBulletMinitaur(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.minitaur.Reset(reload_urdf=False)
+        # a fresh world each episode (not Minitaur.Reset(reload_urdf=False), which keeps the solver's
+        # and the motor model's state): a resumed run's episodes then equal an uninterrupted run's
+        self._build()
         self.phase = np.asarray(tg.initial_phase(self.cfg.tg))
         (swing, ext), _ = self._command(self.phase, np.zeros(12, np.float32))
         self._apply(np.asarray(swing), np.asarray(ext), 300)  # settle onto the floor in the start pose
