@@ -20,6 +20,7 @@ import numpy as np
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.run import host
 from mjx_mbrl.learn import loop
+from mjx_mbrl.core import streams
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core.rollout import rollout
 
@@ -239,7 +240,7 @@ class BaselineJob(host.Job):
         seeds = len(self.steps)
         wall = time.perf_counter() - self.t_start
         stacked = self.stored(res.state)
-        keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(self.seed0), 55_555 + s),
+        keys = jax.vmap(lambda s: jax.random.split(streams.stream(self.seed0, streams.BASELINE_EVAL + s),
                                                    self.final_episodes))(jnp.arange(seeds))
         eps = evaluate(cfg, algo, env, stacked, keys)
         m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))

@@ -16,6 +16,7 @@ from mjx_mbrl.plan import cem, controllers, mpc
 from mjx_mbrl.sim import realism, tg
 from mjx_mbrl.core.config import Config
 from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.core import streams
 from mjx_mbrl.core.rollout import rollout
 
 
@@ -150,7 +151,7 @@ def train_phase(model, cfg: Config, rs: RunState):
     """Retrain the model on everything in the buffer; returns (state, training metrics)."""
     from mjx_mbrl.model import dynamics
 
-    key = jax.random.fold_in(jax.random.fold_in(rs.key, 1_000_003), rs.episodes)
+    key = jax.random.fold_in(jax.random.fold_in(rs.key, streams.TRAIN), rs.episodes)
     train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step)
     return rs.replace(train=train), metrics
 

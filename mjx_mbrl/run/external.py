@@ -19,6 +19,7 @@ from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.run import host, realtime
+from mjx_mbrl.core import streams
 from mjx_mbrl.core.config import Config
 
 
@@ -86,7 +87,7 @@ class HostRobotJob(host.Job):
         self.cfg, self.env = cfg, env
         self.model = dynamics.build(cfg)
         self.kn = loop.knobs(cfg)
-        self.key = jax.random.PRNGKey(seed)
+        self.key = streams.run_keys(seed, 1)[0]  # run 0's key, as an MJX run's seed 0
         self.steps, self.labels = loop.phases(cfg), [{"seed": 0}]
         self.ident = {"keys": [np.asarray(self.key).tolist()]}
         self.robot = type(env).__name__

@@ -17,7 +17,7 @@ import numpy as np
 
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.run import host
-from mjx_mbrl.core import devices
+from mjx_mbrl.core import devices, streams
 from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.core.config import Config, ConfigError
@@ -71,7 +71,7 @@ class Runner:
 
 def seed_keys(seed0: int, seeds: int):
     """Run keys of seeds 0..seeds-1: the same for every setting of a sweep (common random numbers)."""
-    return jax.vmap(lambda s: jax.random.fold_in(jax.random.PRNGKey(seed0), s))(jnp.arange(seeds))
+    return streams.run_keys(seed0, seeds)
 
 
 def seed_knobs(cfg: Config, seeds: int) -> loop.Knobs:

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl.core import devices
+from mjx_mbrl.core import devices, streams
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import results
 from mjx_mbrl.run import host, runner
@@ -215,7 +215,7 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
 
     cfg = grid.base
     run0, params0, _, _ = finals[(0, 0)]
-    key = jax.random.fold_in(jax.random.PRNGKey(seed0), 555_555)
+    key = streams.stream(seed0, streams.OPEN_LOOP)
     eps, _ = jax.jit(lambda p, k: loop.model_episodes(run0.robot, run0.model, run0.cfg, p, k[None],
                                                       loop.knobs(grid.settings[0])))(params0, key)
     obs, acts = np.asarray(eps.obs[0]), np.asarray(buffer.pair_actions(eps.actions[0], cfg.model.obs_delay))
@@ -266,7 +266,7 @@ class PlannerJob(host.Job):
         self.ident = {"checkpoint": str(Path(checkpoint_path).resolve()), "seeds": seeds, "episodes": episodes,
                       "settings": [grid.label(i) for i in range(len(grid.settings))], "seed0": seed0, "pad": pad}
         self.prepared = {}  # per group, built once: its batch and compiled functions
-        self.base_key = jax.random.fold_in(jax.random.PRNGKey(seed0), 88_888)  # streams unlike training's
+        self.base_key = streams.stream(seed0, streams.PLANNER_SWEEP)
 
     def init(self):
         return {"wall_s": np.float32(0.0)}

@@ -15,7 +15,7 @@ from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots, results
 from mjx_mbrl.run import runner
-from mjx_mbrl.core import tasks
+from mjx_mbrl.core import streams, tasks
 from mjx_mbrl.io.render import render_or_warn
 from mjx_mbrl.sim.robot import Robot
 
@@ -41,7 +41,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
     mj_model, what, training seeds) says what acts: the trained models (`model_source`), or a
     `baseline` policy (`baselines.brax_train.policy_source`: a policy cannot be re-targeted, it
     shows what a model-free learner carries over)."""
-    base = jax.random.fold_in(jax.random.PRNGKey(seed0), 77_777)  # streams unlike training's
+    base = streams.stream(seed0, streams.ZERO_SHOT)
     keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
         jnp.arange(episodes)))(jnp.arange(seeds))
     cfg, episodes_fn, mj_model, what, n_train = source(path, task, seeds, keys, overrides)
