@@ -73,7 +73,7 @@ def test_fall_ends_the_episode_with_the_penalty_and_auto_resets(robot, cfg):
     # a fall height above the standing base: the robot "falls" on its first step
     cfg = cfg.replace(robot=dataclasses.replace(cfg.robot, fall_height=1.0))
     falling = copy.copy(robot)
-    falling.cfg = cfg.robot
+    falling.robot_cfg = cfg.robot
     env = MinitaurEnv(cfg, falling)
     wrapped = training.wrap(env, episode_length=cfg.episode_steps)
     s0 = jax.jit(wrapped.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
