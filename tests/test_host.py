@@ -66,3 +66,17 @@ def test_planner_sweep_over_every_sweepable_field_writes_its_table(smoke_run, tm
                              "--out", str(tmp_path / "no")]) == 2
             err = capsys.readouterr().err.strip()
             assert "\n" not in err and "--kind learning" in err
+
+
+def test_bench_protocol_times_the_train_protocol_itself(smoke_run, tmp_path):
+    """`bench protocol` runs the learning job through the host loop: its last episode is the smoke
+    `train` run's (same config, keys and steps), each phase timed once, and it leaves no folder."""
+    from mjx_mbrl.cli.bench import bench_protocol
+    from mjx_mbrl.core.config import Config
+
+    _, rows = smoke_run
+    row = bench_protocol(Config.smoke().validate(), 2, tmp_path / "bp")
+    last = [r for r in rows if r["episode"] == rows[-1]["episode"]]
+    assert row["last_episode"] == {"speed": [r["mean_speed_const"] for r in last], "fell": [r["fell"] for r in last]}
+    assert (row["explore"]["calls"], row["train"]["calls"], row["collect"]["calls"]) == (1, 2, 1)
+    assert not (tmp_path / "bp").exists()

@@ -189,21 +189,12 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     directory = Path(directory)
     shutil.rmtree(directory, ignore_errors=True)
     t0 = time.perf_counter()
-    job = LearnJob(cfg, seed_keys(0, seeds), seed_knobs(cfg, seeds), [{"seed": s} for s in range(seeds)])
-    if not ahead:
-        job.prepare = lambda rs: None
-    init = job.init
-    job.init = lambda: jax.block_until_ready(init())
-    prepare = job.prepare
-    setup_s = []
-
-    def timed_prepare(rs):  # the setup: building the phases, the first state and the compiles started ahead
-        prepare(rs)
-        setup_s.append(time.perf_counter() - t0)
-    job.prepare = timed_prepare
+    job = LearnJob(cfg, seed_keys(0, seeds), seed_knobs(cfg, seeds), [{"seed": s} for s in range(seeds)],
+                   compile_ahead=ahead)
+    built = time.perf_counter() - t0
     res = host.run(job, host.Options(directory, progress=False, video=False))
     shutil.rmtree(directory, ignore_errors=True)
-    setup = setup_s[0]
+    setup = built + res.setup_s  # building the phases, the first state and the compiles started ahead
     calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
     for tm in res.timings:
         calls[tm["step"]].append(tm["run_s"])

@@ -50,11 +50,10 @@ class RunMeta:
     done: int  # host-loop steps done (phases, seeds, or (group, episode) batches)
     steps: list = field(default_factory=list)  # every step's name, in order
     rows: list = field(default_factory=list)  # the metrics rows so far (metrics.jsonl)
-    runs: int = 0  # runs in the checkpoint's batch (seeds, or settings x seeds; a policy run: seeds done)
+    runs: int = 0  # runs of the job (seeds, or settings x seeds; a policy run's stored policies: `done`)
     labels: list = field(default_factory=list)  # labels[b] heads run b's rows
     ident: dict = field(default_factory=dict)  # besides the config, what a resumed run must match
     robot: str = "mjx"  # the robot the data came from (mjx, or the host robot's class)
-    prior: dict | None = None  # train --init-from: the run the model started from
     batch: dict | None = None  # devices.Batch.meta(): how the batch is stored over processes
     extra: dict = field(default_factory=dict)  # the job's own counters (a planner sweep's wall time)
 

@@ -110,7 +110,7 @@ class HostRobotJob(host.Job):
     def restored(self, tree, meta):
         return jax.tree.map(lambda x: x[0], tree)
 
-    def prepare(self, rs) -> None:
+    def prepare(self, rs, opts) -> None:
         self.planner = realtime.Planner(self.cfg, self.model, rs.train.best, use_tg=self.cfg.tg.enabled)
 
     def describe(self, i, rs) -> str:

@@ -10,6 +10,7 @@ resumed from its newest intact checkpoint writes the same rows as one never kill
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ class Options:
 
     def at(self, out) -> "Options":
         """The same options for another folder (a sweep's group)."""
-        return Options(Path(out), self.resume, self.progress, self.video, self.seed, self.on_saved, self.tensorboard)
+        return dataclasses.replace(self, out=Path(out))
 
 
 class Job:
@@ -49,7 +50,6 @@ class Job:
     labels: list[dict]  # labels[b] heads run b's rows
     ident: dict = {}  # besides the config, what a resumed run must match (JSON)
     robot: str = "mjx"
-    prior: dict | None = None
     unit: str = "phase"
     x_axis: str = "env_steps"  # the row field TensorBoard steps along (rows without it: their index)
 
@@ -77,8 +77,13 @@ class Job:
         """The state from a checkpoint's tree (inverse of `stored`)."""
         return tree
 
-    def prepare(self, state) -> None:
-        """Before the first step to run (fresh or resumed), e.g. compiles started ahead."""
+    def prepare(self, state, opts: Options) -> None:
+        """Before the first step to run (fresh or resumed): compiles started ahead, the folder its
+        steps write their own files into (opts.out)."""
+
+    def batch_meta(self) -> dict | None:
+        """How the batch is stored over processes (devices.Batch.meta), for restore."""
+        return None
 
     def extra(self, state) -> dict:
         """The job's own counters, kept in the checkpoint's meta."""
@@ -98,6 +103,7 @@ class Result:
     rows: list[dict]
     meta: RunMeta | None
     timings: list[dict] = field(default_factory=list)  # per step run here: {"step", "run_s", "io_s"}
+    setup_s: float = 0.0  # from the call to the first step: restore or init, and job.prepare
     output: Any = None  # what job.finish returned
 
 
@@ -111,11 +117,12 @@ def run(job: Job, opts: Options) -> Result:
 
 def _meta(job: Job, done: int, rows: list[dict], state, batch: dict | None) -> RunMeta:
     return RunMeta(kind=job.kind, done=done, steps=list(job.steps), rows=rows, runs=len(job.labels),
-                   labels=job.labels, ident=job.ident, robot=job.robot, prior=job.prior, batch=batch,
+                   labels=job.labels, ident=job.ident, robot=job.robot, batch=batch,
                    extra=job.extra(state))
 
 
 def _run(job: Job, opts: Options) -> Result:
+    t_start = time.perf_counter()
     out = Path(opts.out)
     ckpt = out / "checkpoints"
     rows: list[dict] = []
@@ -136,7 +143,9 @@ def _run(job: Job, opts: Options) -> Result:
     board = _Board(out, job) if opts.tensorboard else None
     if board:
         board.restart(rows)
-    job.prepare(state)
+    job.prepare(state, opts)
+    jax.block_until_ready(state)
+    setup_s = time.perf_counter() - t_start
     bar = results.progress_bar(len(job.steps), start, opts.progress, unit=job.unit)
     timings = []
 
@@ -157,7 +166,7 @@ def _run(job: Job, opts: Options) -> Result:
             jax.block_until_ready(state)
             t1 = time.perf_counter()
             rows.extend(new)
-            meta = _meta(job, i + 1, rows, state, getattr(job, "batch_meta", lambda: None)())
+            meta = _meta(job, i + 1, rows, state, job.batch_meta())
             checkpoint.save(ckpt, i + 1, job.stored(state), job.cfg, meta)
             results.write_jsonl(out / "metrics.jsonl", rows)
             if board:
@@ -171,7 +180,7 @@ def _run(job: Job, opts: Options) -> Result:
         bar.close()
         if board:
             board.close()
-    return Result(state, rows, meta, timings)
+    return Result(state, rows, meta, timings, setup_s)
 
 
 def _template_for(job: Job, ckpt: Path, saved_cfg: Config, meta: RunMeta):
@@ -184,9 +193,9 @@ def _template_for(job: Job, ckpt: Path, saved_cfg: Config, meta: RunMeta):
     if meta is not None and meta.kind != job.kind:
         raise CheckpointError(f"{ckpt} is a {what[meta.kind]}, not a {what[job.kind]}")
     if meta is None or meta.ident != _json(job.ident) or not job.resumes(meta) \
-            or meta.robot != job.robot or meta.prior != _json(job.prior):
+            or meta.robot != job.robot:
         raise CheckpointError(f"{ckpt} was written for other runs or other arguments (grid, seed count, --seed, "
-                              f"steps, robot or prior); rerun without --resume or with the same arguments")
+                              f"steps or robot); rerun without --resume or with the same arguments")
     return job.template(meta.done, meta)
 
 

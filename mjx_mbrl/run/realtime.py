@@ -79,7 +79,6 @@ class Planner:
         self.max_latency = cfg.cem.horizon - cfg.mpc.replan_every  # a plan must outlast its cycle
 
         delay = cfg.model.obs_delay  # the first `delay` queue rows: actions since the late observation
-        self.delay = delay
 
         @jax.jit
         def replan(ps, params, history, t, queue, n):

@@ -85,13 +85,13 @@ class LearnJob(host.Job):
 
     kind = "model"
 
-    def __init__(self, cfg: Config, keys, kn: loop.Knobs, labels: list[dict], desc: str = ""):
-        self.cfg, self.kn, self.labels, self.desc = cfg, kn, labels, desc
+    def __init__(self, cfg: Config, keys, kn: loop.Knobs, labels: list[dict], desc: str = "",
+                 compile_ahead: bool = True):
+        self.cfg, self.kn, self.labels, self.desc, self.compile_ahead = cfg, kn, labels, desc, compile_ahead
         self.keys = keys
         self.steps = loop.phases(cfg)
         self.ident = {"keys": np.asarray(keys).tolist()}  # the runs' keys: another --seed gives other keys
         self.runner = Runner.cached(cfg, len(labels))
-        self.out: Path | None = None  # where rollouts go: set by learn()
         self.figures = False  # at the end: learning curve, Fig. 4b/4c plots and the video (train)
 
     def init(self):
@@ -106,8 +106,10 @@ class LearnJob(host.Job):
     def batch_meta(self) -> dict:
         return self.runner.batch.meta()["batch"]
 
-    def prepare(self, rs) -> None:
-        self.runner.compile_ahead(rs)
+    def prepare(self, rs, opts: host.Options) -> None:
+        self.out = Path(opts.out)  # where the steps' rollout archives go
+        if self.compile_ahead:  # the train and collect phases compile while exploration runs
+            self.runner.compile_ahead(rs)
 
     def describe(self, i, rs) -> str:
         return f"{self.desc}{self.steps[i]:>7} (episodes {int(rs.episodes[0])}/{self.cfg.loop.total_episodes})"
@@ -142,7 +144,6 @@ def run(cfg: Config, seeds: int, opts: host.Options) -> list[dict]:
 
 def learn(job: LearnJob, opts: host.Options) -> host.Result:
     """Every phase of the learning loop for the job's runs, through the host loop."""
-    job.out = Path(opts.out)
     return host.run(job, opts)
 
 

@@ -253,13 +253,11 @@ class PlannerJob(host.Job):
     kind, unit, x_axis = "planner-sweep", "episode batch", "episode"
 
     def __init__(self, grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, pad: bool, seed0: int):
-        from mjx_mbrl.core.config import Config
-
         self.grid, self.seeds, self.out, self.seed0 = grid, seeds, Path(out), seed0
         _, self.rs, meta = runner.load_run(checkpoint_path)
         self.n_train = meta.runs
         self.groups = groups(grid, pad)
-        self.cfg: Config = grid.base
+        self.cfg = grid.base
         self.todo = [(g, e) for g in range(len(self.groups)) for e in range(episodes)]
         self.steps = [f"group {g} episode {e}" for g, e in self.todo]
         self.labels = [lab for _, idx in self.groups for lab in _batch(grid, idx, seeds, seed0)[2]]
