@@ -40,10 +40,10 @@ def main():
     ctrl = controllers.model_controller(cfg, model, mp, *tg.action_bounds(cfg.robot))
     start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (c.horizon, 1))
-    kn, planner = cem.knobs(c), ctrl.planner
+    knobs, planner = cem.knobs(c), ctrl.planner
     key = jax.random.PRNGKey(1)
     print(f"device: {jax.devices()[0].device_kind}")
-    print("whole plan               ", timeit(lambda k: planner.plan(planner.init(mean, k), start, kn)[1].mean, key))
+    print("whole plan               ", timeit(lambda k: planner.plan(planner.init(mean, k), start, knobs)[1].mean, key))
 
     steps = c.iterations * c.horizon
     x = jax.random.normal(key, (c.population, 100))

@@ -27,15 +27,15 @@ def rough(cfg):
 
     @jax.jit
     @jax.vmap
-    def episodes(key, kn):
-        return loop.run_episode(robot, robot.reset(key, True, kn), actions)
+    def episodes(key, knobs):
+        return loop.run_episode(robot, robot.reset(key, True, knobs), actions)
     return robot, episodes
 
 
 def _knobs(**kw):
     neutral = SimConfig(obs_delay=SIZE.obs_delay, **{k: v for k, v in kw.items() if k != "delay"})
-    kn = realism.knobs(neutral)
-    return kn.replace(delay=jnp.int32(kw.get("delay", 0)), motor_model=jnp.asarray(kw.get("motor_model", False)))
+    knobs = realism.knobs(neutral)
+    return knobs.replace(delay=jnp.int32(kw.get("delay", 0)), motor_model=jnp.asarray(kw.get("motor_model", False)))
 
 
 def _stack(kns):
@@ -113,8 +113,8 @@ def test_motor_limits_follow_the_dc_motor_curve():
 
 def test_randomized_physics_inside_ranges_and_per_seed(rough):
     robot, _ = rough
-    kn = _knobs(friction=(0.5, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.7, 1.3), motor_strength=(0.8, 1.1))
-    states = jax.jit(jax.vmap(lambda k: robot.reset(k, True, kn)))(jax.random.split(jax.random.PRNGKey(4), 64))
+    knobs = _knobs(friction=(0.5, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.7, 1.3), motor_strength=(0.8, 1.1))
+    states = jax.jit(jax.vmap(lambda k: robot.reset(k, True, knobs)))(jax.random.split(jax.random.PRNGKey(4), 64))
     ph = jax.device_get(states.rough.physics)
     for x, (lo, hi) in ((ph.friction, (0.5, 1.5)), (ph.base_mass, (0.8, 1.2)), (ph.base_inertia, (0.7, 1.3)),
                         (ph.motor_strength, (0.8, 1.1))):

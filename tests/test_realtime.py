@@ -92,9 +92,9 @@ def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg, delay):
     steps = 3 * cfg.mpc.replan_every
     c = cfg.override([f"task.episode_time={steps * cfg.robot.control_dt}", f"model.obs_delay={delay}",
                       f"sim.obs_delay={delay}"]).validate()
-    kn = loop.knobs(c)
+    knobs = loop.knobs(c)
     robot = runner.Runner.cached(c, 1).robot
-    eps, _ = jax.jit(lambda k: loop.model_episodes(robot, model, c, params, k[None], kn))(key)
+    eps, _ = jax.jit(lambda k: loop.model_episodes(robot, model, c, params, k[None], knobs))(key)
     k_reset, k_plan = jax.random.split(key)
     env = MjxMinitaur(c)
     planner = realtime.Planner(c, model, params, key=k_plan)

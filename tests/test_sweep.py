@@ -42,8 +42,8 @@ def test_padded_horizon_and_iterations_plan_equals_unpadded(gamma):
     warm = jnp.linspace(-1, 1, 75)[:, None]
     p_small, p_big = cem.CEM(small, step, reward, low, high), cem.CEM(big, step, reward, low, high)
     ref = jax.jit(lambda k: p_small.plan(p_small.init(warm[:50], k), x0, cem.knobs(small))[1])(key)
-    kn = cem.Knobs(jnp.float32(gamma), jnp.int32(50), jnp.int32(3))
-    pad = jax.jit(lambda k, n: p_big.plan(p_big.init(warm, k), x0, n)[1])(key, kn)
+    knobs = cem.Knobs(jnp.float32(gamma), jnp.int32(50), jnp.int32(3))
+    pad = jax.jit(lambda k, n: p_big.plan(p_big.init(warm, k), x0, n)[1])(key, knobs)
     np.testing.assert_allclose(np.asarray(pad.mean[:50]), np.asarray(ref.mean), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(np.asarray(pad.std[:50]), np.asarray(ref.std), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(float(pad.best_return), float(ref.best_return), rtol=1e-6)
@@ -113,8 +113,8 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     assert len(diagonal) == 2
     for i in diagonal:
         setting = grid.settings[i]
-        kn = loop.knobs(setting)
-        eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], kn)[0]))(params, keys)
+        knobs = loop.knobs(setting)
+        eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], knobs)[0]))(params, keys)
         for s in range(2):
             m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
             row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
@@ -152,8 +152,8 @@ def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
     keys = jnp.tile(runner.seed_keys(0, 2), (3, 1))
     labels = [{"seed": b % 2, "copy": b // 2} for b in range(6)]
     for i, setting in enumerate(grid.settings):
-        kn = jax.tree.map(lambda x: jnp.broadcast_to(x, (6,) + x.shape), loop.knobs(setting))
-        ref = runner.learn(runner.LearnJob(setting, keys, kn, labels), Options(tmp_path / f"one{i}", progress=False)).rows
+        knobs = jax.tree.map(lambda x: jnp.broadcast_to(x, (6,) + x.shape), loop.knobs(setting))
+        ref = runner.learn(runner.LearnJob(setting, keys, knobs, labels), Options(tmp_path / f"one{i}", progress=False)).rows
         ref = [r for r in ref if r["copy"] == 0]
         mine = [r for r in rows if r["setting"] == i]
         assert len(mine) == len(ref) == 2 * base.loop.total_episodes
@@ -252,7 +252,7 @@ def test_a_grid_over_the_rough_simulator_runs_it_padded_in_one_graph():
     grid = sweep.parse_grid(Config.smoke().validate(), ["obs_delay=0,2", "motor_model=false,true"], "planner")
     (static, idx), = sweep.groups(grid)
     assert static.sim.obs_delay == 2 and static.sim.enabled and idx == [0, 1, 2, 3]
-    kn = [loop.knobs(grid.settings[i]).sim for i in idx]
-    assert [int(k.delay) for k in kn] == [0, 0, 2, 2] and [bool(k.motor_model) for k in kn] == [False, True] * 2
+    knobs = [loop.knobs(grid.settings[i]).sim for i in idx]
+    assert [int(k.delay) for k in knobs] == [0, 0, 2, 2] and [bool(k.motor_model) for k in knobs] == [False, True] * 2
     (plain, _), = sweep.groups(sweep.parse_grid(Config.smoke().validate(), ["gamma=0.2,0.5"], "planner"))
     assert not plain.sim.enabled

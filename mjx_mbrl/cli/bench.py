@@ -103,10 +103,10 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
     start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
 
-    kn = cem.knobs(cfg.cem)
+    plan_knobs = cem.knobs(cfg.cem)
 
     def one(key):
-        return ctrl.planner.plan(ctrl.planner.init(mean, key), start, kn)[1].mean
+        return ctrl.planner.plan(ctrl.planner.init(mean, key), start, plan_knobs)[1].mean
 
     fn = jax.jit(jax.vmap(one)) if seeds > 1 else jax.jit(one)
     keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)
@@ -179,8 +179,6 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     import shutil
     import statistics
     from pathlib import Path
-
-    import numpy as np
 
     from mjx_mbrl.learn import loop
     from mjx_mbrl.run import host

@@ -85,15 +85,15 @@ def episode_rows(metrics: dict, lengths, first: int, steps_before, kind: str, la
     return rows
 
 
-def save_rollout(out: Path, eps, first: int, robot: RobotConfig, name: str = "rollout_latest.npz") -> None:
+def save_rollout(out: Path, eps, first: int, robot_cfg: RobotConfig, name: str = "rollout_latest.npz") -> None:
     """Episodes (runs, episodes, ...), e.g. the latest phase's: what plots, videos and `render` read
     (with the robot's control step and MJCF file)."""
     if not is_primary():
         return
     tmp = out / (name + ".tmp.npz")
     np.savez_compressed(tmp, obs=np.asarray(eps.obs), true_obs=np.asarray(eps.true_obs), actions=np.asarray(eps.actions), qpos=np.asarray(eps.qpos),
-                        length=np.asarray(eps.length), first_episode=first, control_dt=robot.control_dt,
-                        xml_path=robot.xml_path)
+                        length=np.asarray(eps.length), first_episode=first, control_dt=robot_cfg.control_dt,
+                        xml_path=robot_cfg.xml_path)
     tmp.replace(out / name)
 
 

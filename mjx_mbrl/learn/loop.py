@@ -74,21 +74,21 @@ def run_episode(robot: Robot, state0, actions) -> Episode:
     return assemble_episode(state0, actions, *rec)
 
 
-def explore_episode(robot: Robot, cfg: Config, key, kn: Knobs) -> Episode:
+def explore_episode(robot: Robot, cfg: Config, key, knobs: Knobs) -> Episode:
     k_reset, k_act = jax.random.split(key)
-    return run_episode(robot, robot.reset(k_reset, kn.use_tg, kn.sim),
-                       exploration_actions(k_act, cfg, cfg.episode_steps, kn.use_tg))
+    return run_episode(robot, robot.reset(k_reset, knobs.use_tg, knobs.sim),
+                       exploration_actions(k_act, cfg, cfg.episode_steps, knobs.use_tg))
 
 
-def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, kn: Knobs):
+def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, knobs: Knobs):
     """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
     is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
     k_reset, k_plan = jax.random.split(key)
-    state0 = robot.reset(k_reset, kn.use_tg, kn.sim)
+    state0 = robot.reset(k_reset, knobs.use_tg, knobs.sim)
     nominal = tg.nominal_action(cfg.tg)
     ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
     initial = jnp.tile(nominal, (cfg.mpc.latency + ctrl.delay, 1))  # the first `delay` rows: before the start
-    res = mpc.episode(cfg.mpc, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, kn.plan, kn.mode,
+    res = mpc.episode(cfg.mpc, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, knobs.plan, knobs.mode,
                       record=_record)
     return assemble_episode(state0, res.actions, *res.record), res
 
@@ -112,7 +112,7 @@ def phases(cfg: Config) -> list[str]:
     return ["explore"] + ["train", "collect"] * rounds + ["train"]
 
 
-def init_run(cfg: Config, model, key, kn: Knobs) -> RunState:
+def init_run(cfg: Config, model, key, knobs: Knobs) -> RunState:
     from mjx_mbrl.model import buffer, dynamics
 
     k_model, k_run = jax.random.split(key)
@@ -120,7 +120,7 @@ def init_run(cfg: Config, model, key, kn: Knobs) -> RunState:
     return RunState(
         buffer=buffer.empty(cfg.buffer.capacity, cfg.episode_steps, spec.obs_dim, spec.act_dim),
         train=dynamics.init_train_state(model, cfg.model, k_model), key=k_run,
-        episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=kn)
+        episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=knobs)
 
 
 def add_episodes(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
@@ -156,10 +156,10 @@ def train_phase(model, cfg: Config, rs: RunState):
     return rs.replace(train=train), metrics
 
 
-def model_episodes(robot: Robot, model, cfg: Config, params, keys, kn: Knobs):
+def model_episodes(robot: Robot, model, cfg: Config, params, keys, knobs: Knobs):
     """MPC episodes (vmapped over keys) planned through the learned model with `params`."""
-    ctrl = controllers.model_controller(cfg, model, params, *robot.bounds(kn.use_tg))
-    return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k, kn=kn))(keys)
+    ctrl = controllers.model_controller(cfg, model, params, *robot.bounds(knobs.use_tg))
+    return jax.vmap(lambda k: mpc_episode(robot, cfg, ctrl, k, knobs=knobs))(keys)
 
 
 def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):

@@ -115,19 +115,20 @@ class CEM:
         """The first plan's start: warm start `mean` (H, A), the initial spread, `key`."""
         return PlannerState(mean, self._std0(mean), key, jnp.zeros((), jnp.int32))
 
-    def plan(self, ps: PlannerState, state, kn: Knobs) -> tuple[PlannerState, CEMResult]:
+    def plan(self, ps: PlannerState, state, knobs: Knobs) -> tuple[PlannerState, CEMResult]:
         """Maximise the return of an H-step action sequence from `state`: samples
-        a_t = mu_t + sigma_t n_t with time-correlated n (Eq. 3-4), clipped to the bounds; `kn` sets
+        a_t = mu_t + sigma_t n_t with time-correlated n (Eq. 3-4), clipped to the bounds; `knobs` sets
         gamma, the rewarded horizon and the iterations run; iteration i of this plan draws its key
         as split(fold_in(ps.key, ps.count), iterations)[i]. Returns the state after it (the plan
         as its mean) and the result."""
         c, low, high = self.config, self.low, self.high
         floor = c.min_std * (0.5 * (high - low))
-        evaluate = jax.vmap(lambda a: sequence_return(self.step, self.reward, state, a, c.unroll, kn.horizon))
-        if self.batch_rollout is not None:
+        if self.batch_rollout is None:
+            evaluate = jax.vmap(lambda a: sequence_return(self.step, self.reward, state, a, c.unroll, knobs.horizon))
+        else:
             def evaluate(samples):
                 r = jax.vmap(jax.vmap(self.reward))(self.batch_rollout(state, samples), samples)
-                return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < kn.horizon, r, 0.0), axis=1)
+                return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < knobs.horizon, r, 0.0), axis=1)
 
         def iteration(carry, x):
             i, noise = x
@@ -139,14 +140,14 @@ class CEM:
             better = top[0] > best_r
             new = (elite.mean(0), jnp.maximum(elite.std(0), floor), jnp.where(better, elite[0], best),
                    jnp.where(better, top[0], best_r))
-            active = i < kn.iterations
+            active = i < knobs.iterations
             carry = jax.tree.map(lambda a, b: jnp.where(active, a, b), new, carry)
             return carry, jnp.where(active, jnp.mean(top), jnp.nan)
 
         # every iteration's noise in one scan over time (elementwise, so each draw is what it would
         # be alone): H dependent steps per plan, not per iteration
         keys = jax.random.split(jax.random.fold_in(ps.key, ps.count), c.iterations)
-        noise = jax.vmap(lambda k: correlated_noise(k, (c.population,) + ps.mean.shape, kn.gamma))(keys)
+        noise = jax.vmap(lambda k: correlated_noise(k, (c.population,) + ps.mean.shape, knobs.gamma))(keys)
         (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
             iteration, (ps.mean, ps.std, ps.mean, -jnp.inf), (jnp.arange(c.iterations), noise))
         return ps.replace(mean=mu, std=sigma, count=ps.count + 1), CEMResult(mu, sigma, best, best_r, elite_returns)

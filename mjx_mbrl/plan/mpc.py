@@ -72,24 +72,24 @@ def plan_start(step: Callable, observed, recent, queue, mode, valid=None):
     return jax.tree.map(lambda a, b: jnp.where(mode == ASYNC, a, b), predicted, observed)
 
 
-def plan_cycle(planner: cem.CEM, ps: cem.PlannerState, observed, recent, queue, kn: cem.Knobs, mode, replan_every: int,
+def plan_cycle(planner: cem.CEM, ps: cem.PlannerState, observed, recent, queue, plan_knobs: cem.Knobs, mode, replan_every: int,
                valid=None):
     """One MPC cycle's planning, the same in the graph (`episode`) and on the host (run/realtime.py):
     the plan's start (`plan_start`), the plan, and the planner state warm-started for the cycle
     `replan_every` steps later. Returns (next planner state, plan (H, A))."""
     start = plan_start(planner.step, observed, recent, queue, mode, valid)
-    ps, res = planner.plan(ps, start, kn)
-    return planner.warm_start(ps, replan_every, kn.horizon), res.mean
+    ps, res = planner.plan(ps, start, plan_knobs)
+    return planner.warm_start(ps, replan_every, plan_knobs.horizon), res.mean
 
 
 def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: cem.PlannerState, steps: int,
-            initial_actions, kn: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
+            initial_actions, plan_knobs: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
     """Run `steps` control steps of MPC on the environment.
 
     initial_actions (D + L, A), D = ctrl.delay: the first D stand for the actions before the
     episode's start (what a delayed observation is caught up through at first), the other L execute
     while the first plan is computed (ideal mode: never); ps0 is the first plan's start (warm start
-    and key: cycle c plans with fold_in(ps0.key, c)); kn the CEM knobs; mode an index into
+    and key: cycle c plans with fold_in(ps0.key, c)); plan_knobs the CEM knobs; mode an index into
     MPC_MODES (traced)."""
     K, L, D = timing.replan_every, timing.latency, ctrl.delay
     cycles = math.ceil(steps / K)
@@ -97,7 +97,7 @@ def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: 
 
     def cycle(carry, c):
         env, queue, ps, recent = carry
-        ps, plan = plan_cycle(planner, ps, ctrl.observe(env), recent, queue, kn, mode, K)
+        ps, plan = plan_cycle(planner, ps, ctrl.observe(env), recent, queue, plan_knobs, mode, K)
         executed = jnp.where(mode == IDEAL, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
 
         def env_record(s, a):

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.io import results
 from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.run import host, realtime
@@ -86,12 +85,12 @@ class HostRobotJob(host.Job):
     def __init__(self, cfg: Config, env, seed: int = 0):
         self.cfg, self.env = cfg, env
         self.model = dynamics.build(cfg)
-        self.kn = loop.knobs(cfg)
+        self.knobs = loop.knobs(cfg)
         self.key = streams.run_keys(seed, 1)[0]  # run 0's key, as an MJX run's seed 0
         self.steps, self.labels = loop.phases(cfg), [{"seed": 0}]
         self.ident = {"keys": [np.asarray(self.key).tolist()]}
         self.robot = type(env).__name__
-        self._init = jax.jit(lambda k: loop.init_run(cfg, self.model, k, self.kn))
+        self._init = jax.jit(lambda k: loop.init_run(cfg, self.model, k, self.knobs))
         self._train = jax.jit(lambda r: loop.train_phase(self.model, cfg, r)[0])
         self._add = jax.jit(lambda r, e: loop.add_episodes(r, e, cfg.model.obs_delay))
         self._keys = jax.jit(loop.episode_keys, static_argnums=1)

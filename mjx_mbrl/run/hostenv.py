@@ -30,11 +30,11 @@ class MjxMinitaur(gym.Env):
         use_tg = cfg.tg.enabled if use_tg is None else use_tg  # by default as the config says
         self.cfg, self.dt = cfg, cfg.robot.control_dt
         self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
-        kn = loop.knobs(cfg)
+        knobs = loop.knobs(cfg)
         low, high = (np.asarray(b, np.float32) for b in tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg)))
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, (O.DIM,), np.float32)
         self.action_space = gym.spaces.Box(low, high, dtype=np.float32)
-        self._reset = jax.jit(lambda k: self.robot.reset(k, use_tg, kn.sim))
+        self._reset = jax.jit(lambda k: self.robot.reset(k, use_tg, knobs.sim))
 
         def step(s, a):
             s = self.robot.step(s, a)

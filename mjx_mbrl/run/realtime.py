@@ -67,7 +67,7 @@ class Planner:
         self.cfg, self.params = cfg, params
         use_tg = cfg.tg.enabled if use_tg is None else use_tg  # by default as the config says
         low, high = tg.bounds(cfg.robot, cfg.tg, jnp.asarray(use_tg))
-        kn = cem.knobs(cfg.cem)
+        plan_knobs = cem.knobs(cfg.cem)
         self.nominal = np.asarray(tg.nominal_action(cfg.tg))
         make = lambda p: controllers.model_controller(cfg, model, p, low, high).planner
         ps = make(params).init(jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1)),
@@ -84,7 +84,7 @@ class Planner:
         def replan(ps, params, history, t, queue, n):
             # the queue is padded to max_latency rows; its rows from n on are skipped
             planner = make(params)
-            return mpc.plan_cycle(planner, ps, controllers.ModelState(history, t), queue[:delay], queue[delay:], kn,
+            return mpc.plan_cycle(planner, ps, controllers.ModelState(history, t), queue[:delay], queue[delay:], plan_knobs,
                                   mpc.ASYNC, cfg.mpc.replan_every, valid=n - delay)
 
         self._replan = replan

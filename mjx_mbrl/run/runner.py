@@ -59,14 +59,14 @@ class Runner:
                 phase.compile_ahead(pool, rs)
         pool.shutdown(wait=False)
 
-    def init(self, keys, kn: loop.Knobs):
+    def init(self, keys, knobs: loop.Knobs):
         """RunStates for a batch of keys (size,) and knobs (size, ...)."""
-        return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, kn)
+        return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, knobs)
 
     def template(self):
         keys = jax.ShapeDtypeStruct((self.size, 2), jnp.uint32)
-        kn = jax.tree.map(lambda x: jax.ShapeDtypeStruct((self.size,) + x.shape, x.dtype), loop.knobs(self.cfg))
-        return jax.eval_shape(self.init, keys, kn)
+        knobs = jax.tree.map(lambda x: jax.ShapeDtypeStruct((self.size,) + x.shape, x.dtype), loop.knobs(self.cfg))
+        return jax.eval_shape(self.init, keys, knobs)
 
 
 def seed_keys(seed0: int, seeds: int):
@@ -85,9 +85,9 @@ class LearnJob(host.Job):
 
     kind = "model"
 
-    def __init__(self, cfg: Config, keys, kn: loop.Knobs, labels: list[dict], desc: str = "",
+    def __init__(self, cfg: Config, keys, knobs: loop.Knobs, labels: list[dict], desc: str = "",
                  compile_ahead: bool = True):
-        self.cfg, self.kn, self.labels, self.desc, self.compile_ahead = cfg, kn, labels, desc, compile_ahead
+        self.cfg, self.knobs, self.labels, self.desc, self.compile_ahead = cfg, knobs, labels, desc, compile_ahead
         self.keys = keys
         self.steps = loop.phases(cfg)
         self.ident = {"keys": np.asarray(keys).tolist()}  # the runs' keys: another --seed gives other keys
@@ -95,7 +95,7 @@ class LearnJob(host.Job):
         self.figures = False  # at the end: learning curve, Fig. 4b/4c plots and the video (train)
 
     def init(self):
-        return self.runner.init(self.keys, self.kn)
+        return self.runner.init(self.keys, self.knobs)
 
     def template(self, done, meta):
         return self.runner.template()

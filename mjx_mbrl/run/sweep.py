@@ -134,10 +134,10 @@ def _stack(trees):
 
 def _batch(grid: Grid, idx: list[int], seeds: int, seed0: int):
     """Knobs, keys and labels of settings idx x seeds (setting-major)."""
-    kn = _stack([loop.knobs(grid.settings[i]) for i in idx for _ in range(seeds)])
+    knobs = _stack([loop.knobs(grid.settings[i]) for i in idx for _ in range(seeds)])
     keys = jnp.tile(runner.seed_keys(seed0, seeds), (len(idx), 1))
     labels = [{"setting": i, **grid.label(i), "seed": s} for i in idx for s in range(seeds)]
-    return kn, keys, labels
+    return knobs, keys, labels
 
 
 # -- learning sweeps ---------------------------------------------------------------------------------
@@ -151,8 +151,8 @@ def learning(grid: Grid, seeds: int, opts: host.Options, pad: bool = True) -> di
         t0 = time.perf_counter()
         rows, finals = [], {}
         for g, (static, idx) in enumerate(groups(grid, pad)):
-            kn, keys, labels = _batch(grid, idx, seeds, opts.seed)
-            job = runner.LearnJob(static, keys, kn, labels, desc=f"group {g}: ")
+            knobs, keys, labels = _batch(grid, idx, seeds, opts.seed)
+            job = runner.LearnJob(static, keys, knobs, labels, desc=f"group {g}: ")
             res = runner.learn(job, opts.at(out / "runs" / f"group{g}"))
             rows += res.rows
             best = devices.host(res.state.train.best)  # the figures below run in each process on its own copy
@@ -278,21 +278,21 @@ class PlannerJob(host.Job):
 
         if g not in self.prepared:
             static, idx = self.groups[g]
-            kn, _, labels = _batch(self.grid, idx, self.seeds, self.seed0)
+            knobs, _, labels = _batch(self.grid, idx, self.seeds, self.seed0)
             seed_of = jnp.array([lab["seed"] for lab in labels])
             params = jax.tree.map(lambda x: x[seed_of % self.n_train], self.rs.train.best)
             robot, model = Robot(static.robot, static.tg, static.sim, static.state_frames), dynamics.build(static)
             episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
-            self.prepared[g] = (kn, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
+            self.prepared[g] = (knobs, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
         return self.prepared[g]
 
     def step(self, i, state, emit):
         g, e = self.todo[i]
-        kn, labels, seed_of, params, episodes_fn, metrics_fn = self._prepared(g)
+        knobs, labels, seed_of, params, episodes_fn, metrics_fn = self._prepared(g)
         keys = jax.vmap(lambda s: jax.random.fold_in(jax.random.fold_in(self.base_key, s), e))(seed_of)
         t0 = time.perf_counter()
-        eps = episodes_fn(params, kn, keys)
+        eps = episodes_fn(params, knobs, keys)
         m = metrics_fn(jax.tree.map(lambda x: x[:, None], eps))
         jax.block_until_ready(m)
         wall = float(state["wall_s"]) + time.perf_counter() - t0

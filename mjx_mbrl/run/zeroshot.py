@@ -28,8 +28,8 @@ def model_source(path, task: str, seeds: int, keys, overrides=()):
     n_train = meta.runs
     robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames), dynamics.build(cfg)
     params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
-    kn = loop.knobs(cfg)
-    episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k, kn)[0]))(
+    knobs = loop.knobs(cfg)
+    episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k, knobs)[0]))(
         params, keys)
     return cfg, episodes_fn, robot.mj_model, "the trained model", n_train
 

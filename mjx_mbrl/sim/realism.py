@@ -67,29 +67,29 @@ class Physics:
 class State:
     """What the rough robot carries between control steps."""
 
-    kn: Knobs
+    knobs: Knobs
     physics: Physics
     recent: jax.Array  # (obs_delay + 1, 18) true observations, newest last
     key: jax.Array  # this episode's noise stream: step t draws fold_in(key, t)
 
 
-def draw(key, kn: Knobs) -> Physics:
+def draw(key, knobs: Knobs) -> Physics:
     k = jax.random.split(key, 4)
     u = lambda k, r, shape=(): jax.random.uniform(k, shape, minval=r[0], maxval=r[1])
-    return Physics(u(k[0], kn.friction), u(k[1], kn.base_mass), u(k[2], kn.base_inertia),
-                   u(k[3], kn.motor_strength, (8,)))
+    return Physics(u(k[0], knobs.friction), u(k[1], knobs.base_mass), u(k[2], knobs.base_inertia),
+                   u(k[3], knobs.motor_strength, (8,)))
 
 
-def init(key, kn: Knobs, c: SimConfig, obs) -> State:
+def init(key, knobs: Knobs, c: SimConfig, obs) -> State:
     k_phys, k_noise = jax.random.split(key)
-    return State(kn, draw(k_phys, kn), jnp.tile(obs, (c.obs_delay + 1, 1)), k_noise)
+    return State(knobs, draw(k_phys, knobs), jnp.tile(obs, (c.obs_delay + 1, 1)), k_noise)
 
 
 def observe(s: State, obs, t) -> tuple[State, jax.Array]:
     """Push the true observation `obs` of control step t; return what the controller sees."""
     recent = jnp.concatenate([s.recent[1:], obs[None]], 0)
-    seen = recent[recent.shape[0] - 1 - s.kn.delay]
-    noise = s.kn.noise * jax.random.normal(jax.random.fold_in(s.key, t), obs.shape)
+    seen = recent[recent.shape[0] - 1 - s.knobs.delay]
+    noise = s.knobs.noise * jax.random.normal(jax.random.fold_in(s.key, t), obs.shape)
     return s.replace(recent=recent), seen + noise
 
 

@@ -157,8 +157,8 @@ class Robot:
         true = self.observe(data, phase)
         obs, rough = true, None
         if self.sim_cfg.enabled:
-            kn = realism.knobs(self.sim_cfg) if sim_knobs is None else sim_knobs
-            rough, obs = realism.observe(realism.init(jax.random.fold_in(key, 1), kn, self.sim_cfg, true), true, 0)
+            sk = realism.knobs(self.sim_cfg) if sim_knobs is None else sim_knobs
+            rough, obs = realism.observe(realism.init(jax.random.fold_in(key, 1), sk, self.sim_cfg, true), true, 0)
             obs = obs.at[PHASES].set(phase)
         false = jnp.zeros((), bool)
         state = RobotState(
@@ -189,7 +189,7 @@ class Robot:
         if self.sim_cfg.enabled:
             ph = state.rough.physics
             model = realism.model_for(self._torque_model, ph, self.base_body, self._nominal)
-            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, state.rough.kn.motor_model, self.kp, self.kv,
+            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, state.rough.knobs.motor_model, self.kp, self.kv,
                                   self.motor_qpos, self.motor_qvel, self.sim_cfg, self.saturation, self.substeps)
         else:
             data = self._physics(state.data.replace(ctrl=ctrl))

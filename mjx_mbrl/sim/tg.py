@@ -47,31 +47,31 @@ def initial_phase(tg: TGConfig):
     return jnp.mod(TWO_PI * jnp.asarray(tg.phase_offsets, jnp.float32), TWO_PI)
 
 
-def action_bounds(robot: RobotConfig):
+def action_bounds(robot_cfg: RobotConfig):
     """(low (12,), high (12,)) that keep commands safe."""
-    s, e = robot.swing_residual, robot.extension_residual
+    s, e = robot_cfg.swing_residual, robot_cfg.extension_residual
     low = jnp.array([-s] * 4 + [-e] * 4 + [0.0] * 4, jnp.float32)
-    high = jnp.array([s] * 4 + [e] * 4 + [robot.max_phase_rate] * 4, jnp.float32)
+    high = jnp.array([s] * 4 + [e] * 4 + [robot_cfg.max_phase_rate] * 4, jnp.float32)
     return low, high
 
 
-def direct_bounds(robot: RobotConfig, tg: TGConfig):
+def direct_bounds(robot_cfg: RobotConfig, tg: TGConfig):
     """Bounds without the TG: the whole safe leg range around c_e; rates fixed at the nominal rate."""
-    s, c = robot.swing_limit, tg.center_extension
-    low = jnp.array([-s] * 4 + [robot.extension_min - c] * 4 + [tg.nominal_rate] * 4, jnp.float32)
-    high = jnp.array([s] * 4 + [robot.extension_max - c] * 4 + [tg.nominal_rate] * 4, jnp.float32)
+    s, c = robot_cfg.swing_limit, tg.center_extension
+    low = jnp.array([-s] * 4 + [robot_cfg.extension_min - c] * 4 + [tg.nominal_rate] * 4, jnp.float32)
+    high = jnp.array([s] * 4 + [robot_cfg.extension_max - c] * 4 + [tg.nominal_rate] * 4, jnp.float32)
     return low, high
 
 
-def bounds(robot: RobotConfig, tg: TGConfig, enabled):
+def bounds(robot_cfg: RobotConfig, tg: TGConfig, enabled):
     """The action bounds with the TG (enabled, may be traced) or without it."""
-    (lt, ht), (ld, hd) = action_bounds(robot), direct_bounds(robot, tg)
+    (lt, ht), (ld, hd) = action_bounds(robot_cfg), direct_bounds(robot_cfg, tg)
     return jnp.where(enabled, lt, ld), jnp.where(enabled, ht, hd)
 
 
-def any_bounds(robot: RobotConfig, tg: TGConfig):
+def any_bounds(robot_cfg: RobotConfig, tg: TGConfig):
     """The union of both: what the learned model clips its inputs to, whichever variant ran."""
-    (lt, ht), (ld, hd) = action_bounds(robot), direct_bounds(robot, tg)
+    (lt, ht), (ld, hd) = action_bounds(robot_cfg), direct_bounds(robot_cfg, tg)
     return jnp.minimum(lt, ld), jnp.maximum(ht, hd)
 
 
@@ -80,10 +80,10 @@ def nominal_action(tg: TGConfig):
     return jnp.concatenate([jnp.zeros(8, jnp.float32), jnp.full(4, tg.nominal_rate, jnp.float32)])
 
 
-def leg_command(phase, action, robot: RobotConfig, tg: TGConfig, enabled):
+def leg_command(phase, action, robot_cfg: RobotConfig, tg: TGConfig, enabled):
     """Leg-space command for the current phases: (swing (..., 4), extension (..., 4)), clipped.
     Without the TG (enabled False, may be traced) the extension is c_e + residual."""
-    swing = jnp.clip(action[..., 0:4], -robot.swing_limit, robot.swing_limit)
+    swing = jnp.clip(action[..., 0:4], -robot_cfg.swing_limit, robot_cfg.swing_limit)
     base = jnp.where(enabled, extension(phase, tg), tg.center_extension)
-    ext = jnp.clip(base + action[..., 4:8], robot.extension_min, robot.extension_max)
+    ext = jnp.clip(base + action[..., 4:8], robot_cfg.extension_min, robot_cfg.extension_max)
     return swing, ext
