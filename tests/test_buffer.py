@@ -1,8 +1,10 @@
-"""Replay buffer: windows never cross an episode boundary or a fall (property test)."""
+"""Replay buffer: windows never cross an episode boundary or a fall (property test); delayed
+observations paired with the actions that moved them."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from mjx_mbrl.model import buffer as B
 
@@ -83,3 +85,28 @@ def test_validation_split_is_whole_episodes():
     train = np.asarray(B.split_mask(buf, 5, validation=False))
     ids = np.asarray(buf.obs[:, 0, 0]).astype(int)
     assert sorted(ids[val]) == [4, 9] and not np.any(val & train) and np.all(val | train)
+
+
+@pytest.mark.parametrize("delay", [0, 1, 3])
+def test_delayed_observations_are_paired_with_the_actions_that_moved_them(delay):
+    """An integrator x_{t+1} = x_t + a_t seen `delay` steps late (obs_t = x_{t-delay}, the reset
+    state before the start): each stored transition's observed change is its paired action
+    (zero before the first executed action shows), and loop.add_episodes stores those pairs."""
+    from mjx_mbrl.learn import loop
+
+    T = 20
+    a = np.random.default_rng(delay).normal(size=(T, 2))
+    x = np.concatenate([np.zeros((1, 2)), np.cumsum(a, 0)])  # x_0 .. x_T
+    obs = x[np.maximum(np.arange(T + 1) - delay, 0)]
+    paired = np.asarray(B.pair_actions(jnp.asarray(a), delay))
+    moved = np.diff(obs, axis=0)  # obs_{t+1} - obs_t
+    np.testing.assert_allclose(moved[delay:], paired[delay:], atol=1e-12)
+    np.testing.assert_array_equal(moved[:delay], 0.0)
+    buf = B.empty(2, T, 2, 2)
+    rs = loop.RunState(buffer=buf, train=None, key=None, episodes=jnp.int32(0), env_steps=jnp.int32(0), knobs=None)
+    eps = loop.Episode(obs=jnp.asarray(obs[None], jnp.float32), true_obs=jnp.asarray(obs[None], jnp.float32),
+                       actions=jnp.asarray(a[None], jnp.float32), length=jnp.full((1,), T, jnp.int32),
+                       fell=jnp.zeros(1, bool), qpos=jnp.zeros((1, T + 1, 1)), command=jnp.zeros((1, T, 8)))
+    stored = loop.add_episodes(rs, eps, delay).buffer
+    np.testing.assert_allclose(np.asarray(stored.actions[0]), paired, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(stored.obs[0]), obs, atol=1e-6)

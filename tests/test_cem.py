@@ -62,3 +62,22 @@ def test_cem_finds_the_closed_form_optimum():
 def test_shift_warm_start():
     m = jnp.arange(10.0).reshape(5, 2)
     np.testing.assert_array_equal(np.asarray(cem.shift(m, 2)), [[4, 5], [6, 7], [8, 9], [8, 9], [8, 9]])
+
+
+def test_the_gamma_knob_sets_the_sampling_correlation_at_every_lag():
+    """One iteration whose reward is the first action alone: the elites are the samples with the
+    largest n_0, so the elite mean at step t is E[n_t | n_0 large] = gamma^t E[n_0 | n_0 large]
+    for the knob's gamma (the config's gamma is 0: a planner that ignored the knob would give 0).
+    P = 20000, E = 2000: the elite mean's error is ~1/sqrt(E) = 0.022 against E[n_0 | top 10 %]
+    = 1.755; the ratio is allowed 0.07 (3 sigma)."""
+    H = 8
+    cfg = CEMConfig(iterations=1, population=20000, elites=2000, horizon=H, gamma=0.0, init_std=0.01)
+    step = lambda t, a: t + 1
+    reward = lambda t, a: jnp.where(t == 1, a[0], 0.0)  # t: the state after the step
+    planner = cem.CEM(cfg, step, reward, jnp.full(1, -100.0), jnp.full(1, 100.0))  # sigma = 1
+    plan = jax.jit(lambda g: planner.plan(planner.init(jnp.zeros((H, 1)), jax.random.PRNGKey(0)), jnp.int32(0),
+                                          cem.Knobs(g, jnp.int32(H), jnp.int32(1)))[1].mean[:, 0])
+    for gamma in (0.3, 0.8):
+        m = np.asarray(plan(jnp.float32(gamma)), np.float64)
+        assert abs(m[0] - 1.755) < 0.07, m
+        np.testing.assert_allclose(m / m[0], gamma ** np.arange(H), atol=0.07)
