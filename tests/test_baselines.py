@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import damage
 
 from mjx_mbrl.baselines import brax_train as baselines
 from mjx_mbrl.cli import main as cli
@@ -84,6 +85,12 @@ def test_resume_adds_seeds_and_keeps_the_first(trained, tmp_path):
         np.testing.assert_array_equal(np.asarray(a)[0], np.asarray(b)[0])
     with pytest.raises(Exception, match="other arguments"):
         baselines.run(cfg, algo, STEPS[algo] * 2, 2, Options(copy, resume=True, progress=False, video=False))
+    # its newest step (the second seed's) damaged: the loader falls back to step 1, the first policy
+    damaged = damage.copy_with_newest_truncated(copy, tmp_path / "damaged")
+    _, _, stacked, meta = baselines.load_policy(damaged)
+    assert meta.done == 1
+    for a, b in zip(jax.tree.leaves(first), jax.tree.leaves(stacked)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_zero_shot_and_render_take_a_policy(trained, tmp_path, capsys):

@@ -46,3 +46,33 @@ def test_bench_step_json(capsys):
     rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     assert len(rows) == 1 and rows[0]["envs"] == 2 and rows[0]["control_steps"] == 3
     assert rows[0]["physics_steps_per_s"] > 0 and rows[0]["compile_s"] > 0
+
+
+def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_path, capsys):
+    """(Not timed.) Each bench verb reports the sizes it was asked for: the preset's and --set's
+    planner and model, each --multi-step x --batch and --seeds x --rollout combination in order;
+    `bench checkpoint` saves a state of the size a real 2-seed smoke checkpoint restores to, and
+    removes its scratch folder."""
+    import jax
+
+    from mjx_mbrl.core.config import Config
+    from mjx_mbrl.run import runner
+
+    smoke = Config.smoke()
+
+    def rows(argv):
+        assert cli.main(["bench", *argv, "--preset", "smoke", "--json"]) == 0
+        return [json.loads(l) for l in capsys.readouterr().out.splitlines()]
+
+    got = rows(["plan", "--seeds", "1,3", "--repeats", "2", "--rollout", "xla,fused-bf16", "--set", "cem.horizon=16"])
+    assert [(r["seeds"], r["rollout"], r["fused_dtype"]) for r in got] == [
+        (1, "xla", "float32"), (3, "xla", "float32"), (1, "fused", "bfloat16"), (3, "fused", "bfloat16")]
+    assert {(r["iterations"], r["population"], r["horizon"]) for r in got} == {
+        (smoke.cem.iterations, smoke.cem.population, 16)}
+    got = rows(["train", "--multi-step", "1,3", "--batch", "8", "--updates", "2"])
+    assert [(r["multi_step"], r["batch"], r["updates"], tuple(r["hidden"])) for r in got] == [
+        (1, 8, 2, smoke.model.hidden), (3, 8, 2, smoke.model.hidden)]
+    scratch = tmp_path / "scratch"
+    (row,) = rows(["checkpoint", "--seeds", "2", "--dir", str(scratch)])
+    _, rs, _ = runner.load_run(smoke_run[0])
+    assert row["mbytes"] == round(sum(x.nbytes for x in jax.tree.leaves(rs)) / 2**20, 1) and not scratch.exists()

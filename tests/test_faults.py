@@ -12,6 +12,7 @@ import signal
 import jax
 import numpy as np
 import pytest
+import damage
 from cli_driver import inject, spawn
 
 from mjx_mbrl.io import checkpoint as C
@@ -45,8 +46,6 @@ def _enospc(path):
     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
 
-def _largest(step_dir):
-    return max((f for f in (step_dir / "state").rglob("*") if f.is_file()), key=lambda f: f.stat().st_size)
 
 
 def test_kill_mid_phase_and_mid_save_then_resume_is_identical(smoke_run, tmp_path, capsys):
@@ -98,9 +97,8 @@ def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capfd):
     ref = smoke_run[0]
     out = tmp_path / "damaged"
     shutil.copytree(ref / "checkpoints", out / "checkpoints")
-    f = _largest(out / "checkpoints" / "4")
-    f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
-    f = _largest(out / "checkpoints" / "3")
+    damage.truncate(out / "checkpoints" / "4")
+    f = damage.largest(out / "checkpoints" / "3")
     data = bytearray(f.read_bytes())
     data[len(data) // 2: len(data) // 2 + 64] = bytes(b ^ 0xFF for b in data[len(data) // 2: len(data) // 2 + 64])
     f.write_bytes(bytes(data))

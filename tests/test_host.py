@@ -6,6 +6,7 @@ import json
 import struct
 
 import pytest
+import damage
 
 from mjx_mbrl.cli import main as cli
 from mjx_mbrl.run import fields
@@ -46,17 +47,21 @@ def test_tensorboard_scalars_equal_metrics_rows(smoke_run):
 def test_planner_sweep_over_every_sweepable_field_writes_its_table(smoke_run, tmp_path, capsys):
     """One value off the base for every field a planner sweep takes (--each: one padded group,
     one compile), 1 seed x 1 episode: its table.md has a table per field under the table's title;
-    the learning-only fields are refused in one line naming --kind learning."""
+    the learning-only fields are refused in one line naming --kind learning. The checkpoint's
+    newest step is damaged: the sweep plans with the step before and says which."""
     planner_fields = [f for f in fields.FIELDS if not f.learning_only]
     other = {"gamma": "0.3", "horizon": "16", "iterations": "1", "mode": "sync", "obs_delay": "2",
              "motor_model": "true", "noise_vel": "0.02", "noise_rpy": "0.005", "noise_motor": "0.002"}
     assert set(other) == {f.alias for f in planner_fields}
     out = tmp_path / "sw"
     grid = sum((["--grid", f"{a}={v}"] for a, v in other.items()), [])
-    assert cli.main(["sweep", "--kind", "planner", "--checkpoint", str(smoke_run[0]), "--each", *grid,
+    damaged = damage.copy_with_newest_truncated(smoke_run[0], tmp_path / "run")
+    assert cli.main(["sweep", "--kind", "planner", "--checkpoint", str(damaged), "--each", *grid,
                      "--seeds", "1", "--episodes", "1", "--out", str(out), "--no-progress"]) == 0
-    printed = json.loads(capsys.readouterr().out.splitlines()[-1])
-    assert printed["settings"] == 1 + len(other)
+    captured = capsys.readouterr()
+    printed = json.loads(captured.out.splitlines()[-1])
+    assert printed["settings"] == 1 + len(other) and printed["checkpoint_step"] == 3
+    assert "using step 3, the newest intact one" in captured.err
     table = (out / "table.md").read_text()
     for f in planner_fields:
         assert f"| {f.title} |" in table, f.name

@@ -3,6 +3,8 @@ exactly the actions the async scheme prescribes (a fake system and a planner tha
 plans), and equals the in-graph mpc.episode on the MJX robot; on the wall clock, a planner of
 known injected delay lands in time when the latency covers it and is counted late when not."""
 
+import json
+import math
 import time
 
 import jax
@@ -80,7 +82,45 @@ def test_virtual_clock_with_late_observations_predicts_from_the_observed_step():
             assert applied[c + L] == 1000.0 * (t + 1)  # its plan's first entry applies at c + L
 
 
-@pytest.mark.parametrize("delay", [0, 3])
+def test_drive_on_the_mjx_robot_equals_the_in_graph_episode(smoke_run, capsys):
+    """`drive --robot mjx --virtual --seed 5 --run 1` (the checkpoint's second model; the drive plans
+    once ahead, then restarts the planner) reports the metrics of the in-graph async MPC episode
+    from the same reset key, planner key and model; a run the checkpoint lacks is one line."""
+    import jax.numpy as jnp
+
+    from mjx_mbrl.cli import main as cli
+    from mjx_mbrl.plan import controllers, mpc
+    from mjx_mbrl.sim import tg
+
+    args = ["drive", "--checkpoint", str(smoke_run[0]), "--robot", "mjx", "--virtual", "--seed", "5"]
+    assert cli.main(args + ["--run", "1"]) == 0
+    row = json.loads(capsys.readouterr().out)
+    cfg = runner.trained_config(smoke_run[0])
+    _, rs, _ = runner.load_run(smoke_run[0])
+    params = jax.tree.map(lambda x: x[1], rs.train.best)
+    r = runner.Runner.cached(cfg, 1)
+    knobs = loop.knobs(cfg)
+    ctrl = controllers.model_controller(cfg, r.model, params, *r.robot.bounds(knobs.use_tg))
+    key = jax.random.PRNGKey(5)
+    nominal = tg.nominal_action(cfg.tg)
+
+    def episode(key):
+        s0 = r.robot.reset(key, knobs.use_tg, knobs.sim)
+        res = mpc.episode(cfg.mpc, ctrl, r.robot.step, s0, ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), key),
+                          cfg.episode_steps, jnp.tile(nominal, (cfg.mpc.latency, 1)), knobs.plan, mpc.ASYNC,
+                          record=loop._record)
+        return loop.episode_metrics(cfg, loop.assemble_episode(s0, res.actions, *res.record))
+
+    want = jax.tree.map(float, jax.jit(episode)(key))
+    assert row["clock"] == "virtual" and row["steps"] == cfg.episode_steps and row["late_entries"] == 0
+    assert row["return"] == pytest.approx(want["return"], abs=2e-4) and row["fell"] == bool(want["fell"])
+    assert row["mean_speed_const"] == pytest.approx(want["mean_speed_const"], abs=2e-4)
+    assert cli.main(args + ["--run", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "runs 0..1" in err
+
+
+@pytest.mark.parametrize("delay", [3])
 def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg, delay):
     """Same model, keys and timing: the host loop's actions equal the in-graph async episode's
     (to float rounding: one jitted step at a time vs a scan of them); with observations 3 steps
@@ -104,22 +144,47 @@ def test_virtual_clock_on_the_mjx_robot_equals_mpc_episode(cfg, delay):
     np.testing.assert_allclose(np.asarray(log.obs), np.asarray(eps.obs[0, 1:]), atol=1e-4)
 
 
-@pytest.mark.parametrize("delay_steps, latency, late", [(1.0, 3, False), (4.0, 2, True)])
+def replay(log, nominal, latency, steps, horizon=H):
+    """The actions the control thread must have applied, rebuilt from the log alone: plan p,
+    made from step t_p's observation for latency L_p and landed before step n_p's action was read,
+    sets the entries t_p + L_p + j >= n_p (the earlier ones are late); a step no plan reached
+    repeats the newest scheduled action before it."""
+    schedule = {s: nominal for s in range(latency)}
+    plans = sorted(zip(log.plan_landed_step, log.plan_start_step, log.plan_latency_steps), key=lambda p: p[0])
+    late, applied, repeats = 0, [], 0
+    for step in range(steps):
+        while plans and plans[0][0] <= step:
+            n, t, L = plans.pop(0)
+            for j in range(horizon):
+                if t + L + j < n:
+                    late += 1
+                else:
+                    schedule[t + L + j] = 1000.0 * (t + 1) + j
+        if step not in schedule:
+            repeats += 1
+        applied.append(schedule[max(s for s in schedule if s <= step)])
+    for n, t, L in plans:  # landed after the last step
+        late += sum(t + L + j < n for j in range(horizon))
+    return np.asarray(applied), late, repeats
+
+
+@pytest.mark.parametrize("delay_steps, latency, late", [(1.0, 3, False), (4.0, 2, True), (7.0, 2, True)])
 def test_wall_clock_with_an_injected_planner_delay(delay_steps, latency, late):
+    """Whatever the machine's timing, the applied actions, the late entries and the steps without
+    a plan are those the logged plan landings imply (replay); a planner that keeps up lands every
+    plan in time; a slow one is counted late, then planned for with its measured latency, which
+    is clamped where a longer one would leave the plan nothing to do (max_latency)."""
     dt = 0.05
     env, planner = FakeEnv(), LabelPlanner(delay=delay_steps * dt)
+    planner.max_latency = 6
     log = realtime.run_realtime(env, planner, 5, latency, 30, frames=4, dt=dt)
     assert len(env.applied) == 30
-    if not late:
-        # every plan landed before its first step: the scheme exactly, nothing dropped or repeated
-        assert log.late_entries == 0 and log.steps_without_plan == 0
-        applied = np.asarray(env.applied)[:, 0]
-        for t, L_used in zip(log.plan_start_step, log.plan_latency_steps):
-            s = t + L_used
-            if s < 30 and (t + 5 >= 30 or s < t + 5 + L_used):
-                assert applied[s] == 1000.0 * (t + 1)
-    else:
-        # the first plan (L = 2 < 4 steps of delay) is late; later plans use the measured latency
-        assert log.late_entries > 0
-        assert max(log.plan_latency_steps[1:]) >= 4
+    applied, n_late, repeats = replay(log, -1.0, latency, 30)
+    np.testing.assert_array_equal(np.asarray(env.applied)[:, 0], applied)
+    assert (log.late_entries, log.steps_without_plan) == (n_late, repeats)
     assert log.summary()["plans"] == len(log.plan_latency_s)
+    if not late:
+        assert log.late_entries == 0 and log.steps_without_plan == 0
+    else:
+        assert log.late_entries > 0
+        assert min(6, math.ceil(delay_steps)) <= max(log.plan_latency_steps[1:]) <= 6

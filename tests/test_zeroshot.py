@@ -7,6 +7,7 @@ import imageio_ffmpeg
 import jax
 import numpy as np
 import pytest
+import damage
 
 from mjx_mbrl.run import runner, zeroshot
 from mjx_mbrl.io.checkpoint import CheckpointError
@@ -22,7 +23,9 @@ def _digest(folder):
 
 @pytest.fixture(scope="module")
 def zero_shot_run(smoke_run, tmp_path_factory):
-    out_run, _ = smoke_run
+    """Zero-shot turn_left through a copy of the smoke run whose newest step (4) is truncated: it
+    plans with step 3's models, says so, and leaves the damaged step where it is."""
+    out_run = damage.copy_with_newest_truncated(smoke_run[0], tmp_path_factory.mktemp("zs") / "run")
     _, before, _ = runner.load_run(out_run)
     digest = _digest(out_run / "checkpoints")
     out = tmp_path_factory.mktemp("zs") / "turn"
@@ -47,6 +50,7 @@ def test_zero_shot_writes_its_files(zero_shot_run):
     assert len(rows) == 3 * 2 and {r["task"] for r in rows} == {"turn_left"}
     assert [r["model_seed"] for r in rows] == [0, 0, 1, 1, 0, 0]  # 3 eval seeds over 2 trained models
     assert summary["desired_yaw_rate"] == 15.0 and summary["episodes"] == 2
+    assert summary["source"] == "the trained model of checkpoint step 3/4"  # step 4 is damaged
     for name in ("speed_tracking.png", "xy.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     assert (out / "zero_shot.mp4").stat().st_size > 1000

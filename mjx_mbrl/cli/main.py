@@ -130,6 +130,8 @@ def _drive_args(sub) -> None:
     d.add_argument("--robot", choices=["mjx", "pybullet"], default="pybullet", help="(default: pybullet)")
     d.add_argument("--virtual", action="store_true", help="a virtual clock instead of the wall clock")
     d.add_argument("--seed", type=int, default=0, help="PRNG seed of the reset and the planner (default: 0)")
+    d.add_argument("--run", type=int, default=0, metavar="K",
+                   help="drive the model of the checkpoint's run K (its K-th seed; default: 0)")
     d.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
                    help="override a field of the checkpoint's config that leaves the model's shape alone, "
                         "e.g. --set cem.population=100 for a planner that fits the control step (repeatable)")
@@ -517,13 +519,16 @@ def _drive(args) -> int:
     from mjx_mbrl.run.runner import load_run, trained_config
 
     cfg = trained_config(args.checkpoint, args.set)
-    _, rs, _ = load_run(args.checkpoint)
+    _, rs, meta = load_run(args.checkpoint)
+    if not 0 <= args.run < meta.runs:
+        print(f"mjx-mbrl: --run {args.run}: the checkpoint holds runs 0..{meta.runs - 1}", file=sys.stderr)
+        return 2
     try:
         env = hostenv.PyBulletMinitaur(cfg) if args.robot == "pybullet" else hostenv.MjxMinitaur(cfg)
     except (ImportError, ValueError) as e:
         print(f"mjx-mbrl: {e}", file=sys.stderr)
         return 2
-    params = jax.tree.map(lambda x: x[0], rs.train.best)
+    params = jax.tree.map(lambda x: x[args.run], rs.train.best)
     print(_dumps(external.drive(cfg, env, params, not args.virtual, args.seed)))
     return 0
 

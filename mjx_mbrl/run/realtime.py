@@ -39,6 +39,7 @@ class Log:
     plan_latency_s: list = field(default_factory=list)  # wall time of each plan
     plan_start_step: list = field(default_factory=list)  # the step whose observation each plan used
     plan_latency_steps: list = field(default_factory=list)  # L each plan was made for
+    plan_landed_step: list = field(default_factory=list)  # the first step whose action it could still set
     late_entries: int = 0  # planned actions dropped because their step had passed
     steps_without_plan: int = 0  # steps that repeated the schedule's last action
     overruns: int = 0  # control steps that started late on the wall clock
@@ -134,6 +135,7 @@ def run_virtual(env, planner, replan_every: int, latency: int, steps: int, frame
             log.plan_latency_s.append(time.perf_counter() - t0)
             log.plan_start_step.append(t)
             log.plan_latency_steps.append(L)
+            log.plan_landed_step.append(t)  # the environment waited for it
             for j in range(len(plan)):
                 schedule[t + L + j] = plan[j]
         action = schedule[t]
@@ -153,7 +155,8 @@ class _Shared:
     def __init__(self, frames, first_obs, nominal, latency, delay):
         self.lock = threading.Lock()
         self.seen = [np.asarray(first_obs)] * frames
-        self.step = 0  # the next step the control thread will apply
+        self.step = 0  # observations of steps < step have been seen
+        self.taken = 0  # the actions of steps < taken have been read from the schedule
         self.schedule = {s: nominal for s in range(-delay, latency)}
         self.done = False
         self.new_obs = threading.Condition(self.lock)
@@ -190,7 +193,8 @@ def run_realtime(env, planner, replan_every: int, latency: int, steps: int, fram
                 log.plan_latency_s.append(took)
                 log.plan_start_step.append(t)
                 log.plan_latency_steps.append(L)
-                now = sh.step
+                now = sh.taken
+                log.plan_landed_step.append(now)
                 for j in range(len(plan)):
                     s = t + L + j
                     if s < now:
@@ -210,6 +214,7 @@ def run_realtime(env, planner, replan_every: int, latency: int, steps: int, fram
                 else:
                     action = sh.schedule[max(s for s in sh.schedule if s < t)]
                     log.steps_without_plan += 1
+                sh.taken = t + 1  # a plan landing from now on is too late for step t
             obs, reward, terminated, truncated, _ = env.step(action)
             with sh.new_obs:
                 sh.seen.append(np.asarray(obs))

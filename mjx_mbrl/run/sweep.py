@@ -255,7 +255,7 @@ class PlannerJob(host.Job):
     def __init__(self, grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, pad: bool, seed0: int):
         self.grid, self.seeds, self.out, self.seed0 = grid, seeds, Path(out), seed0
         _, self.rs, meta = runner.load_run(checkpoint_path)
-        self.n_train = meta.runs
+        self.n_train, self.model_step = meta.runs, meta.done  # the newest intact step's model
         self.groups = groups(grid, pad)
         self.cfg = grid.base
         self.todo = [(g, e) for g in range(len(self.groups)) for e in range(episodes)]
@@ -313,7 +313,7 @@ class PlannerJob(host.Job):
             for j, i in enumerate(idx):
                 rollouts[i] = data["true_obs"][j * self.seeds, 0]
         _mode_and_tg_figures(grid, out, rollouts)
-        return _write_outputs(grid, "planner", final, out, float(res.state["wall_s"]), {})
+        return _write_outputs(grid, "planner", final, out, float(res.state["wall_s"]), {"checkpoint_step": self.model_step})
 
 
 def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, opts: host.Options, pad: bool = True) -> dict:

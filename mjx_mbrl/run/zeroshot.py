@@ -31,7 +31,8 @@ def model_source(path, task: str, seeds: int, keys, overrides=()):
     knobs = loop.knobs(cfg)
     episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k, knobs)[0]))(
         params, keys)
-    return cfg, episodes_fn, robot.mj_model, "the trained model", n_train
+    what = f"the trained model of checkpoint step {meta.done}/{len(meta.steps)}"
+    return cfg, episodes_fn, robot.mj_model, what, n_train
 
 
 def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool = True, seed0: int = 0,
@@ -68,7 +69,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
                                     cfg.robot.control_dt):
             files.append("zero_shot.mp4")
         keys_ = ("return", "mean_speed_const", "tracking_error", "mean_yaw_rate_const")
-        summary = {"task": task, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
+        summary = {"task": task, "source": what, "seeds": seeds, "episodes": episodes, "wall_s": round(wall, 1),
                    "falls": sum(r["fell"] for r in rows),
                    **{k: round(float(np.mean([r[k] for r in rows])), 4) for k in keys_},
                    "desired_speed_const": round(float(spec.speed(jnp.float32(cfg.task.episode_time), cfg.task)), 4),
