@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import imageio_ffmpeg
+import pytest
 
 from mjx_mbrl.cli import main as cli
 
@@ -20,14 +21,22 @@ def _cli(*args, env=None):
                           env=full_env, cwd=ROOT, timeout=600)
 
 
-def test_demo_writes_plot_and_video(tmp_path, capsys):
+def test_demo_steps_in_place_on_video(tmp_path, capsys):
+    """The open-loop TG (Fig. 3b) steps in place without falling: the base drifts under 5 cm in
+    0.3 s; the video runs at real-time speed and shows the legs moving (its frames change)."""
+    import numpy as np
+
     assert cli.main(["demo", "--out", str(tmp_path), "--seconds", "0.3"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["steps"] == 50 and summary["fell"] is False
+    assert summary["steps"] == 50 and summary["fell"] is False and summary["base_xy_drift"] < 0.05
     assert (tmp_path / "tg_gait.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     frames, secs = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "tg_gait.mp4"))
     # real-time speed: 0.3 s of simulation at ~30 frames per second
     assert abs(secs - 0.3) < 0.05 and frames >= 8
+    reader = imageio_ffmpeg.read_frames(str(tmp_path / "tg_gait.mp4"))
+    w, h = next(reader)["size"]
+    images = [np.frombuffer(f, np.uint8).reshape(h, w, 3).astype(int) for f in reader]
+    assert len(images) == frames and np.abs(images[-1] - images[0]).mean() > 1.0
 
 
 def test_demo_without_gl_says_how_in_one_line(tmp_path):
@@ -41,11 +50,19 @@ def test_demo_without_gl_says_how_in_one_line(tmp_path):
     assert (tmp_path / "tg_gait.png").exists() and not (tmp_path / "tg_gait.mp4").exists()
 
 
-def test_bench_step_json(capsys):
+def test_bench_step_counts_the_mjcfs_physics_steps(capsys):
+    """(Not timed.) physics steps/s counts envs x control steps x the substeps the MJCF's own
+    timestep gives per 6 ms control step (C MuJoCo reads the file)."""
+    import mujoco
+
+    from mjx_mbrl.core.config import Config
+
     assert cli.main(["bench", "step", "--envs", "2", "--steps", "3", "--json"]) == 0
-    rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
-    assert len(rows) == 1 and rows[0]["envs"] == 2 and rows[0]["control_steps"] == 3
-    assert rows[0]["physics_steps_per_s"] > 0 and rows[0]["compile_s"] > 0
+    (row,) = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
+    rc = Config.paper().robot
+    substeps = round(rc.control_dt / mujoco.MjModel.from_xml_path(rc.xml_path).opt.timestep)
+    assert (row["envs"], row["control_steps"], row["substeps"]) == (2, 3, substeps) and substeps > 1
+    assert row["physics_steps_per_s"] == pytest.approx(2 * 3 * substeps / row["run_s"], rel=0.01)
 
 
 def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_path, capsys):

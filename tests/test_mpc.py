@@ -92,24 +92,53 @@ def test_a_late_observation_caught_up_through_the_executed_actions_is_the_curren
     assert cost(naive) > 1.1 * cost(ref), (cost(naive), cost(ref))
 
 
-def test_oracle_planner_walks_the_minitaur_forward():
-    """Planning through the true MJX sim at smoke sizes (16 samples, 24 steps, 2 iterations) moves
-    the robot forward towards a constant 0.5 m/s target; the open-loop TG alone does not move it.
-    Margin stated: at least 0.15 m/s more mean forward speed over the 1.2 s episode, no fall."""
+TASKS = ("forward", "backward", "turn_left", "turn_right")
+
+
+def test_oracle_planner_on_the_minitaur_follows_each_task_and_async_pays():
+    """Planning through the true MJX sim (smoke planner: 16 samples, 24 steps, 2 iterations; the
+    paper's 10-step latency; 0.6 s episodes), one graph for five episodes (the task a traced
+    switch over the registered rewards, the MPC mode a knob), key 0:
+    - forward (async) walks forward, faster than the open-loop TG by > 0.1 m/s (0.17-0.30 m/s
+      over keys 0-3, TG ~0);
+    - backward goes backward (< -0.15 m/s; -0.21..-0.26 over keys 0-3);
+    - turn_left turns left and turn_right right (10x the yaw-rate weight, a 20-step window):
+      mean yaw rate > 2 and < -2 deg/s (+6.1..+9.7 and -3.0..-8.0 over keys 0-3);
+    - on the Minitaur itself, async beats sync on the forward task's return: by 0.013-0.070
+      over keys 0-3 (0.070 at key 0); asserted > 0.01; no episode falls."""
+    from mjx_mbrl.core import tasks
+    from mjx_mbrl.core.config import Config, TaskConfig
     from mjx_mbrl.learn import loop
     from mjx_mbrl.sim import tg
-    from mjx_mbrl.core.config import Config, TaskConfig
     from mjx_mbrl.sim.robot import Robot
 
-    cfg = Config.smoke().replace(task=TaskConfig(top_speed=0.5, ramp_time=0.01, episode_time=1.2)).validate()
-    robot = Robot(cfg.robot, cfg.tg)
-    ctrl = controllers.oracle_controller(cfg, robot)
-    ep, res = jax.jit(lambda k: loop.mpc_episode(robot, cfg, ctrl, k, loop.knobs(cfg)))(jax.random.PRNGKey(1))
-    tg_ep = jax.jit(lambda k: loop.run_episode(
-        robot, robot.reset(jax.random.split(k)[0], True), jnp.tile(tg.nominal_action(cfg.tg), (cfg.episode_steps, 1))))(
-        jax.random.PRNGKey(1))
-    v_mpc, v_tg = float(ep.obs[1:, 0].mean()), float(tg_ep.obs[1:, 0].mean())
-    assert not bool(ep.fell)
-    assert v_mpc > v_tg + 0.15, (v_mpc, v_tg)
-    # the recorded rewards are the task's on the executed states
-    assert res.rewards.shape == (cfg.episode_steps,) and float(res.rewards.max()) <= 0.0
+    task = TaskConfig(top_speed=0.5, ramp_time=0.01, episode_time=0.6, yaw_rate_weight=0.01, yaw_rate_window=20)
+    cfg = Config.smoke().replace(task=task, mpc=MPCConfig(replan_every=12, latency=10)).validate()
+    robot, dt = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames), cfg.robot.control_dt
+    nominal = tg.nominal_action(cfg.tg)
+
+    def episode(key, which, mode):
+        def reward(s, a):
+            return jax.lax.switch(which, [lambda n=n: sum(tasks.get(n).terms(s.history, a, s.t * dt, cfg.task, dt).values())
+                                          for n in TASKS])
+        ctrl = mpc.Controller(observe=lambda s: s, planner=cem.CEM(cfg.cem, robot.step, reward, robot.action_low,
+                                                                   robot.action_high))
+        k_reset, k_plan = jax.random.split(key)
+        s0 = robot.reset(k_reset, True)
+        res = mpc.episode(cfg.mpc, ctrl, robot.step, s0, ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan),
+                          cfg.episode_steps, jnp.tile(nominal, (cfg.mpc.latency, 1)), cem.knobs(cfg.cem), mode,
+                          record=loop._record)
+        return loop.episode_metrics(cfg, loop.assemble_episode(s0, res.actions, *res.record))
+
+    which = jnp.array([0, 0, 1, 2, 3])
+    modes = jnp.array([mpc.ASYNC, mpc.mode_index("sync"), mpc.ASYNC, mpc.ASYNC, mpc.ASYNC])
+    m = jax.tree.map(np.asarray, jax.jit(jax.vmap(episode, in_axes=(None, 0, 0)))(jax.random.PRNGKey(0), which, modes))
+    tg_ep = jax.jit(lambda k: loop.run_episode(robot, robot.reset(jax.random.split(k)[0], True),
+                                               jnp.tile(nominal, (cfg.episode_steps, 1))))(jax.random.PRNGKey(0))
+    v, yaw_rate = m["mean_speed"], m["mean_yaw_rate_const"]
+    assert not m["fell"].any(), m["fell"]
+    assert v[0] > float(tg_ep.obs[1:, 0].mean()) + 0.1, v
+    assert v[2] < -0.15, v
+    assert yaw_rate[3] > 2.0 and yaw_rate[4] < -2.0, yaw_rate
+    # returns on the forward task, the one both modes planned for (the rows' return is cfg.task's)
+    assert m["return"][0] > m["return"][1] + 0.01, m["return"]

@@ -89,22 +89,43 @@ def test_noise_statistics(runs):
         assert abs(r) < 5 / np.sqrt(n)
 
 
-def test_motor_limits_follow_the_dc_motor_curve():
-    """A DC motor on V volts through R ohms with constant kt: current (v - kt w) / R for |v| <= V,
-    torque kt i; so at speed w the torque lies in kt (+-V - kt w) / R, and within the saturation."""
+def _pybullet_motor():
+    """PyBullet's own motor model (pybullet_envs/bullet/motor.py: numpy only), loaded from its file
+    without importing pybullet_envs (whose __init__ needs the old gym)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.find_spec("pybullet_envs")
+    if spec is None:
+        pytest.skip("PyBullet is not installed")
+    path = Path(spec.submodule_search_locations[0]) / "bullet" / "motor.py"
+    mod_spec = importlib.util.spec_from_file_location("pybullet_motor", path)
+    mod = importlib.util.module_from_spec(mod_spec)
+    mod_spec.loader.exec_module(mod)
+    return mod
+
+
+def test_motor_limits_follow_pybullets_dc_motor():
+    """Against PyBullet's Minitaur motor (its constants, back-EMF and voltage clipping) at full
+    command (pwm +-1) over -250..250 rad/s, its current-to-torque table made the line kt i (ours
+    has no table): the torque-speed limits agree to float rounding inside the saturation, and
+    the torque vanishes at PyBullet's speed limit V / kt."""
+    pb = _pybullet_motor()
     c, sat = SimConfig(), 3.5
-    kt, r, v = c.torque_constant, c.resistance, c.voltage
+    assert (c.voltage, c.resistance, c.torque_constant) == (pb.MOTOR_VOLTAGE, pb.MOTOR_RESISTANCE, pb.MOTOR_TORQUE_CONSTANT)
+    motor = pb.MotorModel(torque_control_enabled=True)
+    motor._current_table, motor._torque_table = [0.0, 1e4], [0.0, 1e4 * pb.MOTOR_TORQUE_CONSTANT]
     w = np.linspace(-250, 250, 101)
-    hi = np.minimum(sat, kt * (v - kt * w) / r)
-    lo = np.maximum(-sat, kt * (-v - kt * w) / r)
+    hi = np.array([motor.convert_to_torque(1.0, 0.0, x)[0] for x in w])
+    lo = np.array([motor.convert_to_torque(-1.0, 0.0, x)[0] for x in w])
     low, high = realism.torque_limits(jnp.asarray(w, jnp.float32), c, sat)
-    np.testing.assert_allclose(high, hi, atol=1e-4)
-    np.testing.assert_allclose(low, lo, atol=1e-4)
-    assert abs(v / kt - 167.7) < 0.1 and float(realism.torque_limits(jnp.float32(v / kt), c, sat)[1]) < 1e-4
+    np.testing.assert_allclose(high, np.clip(hi, -sat, sat), atol=1e-4)
+    np.testing.assert_allclose(low, np.clip(lo, -sat, sat), atol=1e-4)
+    assert float(realism.torque_limits(jnp.float32(pb.MOTOR_SPEED_LIMIT), c, sat)[1]) == pytest.approx(0.0, abs=1e-4)
     # a demand beyond the curve gets the curve; a small one passes; without the model only the saturation
     kp, kv = jnp.float32(8.0), jnp.float32(0.3)
     big = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), kp, kv, 1.0, c, sat, True)
-    assert abs(float(big) - kt * (v - kt * 120.0) / r) < 1e-4
+    assert abs(float(big) - motor.convert_to_torque(1.0, 0.0, 120.0)[0]) < 1e-4
     small = realism.motor_torque(jnp.float32(0.1), jnp.float32(0.0), jnp.float32(1.0), kp, kv, 1.0, c, sat, True)
     assert abs(float(small) - (8.0 * 0.1 - 0.3)) < 1e-6
     free = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), kp, kv, 1.0, c, sat, False)

@@ -84,16 +84,29 @@ def vstep(robot):
     return jax.jit(jax.vmap(robot.step))
 
 
-def test_vmap_seeds_differ_and_stay_finite(robot, vstep, cfg):
+def test_vmapped_seeds_draw_their_own_resets_and_step_as_alone(robot, vstep, cfg):
+    """Each seed's reset is its own draw inside the configured ranges (yaw within init_yaw, TG
+    phases within init_phase of the initial ones, motors within init_motor of the pose, the base
+    at most init_drop above its lowest draw); a vmapped step of 4 seeds is each seed's unbatched
+    step (the batch mixes nothing)."""
+    rc = cfg.robot
     states = jax.jit(jax.vmap(lambda k: robot.reset(k, True)))(jax.random.split(jax.random.PRNGKey(3), 4))
     obs0 = np.asarray(states.obs)
-    assert np.isfinite(obs0).all()
-    assert len({tuple(np.round(o, 6)) for o in obs0}) == 4
+    assert len({float(y) for y in obs0[:, 5]}) == 4 and np.all(np.abs(obs0[:, 5]) <= rc.init_yaw + 1e-6)
+    dphase = np.mod(obs0[:, 14:18] - np.asarray(tg.initial_phase(cfg.tg)) + np.pi, 2 * np.pi) - np.pi
+    assert np.all(np.abs(dphase) <= rc.init_phase + 1e-6) and len({tuple(d) for d in dphase}) == 4
+    pose = np.asarray(jax.vmap(lambda p: legs.leg_to_motor(*tg.leg_command(p, jnp.zeros(12), rc, cfg.tg, True)))(
+        jnp.asarray(obs0[:, 14:18])))
+    assert np.all(np.abs(obs0[:, 6:14] - pose) <= rc.init_motor + 1e-4)
+    z = np.asarray(states.data.qpos[:, 2])
+    assert z.max() - z.min() <= rc.init_drop + 1e-3
     actions = jnp.tile(tg.nominal_action(cfg.tg), (4, 1))
     s1 = vstep(states, actions)
+    for i in range(4):  # seed i among copies of itself: the same step as among the other seeds
+        alone = vstep(_batch(jax.tree.map(lambda x: x[i], states), 4), actions)
+        np.testing.assert_allclose(np.asarray(alone.obs), np.broadcast_to(np.asarray(s1.obs[i]), (4, 18)), atol=1e-5)
     obs1 = np.asarray(s1.obs)
     assert np.isfinite(obs1).all() and not np.asarray(s1.done).any()
-    assert len({tuple(np.round(o, 6)) for o in obs1}) == 4
     np.testing.assert_array_equal(np.asarray(s1.t), 1)
     np.testing.assert_array_equal(np.asarray(s1.history[:, -1]), obs1)
     np.testing.assert_array_equal(np.asarray(s1.history[:, -2]), obs0)

@@ -246,9 +246,10 @@ def test_grid_errors_are_one_line(capsys):
         assert f"{alias} = {field}" in text
 
 
-def test_a_grid_over_the_rough_simulator_runs_it_padded_in_one_graph():
+def test_a_grid_over_the_rough_simulator_is_one_padded_group_with_its_own_knobs():
     """obs_delay 0 and 2 x motor model off/on: one static config (delay buffer 2, rough path on),
-    each setting's own values as knobs."""
+    each setting's own values as knobs. (That group runs: tests/test_host.py sweeps every planner
+    field, obs_delay and motor_model among them, in one padded group.)"""
     grid = sweep.parse_grid(Config.smoke().validate(), ["obs_delay=0,2", "motor_model=false,true"], "planner")
     (static, idx), = sweep.groups(grid)
     assert static.sim.obs_delay == 2 and static.sim.enabled and idx == [0, 1, 2, 3]

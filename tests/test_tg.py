@@ -35,12 +35,27 @@ def test_extension_continuous_at_switch_and_wrap():
         assert abs(at(mid_lift) - (c.center_extension - c.lift_amplitude)) < 1e-5
 
 
-def test_phase_update_wraps():
-    phase = jnp.array([0.0, 1.0, 6.0, 6.2])
-    rate = jnp.array([1.0, 0.0, 100.0, 2.0])
-    got = np.asarray(tg.advance(phase, rate, 0.006))
-    np.testing.assert_allclose(got, np.mod(np.asarray(phase) + np.asarray(rate) * 0.006, 2 * math.pi), atol=1e-6)
-    assert np.all((got >= 0) & (got < 2 * math.pi))
+def test_phases_run_at_the_commanded_frequency_and_stay_in_range():
+    """Stepped at 6 ms for 10 s at the TG's nominal rate (2 Hz), every leg enters stance 20 times
+    (once a cycle) and each cycle lasts 1/f = 0.5 s to within a step; a leg at rate 0 never moves;
+    phases stay in [0, 2 pi) even past large steps (100 rad/s)."""
+    c, dt = TGConfig(), 0.006
+    steps = int(round(10.0 / dt))
+    phase = jnp.array([0.0, 1.0, 3.0, 5.0])
+    rate = jnp.array([c.nominal_rate] * 3 + [0.0])
+    stance = []
+    for _ in range(steps):
+        phase = tg.advance(phase, rate, dt)
+        stance.append(np.asarray(tg.in_stance(phase, c)))
+    stance = np.asarray(stance)
+    starts = [np.flatnonzero(np.diff(stance[:, i].astype(int)) == 1) for i in range(4)]
+    for i in range(3):
+        assert abs(len(starts[i]) - 10.0 * c.frequency) <= 1
+        np.testing.assert_allclose(np.diff(starts[i]) * dt, 1.0 / c.frequency, atol=dt + 1e-9)
+    assert float(phase[3]) == 5.0 and len(starts[3]) == 0
+    big = np.asarray(tg.advance(jnp.array([6.2, 0.0]), jnp.array([100.0, -100.0]), 0.006))
+    assert np.all((big >= 0) & (big < 2 * math.pi))
+    np.testing.assert_allclose(big, [6.2 + 0.6 - 2 * math.pi, 2 * math.pi - 0.6], atol=1e-5)
 
 
 def test_action_layout_and_safe_bounds():

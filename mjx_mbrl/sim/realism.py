@@ -95,9 +95,11 @@ def observe(s: State, obs, t) -> tuple[State, jax.Array]:
 
 def torque_limits(speed, c: SimConfig, saturation: float):
     """(low, high) torque (N m) a DC motor can give at `speed` (rad/s) from a c.voltage supply,
-    within +-saturation."""
+    within +-saturation (both: past the no-load speed V / kt the back-EMF brakes, at most as hard
+    as the saturation allows)."""
     kt, r, v = c.torque_constant, c.resistance, c.voltage
-    return (jnp.maximum(-saturation, kt * (-v - kt * speed) / r), jnp.minimum(saturation, kt * (v - kt * speed) / r))
+    return (jnp.clip(kt * (-v - kt * speed) / r, -saturation, saturation),
+            jnp.clip(kt * (v - kt * speed) / r, -saturation, saturation))
 
 
 def motor_torque(target, q, qd, kp, kv, strength, c: SimConfig, saturation: float, motor_model):
