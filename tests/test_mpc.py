@@ -1,11 +1,12 @@
-"""MPC latency semantics on a deterministic toy system with a perfect model."""
+"""MPC latency semantics on a deterministic toy system with a perfect model, and the oracle planner
+(the true MJX sim as its model) on the Minitaur."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from mjx_mbrl.plan import cem, controllers, mpc
+from mjx_mbrl.plan import cem, mpc
 from mjx_mbrl.core.config import CEMConfig, MPCConfig
 
 DT = 0.05
