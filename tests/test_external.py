@@ -1,6 +1,6 @@
 """Learning on an external robot (mjx_mbrl/external.py) through the CLI: the smoke protocol on
 PyBullet's Minitaur writes the in-graph learner's files, its checkpoint loads like any `train`
-run's (so MJX zero-shot planning can reuse a model learned in PyBullet), and bad input is one line."""
+run's (MJX zero-shot planning reuses the model learned in PyBullet), and bad input is one line."""
 
 import json
 
@@ -28,8 +28,24 @@ def test_protocol_on_pybullet_writes_rows_and_a_loadable_checkpoint(pybullet_run
     assert all(0 < r["length"] <= 100 for r in rows) and rows[-1]["env_steps"] == sum(r["length"] for r in rows)
     cfg, rs, meta = runner.load_run(pybullet_run)
     assert meta.robot == "PyBulletMinitaur" and int(rs.episodes[0]) == 4
-    # the model was trained on PyBullet's data: its normaliser holds the data's statistics
-    assert float(np.abs(np.asarray(rs.train.best.norm.x_mean)).max()) > 0.1
+    # the buffer holds the episodes the rows describe: each one's mean forward speed (the rows
+    # read PyBullet's true states, the buffer what was observed: the same on this ideal robot)
+    buf = jax.tree.map(lambda x: np.asarray(x[0]), rs.buffer)
+    assert buf.length.shape[0] == 4  # smoke: episode e in slot e
+    for e in range(4):
+        n = int(buf.length[e])
+        assert n == rows[e]["length"]
+        assert float(buf.obs[e, 1:n + 1, 0].mean()) == pytest.approx(rows[e]["mean_speed"], rel=1e-4, abs=1e-5)
+
+
+def test_mjx_zero_shot_plans_through_the_model_learned_on_pybullet(pybullet_run, tmp_path):
+    """The PyBullet run's checkpoint is a `train` checkpoint: MJX plans a new task through its model."""
+    from mjx_mbrl.run import zeroshot
+
+    summary = zeroshot.zero_shot(pybullet_run, "backward", episodes=1, seeds=1, out=tmp_path / "zs", video=False)
+    rows = [json.loads(x) for x in (tmp_path / "zs" / "metrics.jsonl").read_text().splitlines()]
+    assert summary["source"] == "the trained model of checkpoint step 4/4" and [r["task"] for r in rows] == ["backward"]
+    assert rows[0]["length"] > 0
 
 
 def test_bad_robot_input_is_one_line(tmp_path, capsys):
