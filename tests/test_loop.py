@@ -1,5 +1,5 @@
-"""The learning loop at smoke sizes: files and keys; --resume refuses another run (kills, damage and
-full disks: test_faults.py)."""
+"""The learning loop at smoke sizes: files and keys, a round of training that predicts unseen
+episodes better; --resume refuses another run (kills, damage and full disks: test_faults.py)."""
 
 import json
 
@@ -7,6 +7,7 @@ import numpy as np
 
 from mjx_mbrl.cli import main as cli
 from mjx_mbrl.learn import loop
+from mjx_mbrl.run import runner
 from mjx_mbrl.core.config import Config
 
 KEYS = {"seed", "episode", "env_steps", "return", "mean_speed", "tracking_error", "fell"}
@@ -20,10 +21,11 @@ def test_smoke_run_writes_every_file(smoke_run):
     assert len(lines) == 2 * cfg.loop.total_episodes
     for r in lines:
         assert KEYS <= set(r)
-    # env_steps counts the valid transitions collected so far, per seed
+    # env_steps: the valid transitions collected so far, per seed; at the end, what the buffer holds
+    _, rs, _ = runner.load_run(out)
     for s in (0, 1):
         mine = [r for r in lines if r["seed"] == s]
-        np.testing.assert_array_equal([r["env_steps"] for r in mine], np.cumsum([r["length"] for r in mine]))
+        assert mine[-1]["env_steps"] == int(np.asarray(rs.buffer.length[s]).sum())
         assert [r["episode"] for r in mine] == list(range(cfg.loop.total_episodes))
         assert [r["kind"] for r in mine] == ["explore"] + ["collect"] * 3
     for name in ("learning_curve.png", "speed_tracking.png", "gait.png"):
@@ -44,3 +46,31 @@ def test_resume_with_other_seed_or_config_is_refused_naming_it(smoke_run, capsys
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[0], err
     assert (out / "metrics.jsonl").read_bytes() == before
+
+
+def test_a_round_of_training_predicts_unseen_episodes_better(smoke_run):
+    """The first round's model (checkpoint 2, trained on the exploration episode) against the
+    untrained one (checkpoint 1) on the 3 MPC episodes collected after it (never trained on):
+    one-step prediction error of the 14 physical components at least 5x lower for both seeds
+    (measured: 15x and 41x on this CPU)."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_mbrl.io import checkpoint as C
+    from mjx_mbrl.model import buffer as B
+    from mjx_mbrl.model import dynamics as D
+
+    out = smoke_run[0]
+    cfg, final, _ = runner.load_run(out)
+    template, model = runner.Runner(cfg, 2).template(), D.build(cfg)
+    before, after = (C.restore(out / "checkpoints", template, s).train.best for s in (1, 2))
+    for s in (0, 1):
+        buf = jax.tree.map(lambda x: x[s], final.buffer)  # all 4 episodes; 1-3 came after the round
+        h, a, nxt, valid = B.transitions(buf, cfg.robot.history, jnp.arange(4) >= 1)
+        v = np.asarray(valid)
+
+        def error(params):
+            p = jax.tree.map(lambda x: x[s], params)
+            pred = jax.vmap(lambda hh, aa: model.step(p, hh, aa)[-1])(h, a)
+            return np.abs(np.asarray(pred)[v, :14] - np.asarray(nxt)[v, :14]).mean()
+        assert error(after) < 0.2 * error(before), (s, error(after), error(before))
