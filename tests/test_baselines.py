@@ -99,10 +99,23 @@ def test_zero_shot_and_render_take_a_policy(trained, tmp_path, capsys):
         pytest.skip("one trainer suffices")
     from mjx_mbrl.run.zeroshot import zero_shot
 
-    summary = zero_shot(out, "backward", episodes=1, seeds=2, out=tmp_path / "zs", video=False,
-                        source=baselines.policy_source)
-    rows = [json.loads(l) for l in (tmp_path / "zs" / "metrics.jsonl").read_text().splitlines()]
-    assert len(rows) == 2 and {r["task"] for r in rows} == {"backward"} and summary["seeds"] == 2
+    runs = {t: zero_shot(out, t, episodes=1, seeds=2, out=tmp_path / t, video=False, source=baselines.policy_source)
+            for t in ("backward", "forward")}
+    saved = {t: np.load(tmp_path / t / "rollout_latest.npz") for t in runs}
+    # a policy cannot be re-targeted (its input holds no task): on backward it does what it does on
+    # forward, step for step, and the rows score that on backward's reward (paper Eq. 5 with v_des
+    # ramping to -0.3 m/s, written out here in float64)
+    np.testing.assert_array_equal(saved["backward"]["actions"], saved["forward"]["actions"])
+    rows = [json.loads(l) for l in (tmp_path / "backward" / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and {r["task"] for r in rows} == {"backward"} and runs["backward"]["seeds"] == 2
+    dt, task = cfg.robot.control_dt, cfg.task
+    for s, r in enumerate(rows):
+        obs, n = np.asarray(saved["backward"]["true_obs"][s, 0], np.float64), int(saved["backward"]["length"][s, 0])
+        t = dt * np.arange(1, n + 1)
+        v_des = task.backward_speed * np.minimum(t / task.ramp_time, 1.0)
+        o = obs[1:n + 1]
+        reward = -np.abs(o[:, 0] - v_des) - 0.001 * np.abs(o[:, 5]) - 0.01 * (o[:, 3] ** 2 + o[:, 4] ** 2)
+        assert r["return"] == pytest.approx(reward.sum() * dt, rel=1e-4, abs=1e-5)
     assert cli.main(["render", str(out), "--out", str(tmp_path / "p.mp4")]) == 0
     import imageio_ffmpeg
 
