@@ -42,17 +42,73 @@ def _reference(model, mp, state, samples):
     return jax.vmap(lambda a: jax.lax.scan(lambda s, x: (step(s, x),) * 2, state, a)[1])(samples)
 
 
-@pytest.mark.parametrize("kernel", ["scan", "pallas"])
-def test_fused_rollout_equals_the_model_step(problem, kernel):
+@pytest.mark.parametrize("kernel, block", [("scan", 16), ("pallas", 16), ("pallas", 32)])
+def test_fused_rollout_equals_the_model_step(problem, kernel, block):
     model, mp, state, samples, _ = problem
     ref = _reference(model, mp, state, samples)
-    out = jax.jit(fused.model_rollout(model, mp, kernel, block=16))(state, samples)
+    out = jax.jit(fused.model_rollout(model, mp, kernel, block=block))(state, samples)
     assert out.history.shape == ref.history.shape == (P, H, 4, O.DIM)
     np.testing.assert_array_equal(out.t, ref.t)
     np.testing.assert_allclose(out.history, ref.history, atol=1e-4, rtol=0)
     # the wraps happened on both sides: yaw crossed +-pi, phases wrapped past 2 pi
     assert np.ptp(np.asarray(ref.history[..., O.YAW])) > 6.0
     assert np.asarray(ref.history[..., O.PHASES]).max() < 2 * np.pi
+
+
+def _wrapped(d):
+    """Differences of the 14 physical components, yaw's taken across +-pi."""
+    return d.at[..., O.YAW].set(jnp.mod(d[..., O.YAW] + jnp.pi, 2 * jnp.pi) - jnp.pi)
+
+
+def test_bfloat16_products_err_within_their_precision(problem):
+    """bfloat16 products (float32 accumulation) against the float32 reference: at least 100x the
+    float32 path's error (the option takes effect), and within bfloat16's precision (2^-8 a
+    rounding): after one step within 2^-5 of the largest one-step change of each component (a
+    few roundings), after 24 within 2^-2 (no blow-up; measured 1.3 % and 7.7 % on this model)."""
+    model, mp, state, samples, _ = problem
+    ref = np.asarray(_reference(model, mp, state, samples).history[:, :, -1, :14])
+    err = lambda dt: np.abs(np.asarray(_wrapped(jnp.asarray(
+        jax.jit(fused.model_rollout(model, mp, "scan", dtype=dt))(state, samples).history[:, :, -1, :14] - ref))))
+    e16, e32 = err(jnp.bfloat16), err(jnp.float32)
+    start = np.broadcast_to(np.asarray(state.history[-1, :14]), (P, 1, 14))
+    change = np.abs(np.asarray(_wrapped(jnp.asarray(np.diff(np.concatenate([start, ref], 1), axis=1))))).max(axis=(0, 1))
+    assert e16.max() > 100 * e32.max()
+    assert (e16[:, 0] / change).max() < 2**-5 and (e16[:, -1] / change).max() < 2**-2
+
+
+def test_fused_rollout_with_a_longer_state_history(problem):
+    """A planner state that keeps 7 observations (a yaw-rate window longer than the model's 4):
+    the fused rollout feeds the model the newest 4 and shifts all 7, as stepping the model does."""
+    model, mp, state, samples, _ = problem
+    older = state.history[:3] + 0.1
+    long = controllers.ModelState(jnp.concatenate([older, state.history]), state.t)
+    f = model.spec.history
+
+    def step(s, a):
+        new = model.step(mp, s.history[-f:], a)[-1]
+        return controllers.ModelState(jnp.concatenate([s.history[1:], new[None]]), s.t + 1)
+    ref = jax.vmap(lambda a: jax.lax.scan(lambda s, x: (step(s, x),) * 2, long, a)[1])(samples)
+    out = jax.jit(fused.model_rollout(model, mp, "scan"))(long, samples)
+    assert out.history.shape == ref.history.shape == (P, H, 7, O.DIM)
+    np.testing.assert_allclose(out.history, ref.history, atol=1e-4, rtol=0)
+
+
+def test_model_controller_with_the_fused_rollout_plans_as_the_xla_one(cfg):
+    """cem.rollout=fused through controllers.model_controller (the path `train` takes; the scan
+    kernel on a CPU): the same plan as cem.rollout=xla from the same key."""
+    model = D.build(cfg)
+    mp = model.init(jax.random.PRNGKey(5))
+    low, high = tg.action_bounds(cfg.robot)
+    start = controllers.ModelState(jnp.zeros((cfg.state_frames, O.DIM)), jnp.int32(0))
+    mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
+    plans = []
+    for rollout in ("xla", "fused"):
+        c = cfg.override([f"cem.rollout={rollout}"]).validate()
+        planner = controllers.model_controller(c, model, mp, low, high).planner
+        assert (planner.batch_rollout is None) == (rollout == "xla")
+        plans.append(jax.jit(lambda k: planner.plan(planner.init(mean, k), start, cem.knobs(c.cem))[1])(jax.random.PRNGKey(1)))
+    np.testing.assert_allclose(plans[1].elite_returns, plans[0].elite_returns, rtol=1e-5)
+    np.testing.assert_allclose(plans[1].mean, plans[0].mean, atol=1e-5)
 
 
 def test_fused_plan_has_the_same_elites_on_the_same_noise(problem, cfg):
