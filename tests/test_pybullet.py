@@ -111,3 +111,24 @@ def test_pybullet_missing_is_one_line(monkeypatch):
     monkeypatch.delitem(__import__("sys").modules, "_mjx_mbrl_pybullet.minitaur", raising=False)
     with pytest.raises(ImportError, match=r"pip install 'mjx_mbrl\[pybullet\]'"):
         hostenv._pybullet_minitaur_module()
+
+
+def test_reward_and_fall_from_pybullets_own_state(env):
+    """The reward of a step is the forward task's (paper Eq. 5) on PyBullet's own base state (its
+    velocity turned into the heading frame, its Euler angles), written out here in float64; a base
+    tilted past fall_angle ends the episode, a standing one does not."""
+    cfg, c, q = env.cfg, env.client, env.minitaur.quadruped
+    obs, _ = env.reset(seed=0)
+    for k in range(1, 31):
+        obs, reward, fell, _, _ = env.step(np.asarray(tg.nominal_action(cfg.tg)))
+        assert not fell
+    pos, quat = c.getBasePositionAndOrientation(q)
+    roll, pitch, yaw = c.getEulerFromQuaternion(quat)
+    vx, vy, _ = c.getBaseVelocity(q)[0]
+    v = math.cos(yaw) * vx + math.sin(yaw) * vy
+    t = 30 * cfg.robot.control_dt
+    v_des = cfg.task.top_speed * min(t / cfg.task.ramp_time, 1.0)
+    assert reward == pytest.approx(-abs(v - v_des) - 0.001 * abs(yaw) - 0.01 * (roll**2 + pitch**2), abs=2e-5)
+    for tilt in ((1.0, 0.0), (0.0, -1.0)):  # roll, then pitch, past 0.8 rad
+        c.resetBasePositionAndOrientation(q, pos, c.getQuaternionFromEuler((*tilt, yaw)))
+        assert env.step(np.asarray(tg.nominal_action(cfg.tg)))[2], tilt
