@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
-# Fresh-machine set-up: Debian packages for offscreen rendering (EGL on Mesa), a virtual
-# environment in .venv, and the project with its test extra. Safe to run again.
+# Fresh-machine set-up: Debian packages for offscreen rendering (EGL on Mesa) and ffmpeg (which
+# mediapy.read_video / show_video call for the MP4s), a virtual environment in .venv, and the
+# project with its test extra. Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri"
+pkgs="libegl1 libegl-mesa0 libgl1-mesa-dri ffmpeg"
 if command -v apt-get >/dev/null 2>&1 && ! dpkg -s $pkgs >/dev/null 2>&1; then
   sudo=""; [ "$(id -u)" = 0 ] || sudo="sudo"
   $sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq $pkgs >/dev/null \

@@ -33,9 +33,10 @@ def test_demo_steps_in_place_on_video(tmp_path, capsys):
     frames, secs = imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "tg_gait.mp4"))
     # real-time speed: 0.3 s of simulation at ~30 frames per second
     assert abs(secs - 0.3) < 0.05 and frames >= 8
-    reader = imageio_ffmpeg.read_frames(str(tmp_path / "tg_gait.mp4"))
-    w, h = next(reader)["size"]
-    images = [np.frombuffer(f, np.uint8).reshape(h, w, 3).astype(int) for f in reader]
+    # as a notebook reads it: mediapy through the system's ffmpeg (scripts/setup.sh installs it)
+    import mediapy
+
+    images = mediapy.read_video(str(tmp_path / "tg_gait.mp4")).astype(int)
     assert len(images) == frames and np.abs(images[-1] - images[0]).mean() > 1.0
 
 
