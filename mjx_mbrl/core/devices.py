@@ -43,7 +43,10 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
         return True
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
-        jax.distributed.initialize(coordinator, num_processes, process_id)
+        # a loaded machine (or a process busy writing results) can keep the others waiting for
+        # minutes at start-up and at the shutdown barrier: 15 minutes each before giving up
+        jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=900,
+                                   shutdown_timeout_seconds=900)
     except (ValueError, RuntimeError) as e:
         how = "" if coordinator else " (--distributed found no cluster launcher: run it under srun or mpirun, or " \
                                      "give --coordinator, --num-processes and --process-id)"
