@@ -116,3 +116,53 @@ def test_tg_enabled_false_explores_pybullet_without_the_tg(tmp_path):
     env = PyBulletMinitaur(Config.smoke().override(["tg.enabled=false"]).validate())
     np.testing.assert_array_equal(env.action_space.low, low)
     env.close()
+
+
+def test_a_pybullet_run_starts_from_an_mjx_model_and_its_data(smoke_run, tmp_path, capsys):
+    """--init-from the smoke MJX run (its run 1) with its 2 newest episodes as prior data and no
+    exploration: the first round plans with that model (checkpoint 1, before any training on
+    PyBullet, holds its TrainState exactly); the buffer (first in, first out, 4 slots) ends with the
+    prior's newest episode and the robot's 3; the rows count the robot's episodes only; the
+    checkpoints record the prior, and a resume naming another one is refused in one line."""
+    from mjx_mbrl.io import checkpoint as C
+    from mjx_mbrl.model import buffer as B
+
+    out = tmp_path / "adapt"
+    base = ["train", "--robot", "pybullet", "--preset", "smoke", "--set", "explore.episodes=0",
+            "--set", "loop.total_episodes=3", "--out", str(out), "--no-progress", "--no-video"]
+    args = base + ["--init-from", str(smoke_run[0]), "--init-run", "1", "--prior-episodes", "2"]
+    assert cli.main(args) == 0
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [(r["episode"], r["kind"]) for r in rows] == [(0, "collect"), (1, "collect"), (2, "collect")]
+    _, prior, _ = runner.load_run(smoke_run[0])
+    one = jax.tree.map(lambda x: np.asarray(x[1]), prior)
+    cfg, rs, meta = runner.load_run(out)
+    assert meta.ident["prior"] == {"path": str(smoke_run[0].resolve()), "run": 1, "step": 4, "episodes": 2}
+    first = C.restore(out / "checkpoints", runner.Runner(cfg, 1).template(), 1)
+    for a, b in zip(jax.tree.leaves(first.train), jax.tree.leaves(one.train)):
+        np.testing.assert_array_equal(np.asarray(a)[0], b)
+    buf = jax.tree.map(lambda x: np.asarray(x[0]), rs.buffer)
+    order = np.argsort(np.asarray(B.episode_ids(buf)))  # slots, oldest first
+    newest_prior = np.argsort(np.asarray(B.episode_ids(one.buffer)))[-1]
+    np.testing.assert_array_equal(buf.obs[order[0]], one.buffer.obs[newest_prior])
+    for slot, r in zip(order[1:], rows):
+        n = int(buf.length[slot])
+        assert n == r["length"] and float(buf.obs[slot, 1:n + 1, 0].mean()) == pytest.approx(r["mean_speed"], rel=1e-4, abs=1e-5)
+    assert int(rs.episodes[0]) == 3 and int(rs.env_steps[0]) == sum(r["length"] for r in rows)
+    capsys.readouterr()
+    refusals = [(base + ["--init-from", str(smoke_run[0]), "--init-run", "0", "--resume"], "other"),
+                (base[:-4] + ["--out", str(tmp_path / "b"), "--init-from", str(smoke_run[0]), "--init-run", "5"],
+                 "holds runs 0..1"),
+                (base[:-4] + ["--out", str(tmp_path / "c"), "--init-from", str(smoke_run[0]), "--prior-episodes", "9"],
+                 "--prior-episodes 9"),
+                (base[:-4] + ["--out", str(tmp_path / "d"), "--init-from", str(smoke_run[0]), "--set", "model.hidden=16"],
+                 "model.hidden"),
+                (base[:-4] + ["--out", str(tmp_path / "e")], "explore.episodes=0 needs a model"),
+                (["train", "--preset", "smoke", "--set", "explore.episodes=0", "--set", "loop.total_episodes=3",
+                  "--out", str(tmp_path / "f")], "explore.episodes=0 needs a model"),
+                (["train", "--preset", "smoke", "--init-from", str(smoke_run[0]), "--out", str(tmp_path / "g")],
+                 "--init-from starts a --robot pybullet run")]
+    for argv, match in refusals:
+        assert cli.main(argv) == 2, argv
+        err = [l for l in capsys.readouterr().err.strip().splitlines() if not l.startswith("resuming")]
+        assert len(err) == 1 and match in err[0], (argv, err)

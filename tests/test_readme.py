@@ -40,7 +40,9 @@ def _model_example(ns, smoke_run):
     assert ns["delta"].shape == (14,) and ns["meta"].runs == 2
     rows = [json.loads(l) for l in Path("runs/backward/metrics.jsonl").read_text().splitlines()]
     assert ns["summary"]["task"] == "backward" and [r["task"] for r in rows] == ["backward"]
-    assert ns["summary"]["desired_speed_const"] == cfg.task.backward_speed
+    # the backward ramp's target at the episode's end (the smoke episode ends inside the ramp)
+    t = cfg.task
+    assert ns["summary"]["desired_speed_const"] == pytest.approx(t.backward_speed * min(t.episode_time / t.ramp_time, 1))
 
 
 def _task_example(ns, smoke_run):

@@ -100,6 +100,18 @@ def _train_args(sub) -> None:
     t.add_argument("--robot", choices=["mjx", "pybullet"], default="mjx",
                    help="mjx (default: the MJX Minitaur, in one jitted graph) or pybullet (PyBullet's "
                         "Minitaur stepped from Python, one seed; needs the pybullet extra)")
+    pr = t.add_argument_group(
+        "from simulator to robot (--robot pybullet)",
+        "Start from a model learned in MJX instead of from scratch (with --set explore.episodes=0 the "
+        "prior plans the first round). The run folder's checkpoints record where the prior came from.")
+    pr.add_argument("--init-from", type=Path, default=None, metavar="RUN_DIR",
+                    help="an MJX `train` folder: its newest intact checkpoint's model (weights, normaliser, "
+                         "optimiser state) is where training starts")
+    pr.add_argument("--init-run", type=int, default=0, metavar="K", help="which of its runs (seeds) (default: 0)")
+    pr.add_argument("--prior-episodes", type=int, default=0, metavar="N",
+                    help="also put its newest N episodes in the buffer as prior data, trained on with the "
+                         "robot's; the buffer is first in, first out, so they go first once it is full "
+                         "(default: 0)")
     _distributed_args(t)
 
 
@@ -482,6 +494,12 @@ def _train(args, on_saved=None) -> int:
         print("mjx-mbrl: --seeds must be positive", file=sys.stderr)
         return 2
     cfg = preset(args.preset).override(args.set).validate()
+    if args.robot != "pybullet" and args.init_from is not None:
+        print("mjx-mbrl: --init-from starts a --robot pybullet run from an MJX model", file=sys.stderr)
+        return 2
+    if args.prior_episodes < 0:
+        print("mjx-mbrl: --prior-episodes must be >= 0", file=sys.stderr)
+        return 2
     if args.robot == "pybullet":
         from mjx_mbrl.run import external, hostenv
 
@@ -496,7 +514,9 @@ def _train(args, on_saved=None) -> int:
         except (ImportError, ValueError) as e:
             print(f"mjx-mbrl: {e}", file=sys.stderr)
             return 2
-        rows = external.learn(cfg, env, _options(args, on_saved))
+        prior = None if args.init_from is None else external.load_prior(args.init_from, cfg, args.init_run,
+                                                                        args.prior_episodes)
+        rows = external.learn(cfg, env, _options(args, on_saved), prior)
     else:
         rows = run(cfg, args.seeds, _options(args, on_saved))
     from mjx_mbrl.core.devices import is_primary

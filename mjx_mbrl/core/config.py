@@ -159,7 +159,8 @@ class ExploreConfig:
     gamma: float = 0.95  # time correlation of the noise (Eq. 3 with a slow filter)
 
     def check(self) -> None:
-        _positive("explore.episodes", self.episodes)
+        if self.episodes < 0:  # 0: no exploration, for a run that starts from a prior model (--init-from)
+            raise ConfigError(f"explore.episodes must be >= 0, got {self.episodes}")
         for name in ("swing_std", "extension_std", "rate_std"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"explore.{name} must be >= 0, got {getattr(self, name)}")

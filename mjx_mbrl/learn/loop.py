@@ -107,9 +107,23 @@ class RunState:
 
 
 def phases(cfg: Config) -> list[str]:
-    """explore, then (train, collect) per round, then a last train so the saved model saw all data."""
+    """explore, then (train, collect) per round, then a last train so the saved model saw all data.
+    Without exploration (explore.episodes = 0: a run that starts from a prior model) the prior
+    plans the first round: (collect, train) per round."""
     rounds = (cfg.loop.total_episodes - cfg.explore.episodes) // cfg.loop.episodes_per_round
+    if cfg.explore.episodes == 0:
+        return ["collect", "train"] * rounds
     return ["explore"] + ["train", "collect"] * rounds + ["train"]
+
+
+def needs_prior(cfg: Config) -> None:
+    """A learning run with no exploration has no data for its first model: refuse it unless it
+    starts from a prior model (--init-from)."""
+    from mjx_mbrl.core.config import ConfigError
+
+    if cfg.explore.episodes == 0:
+        raise ConfigError("explore.episodes=0 needs a model to plan the first round: give --init-from RUN_DIR "
+                          "(with --robot pybullet)")
 
 
 def init_run(cfg: Config, model, key, knobs: Knobs) -> RunState:

@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -19,7 +22,7 @@ from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.run import host, realtime
 from mjx_mbrl.core import streams
-from mjx_mbrl.core.config import Config
+from mjx_mbrl.core.config import Config, ConfigError
 
 
 def episode_from_log(cfg: Config, first_obs, first_true, actions, obs, true_obs, fell: bool) -> loop.Episode:
@@ -75,6 +78,53 @@ def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episod
     return episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true, fell)
 
 
+@dataclass(frozen=True)
+class Prior:
+    """Where a host run starts from: one run of an MJX `train` checkpoint (its newest intact step):
+    the model (weights, normaliser, optimiser state) and, if asked, that run's newest episodes as
+    prior data."""
+
+    path: str
+    run: int
+    step: int  # the checkpoint step the model is from
+    train: Any  # dynamics.TrainState
+    data: tuple | None = None  # (obs (N, T + 1, 18), actions (N, T, 12), length (N,)), oldest first
+
+    def record(self) -> dict:
+        """What the run folder records of it (the checkpoints' meta: a resume must name the same prior)."""
+        return {"path": self.path, "run": self.run, "step": self.step,
+                "episodes": 0 if self.data is None else int(self.data[2].shape[0])}
+
+
+def load_prior(path, cfg: Config, run: int = 0, episodes: int = 0) -> Prior:
+    """Run `run`'s model of the `train` checkpoint at `path`, and its `episodes` newest episodes
+    (0: none), for a host run of `cfg`; a model of another shape is refused in one line."""
+    from mjx_mbrl.model import buffer as B
+    from mjx_mbrl.run import runner
+
+    prior_cfg, rs, meta = runner.load_run(path)
+    if not 0 <= run < meta.runs:
+        raise ConfigError(f"--init-run {run}: {path} holds runs 0..{meta.runs - 1}")
+    if dynamics.build(prior_cfg) != dynamics.build(cfg):
+        fields = [d for d in prior_cfg.differences(cfg) if d.startswith(("model.", "robot.history"))]
+        raise ConfigError(f"--init-from: {path}'s model differs from this run's ({', '.join(fields) or 'its shape'})")
+    one = jax.tree.map(lambda x: x[run], rs)
+    data = None
+    if episodes:
+        if (prior_cfg.episode_steps, prior_cfg.model.obs_delay) != (cfg.episode_steps, cfg.model.obs_delay):
+            raise ConfigError("--prior-episodes: the prior's episodes must have this run's length and model.obs_delay "
+                              f"({prior_cfg.episode_steps} vs {cfg.episode_steps} steps, obs_delay "
+                              f"{prior_cfg.model.obs_delay} vs {cfg.model.obs_delay})")
+        ids = np.asarray(B.episode_ids(one.buffer))
+        held = int((ids >= 0).sum())
+        if episodes > min(held, cfg.buffer.capacity):
+            raise ConfigError(f"--prior-episodes {episodes}: {path} run {run} holds {held} episodes and this run's "
+                              f"buffer {cfg.buffer.capacity} (buffer.capacity)")
+        slots = np.argsort(ids)[-episodes:]  # the newest, oldest first
+        data = tuple(np.asarray(x)[slots] for x in (one.buffer.obs, one.buffer.actions, one.buffer.length))
+    return Prior(str(Path(path).resolve()), run, meta.done, one.train, data)
+
+
 class HostRobotJob(host.Job):
     """The protocol of loop.phases(cfg) on a host robot `env` (one run): the in-graph learner's
     own pieces (loop.init_run, loop.add_episodes, loop.train_phase, loop.episode_keys, the TG
@@ -82,13 +132,17 @@ class HostRobotJob(host.Job):
 
     kind = "model"
 
-    def __init__(self, cfg: Config, env, seed: int = 0):
-        self.cfg, self.env = cfg, env
+    def __init__(self, cfg: Config, env, seed: int = 0, prior: Prior | None = None):
+        if prior is None:
+            loop.needs_prior(cfg)
+        self.cfg, self.env, self.prior = cfg, env, prior
         self.model = dynamics.build(cfg)
         self.knobs = loop.knobs(cfg)
         self.key = streams.run_keys(seed, 1)[0]  # run 0's key, as an MJX run's seed 0
         self.steps, self.labels = loop.phases(cfg), [{"seed": 0}]
         self.ident = {"keys": [np.asarray(self.key).tolist()]}
+        if prior is not None:
+            self.ident["prior"] = prior.record()
         self.robot = type(env).__name__
         self._init = jax.jit(lambda k: loop.init_run(cfg, self.model, k, self.knobs))
         self._train = jax.jit(lambda r: loop.train_phase(self.model, cfg, r)[0])
@@ -98,7 +152,15 @@ class HostRobotJob(host.Job):
         self.planner = None
 
     def init(self):
-        return self._init(self.key)
+        rs = self._init(self.key)
+        if self.prior is None:
+            return rs
+        from mjx_mbrl.model import buffer as B
+
+        buf = rs.buffer
+        for obs, actions, length in zip(*(self.prior.data or ((), (), ()))):
+            buf = B.add_episode(buf, obs, actions, length)  # data, not episodes of this run: counters stay
+        return rs.replace(train=self.prior.train, buffer=buf)
 
     def template(self, done, meta):
         return jax.tree.map(lambda x: jax.ShapeDtypeStruct((1,) + x.shape, x.dtype), jax.eval_shape(self._init, self.key))
@@ -135,9 +197,10 @@ class HostRobotJob(host.Job):
         print(f"learned on {self.robot}: {len(res.rows)} episodes", file=sys.stderr)
 
 
-def learn(cfg: Config, env, opts: host.Options) -> list[dict]:
-    """The learning protocol on `env`: metrics.jsonl and a checkpoint per phase in opts.out; resumable."""
-    return host.run(HostRobotJob(cfg, env, opts.seed), opts).rows
+def learn(cfg: Config, env, opts: host.Options, prior: Prior | None = None) -> list[dict]:
+    """The learning protocol on `env`, from `prior`'s model (and data) if given: metrics.jsonl and a
+    checkpoint per phase in opts.out; resumable."""
+    return host.run(HostRobotJob(cfg, env, opts.seed, prior), opts).rows
 
 
 def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:

@@ -87,6 +87,7 @@ class LearnJob(host.Job):
 
     def __init__(self, cfg: Config, keys, knobs: loop.Knobs, labels: list[dict], desc: str = "",
                  compile_ahead: bool = True):
+        loop.needs_prior(cfg)
         self.cfg, self.knobs, self.labels, self.desc, self.compile_ahead = cfg, knobs, labels, desc, compile_ahead
         self.keys = keys
         self.steps = loop.phases(cfg)
