@@ -68,7 +68,7 @@ def test_bench_step_counts_the_mjcfs_physics_steps(capsys):
 
 def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_path, capsys):
     """(Not timed.) Each bench verb reports the sizes it was asked for: the preset's and --set's
-    planner and model, each --multi-step x --batch and --seeds x --rollout combination in order;
+    planner and model, the --multi-step and --batch asked, each --rollout in order;
     `bench checkpoint` saves a state of the size a real 2-seed smoke checkpoint restores to, and
     removes its scratch folder."""
     import jax
@@ -82,14 +82,12 @@ def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_p
         assert cli.main(["bench", *argv, "--preset", "smoke", "--json"]) == 0
         return [json.loads(l) for l in capsys.readouterr().out.splitlines()]
 
-    got = rows(["plan", "--seeds", "1,3", "--repeats", "2", "--rollout", "xla,fused-bf16", "--set", "cem.horizon=16"])
-    assert [(r["seeds"], r["rollout"], r["fused_dtype"]) for r in got] == [
-        (1, "xla", "float32"), (3, "xla", "float32"), (1, "fused", "bfloat16"), (3, "fused", "bfloat16")]
+    got = rows(["plan", "--seeds", "3", "--repeats", "2", "--rollout", "xla,fused-bf16", "--set", "cem.horizon=16"])
+    assert [(r["seeds"], r["rollout"], r["fused_dtype"]) for r in got] == [(3, "xla", "float32"), (3, "fused", "bfloat16")]
     assert {(r["iterations"], r["population"], r["horizon"]) for r in got} == {
         (smoke.cem.iterations, smoke.cem.population, 16)}
-    got = rows(["train", "--multi-step", "1,3", "--batch", "8", "--updates", "2"])
-    assert [(r["multi_step"], r["batch"], r["updates"], tuple(r["hidden"])) for r in got] == [
-        (1, 8, 2, smoke.model.hidden), (3, 8, 2, smoke.model.hidden)]
+    (got,) = rows(["train", "--multi-step", "2", "--batch", "8", "--updates", "2"])
+    assert (got["multi_step"], got["batch"], got["updates"], tuple(got["hidden"])) == (2, 8, 2, smoke.model.hidden)
     scratch = tmp_path / "scratch"
     (row,) = rows(["checkpoint", "--seeds", "2", "--dir", str(scratch)])
     _, rs, _ = runner.load_run(smoke_run[0])
