@@ -107,3 +107,15 @@ def test_unusable_out_is_refused_before_any_work(tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[0], err
     assert afile.read_text() == "x"
+
+
+def test_a_checkpoint_config_from_a_moved_clone_finds_this_copys_mjcf(tmp_path):
+    """A saved config names the MJCF by absolute path: read where that folder no longer exists (a
+    moved clone, another machine), the package's own minitaur.xml is used; a user's own MJCF that is
+    missing stays as saved, so validation names it."""
+    d = Config.smoke().to_dict()
+    d["robot"]["xml_path"] = "/gone/clone/assets/minitaur.xml"
+    assert Config.from_dict(d).robot.xml_path == Config().robot.xml_path
+    d["robot"]["xml_path"] = str(tmp_path / "my_robot.xml")
+    with pytest.raises(ConfigError, match="robot.xml_path: no such file"):
+        Config.from_dict(d).validate()

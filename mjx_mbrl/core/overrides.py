@@ -4,6 +4,7 @@ where two configs differ (--resume refusals). Knows nothing of the sections' mea
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 from mjx_mbrl.core.errors import ConfigError
 
@@ -45,6 +46,9 @@ def from_dict(cls, d: dict):
         sub = type(getattr(defaults, key))
         if dataclasses.is_dataclass(sub):
             kwargs[key] = from_dict(sub, value)
+        elif key == "xml_path" and not Path(value).is_file() and Path(value).name == Path(getattr(defaults, key)).name:
+            # the package's own MJCF, saved from another folder or machine (a moved clone): this copy's
+            kwargs[key] = getattr(defaults, key)
         else:
             kwargs[key] = tuple(value) if isinstance(value, list) else value
     return cls(**kwargs)
