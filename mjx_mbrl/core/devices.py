@@ -8,6 +8,7 @@ program on its share of the batch, and process 0 alone writes files (`is_primary
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import jax
@@ -44,9 +45,10 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
         # a loaded machine (or a process busy writing results) can keep the others waiting for
-        # minutes at start-up and at the shutdown barrier: 15 minutes each before giving up
+        # minutes at start-up and at the shutdown barrier, and starve a process's heartbeats: 15
+        # minutes each (10 for a missed heartbeat) before the coordinator gives a process up
         jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=900,
-                                   shutdown_timeout_seconds=900)
+                                   heartbeat_timeout_seconds=600, shutdown_timeout_seconds=900)
     except (ValueError, RuntimeError) as e:
         how = "" if coordinator else " (--distributed found no cluster launcher: run it under srun or mpirun, or " \
                                      "give --coordinator, --num-processes and --process-id)"
@@ -59,12 +61,17 @@ def is_primary() -> bool:
     return jax.process_index() == 0
 
 
-def barrier(name: str) -> None:
-    """Wait for every process (nothing to wait for in a single process)."""
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
+_BARRIERS = itertools.count()  # every process passes the same barriers in the same order
 
-        multihost_utils.sync_global_devices(name)
+
+def barrier(name: str, timeout_s: int = 900) -> None:
+    """Wait for every process (nothing to wait for in a single process), through the coordination
+    service with a generous timeout: not a device collective, whose first rendezvous gloo gives only
+    30 s (a process still compiling, or writing the results, on a loaded machine takes longer)."""
+    if jax.process_count() > 1:
+        from jax._src import distributed
+
+        distributed.global_state.client.wait_at_barrier(f"mjx_mbrl/{name}/{next(_BARRIERS)}", timeout_s * 1000)
 
 
 def host(tree):
@@ -160,6 +167,28 @@ class Phase:
         self.ahead = pool.submit(lambda: self.f.lower(*specs).compile())
 
     def __call__(self, *args):
+        if jax.process_count() > 1:
+            # every process here (process 0 may still have been writing results), then compiled
+            # everywhere, before any process enters the phase's collectives
+            barrier("phase")
+            placed = self.batch.place(args)
+            if self.ahead is None:
+                specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), placed)
+                compiled = self.f.lower(*specs).compile()
+                self.ahead = _Done(compiled)
+            compiled = self.ahead.result()
+            barrier("compiled")
+            return self.batch.cut(compiled(*placed))
         placed = self.batch.place(args)
         out = self.ahead.result()(*placed) if self.ahead is not None else self.f(*placed)
         return self.batch.cut(out)
+
+
+class _Done:
+    """A finished compile, in the shape of a future."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value

@@ -14,7 +14,7 @@ from flax import struct
 
 from mjx_mbrl.plan import cem, controllers, mpc
 from mjx_mbrl.sim import realism, tg
-from mjx_mbrl.core.config import Config
+from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.sim.robot import Robot
 from mjx_mbrl.core import streams
 from mjx_mbrl.core.rollout import rollout
@@ -119,8 +119,6 @@ def phases(cfg: Config) -> list[str]:
 def needs_prior(cfg: Config) -> None:
     """A learning run with no exploration has no data for its first model: refuse it unless it
     starts from a prior model (--init-from)."""
-    from mjx_mbrl.core.config import ConfigError
-
     if cfg.explore.episodes == 0:
         raise ConfigError("explore.episodes=0 needs a model to plan the first round: give --init-from RUN_DIR "
                           "(with --robot pybullet)")
