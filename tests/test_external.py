@@ -158,6 +158,7 @@ def test_a_pybullet_run_starts_from_an_mjx_model_and_its_data(smoke_run, tmp_pat
                 (base[:-4] + ["--out", str(tmp_path / "d"), "--init-from", str(smoke_run[0]), "--set", "model.hidden=16"],
                  "model.hidden"),
                 (base[:-4] + ["--out", str(tmp_path / "e")], "explore.episodes=0 needs a model"),
+                (base[:-4] + ["--out", str(tmp_path / "h"), "--prior-episodes", "2"], "need --init-from"),
                 (["train", "--preset", "smoke", "--set", "explore.episodes=0", "--set", "loop.total_episodes=3",
                   "--out", str(tmp_path / "f")], "explore.episodes=0 needs a model"),
                 (["train", "--preset", "smoke", "--init-from", str(smoke_run[0]), "--out", str(tmp_path / "g")],

@@ -124,12 +124,8 @@ def test_oracle_planner_on_the_minitaur_follows_each_task_and_async_pays():
                                           for n in TASKS])
         ctrl = mpc.Controller(observe=lambda s: s, planner=cem.CEM(cfg.cem, robot.step, reward, robot.action_low,
                                                                    robot.action_high))
-        k_reset, k_plan = jax.random.split(key)
-        s0 = robot.reset(k_reset, True)
-        res = mpc.episode(cfg.mpc, ctrl, robot.step, s0, ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan),
-                          cfg.episode_steps, jnp.tile(nominal, (cfg.mpc.latency, 1)), cem.knobs(cfg.cem), mode,
-                          record=loop._record)
-        return loop.episode_metrics(cfg, loop.assemble_episode(s0, res.actions, *res.record))
+        ep, _ = loop.mpc_episode(robot, cfg, ctrl, key, loop.knobs(cfg).replace(mode=mode))
+        return loop.episode_metrics(cfg, ep)
 
     which = jnp.array([0, 0, 1, 2, 3])
     modes = jnp.array([mpc.ASYNC, mpc.mode_index("sync"), mpc.ASYNC, mpc.ASYNC, mpc.ASYNC])

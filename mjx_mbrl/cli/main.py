@@ -497,6 +497,9 @@ def _train(args, on_saved=None) -> int:
     if args.robot != "pybullet" and args.init_from is not None:
         print("mjx-mbrl: --init-from starts a --robot pybullet run from an MJX model", file=sys.stderr)
         return 2
+    if args.init_from is None and (args.prior_episodes or args.init_run):
+        print("mjx-mbrl: --init-run and --prior-episodes need --init-from RUN_DIR", file=sys.stderr)
+        return 2
     if args.prior_episodes < 0:
         print("mjx-mbrl: --prior-episodes must be >= 0", file=sys.stderr)
         return 2

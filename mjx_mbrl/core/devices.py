@@ -159,12 +159,14 @@ class Phase:
     arguments of the shapes it will get, then call it as usual."""
 
     def __init__(self, batch: Batch, f):
-        self.batch, self.f, self.ahead = batch, f, None
+        self.batch, self.f, self.ahead, self.compiled = batch, f, None, None
+
+    def _compile(self, placed):
+        specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), placed)
+        return self.f.lower(*specs).compile()
 
     def compile_ahead(self, pool, *args) -> None:
-        specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding),
-                             self.batch.place(args))
-        self.ahead = pool.submit(lambda: self.f.lower(*specs).compile())
+        self.ahead = pool.submit(self._compile, self.batch.place(args))
 
     def __call__(self, *args):
         if jax.process_count() > 1:
@@ -172,23 +174,10 @@ class Phase:
             # everywhere, before any process enters the phase's collectives
             barrier("phase")
             placed = self.batch.place(args)
-            if self.ahead is None:
-                specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=x.sharding), placed)
-                compiled = self.f.lower(*specs).compile()
-                self.ahead = _Done(compiled)
-            compiled = self.ahead.result()
+            if self.compiled is None:
+                self.compiled = self.ahead.result() if self.ahead is not None else self._compile(placed)
             barrier("compiled")
-            return self.batch.cut(compiled(*placed))
+            return self.batch.cut(self.compiled(*placed))
         placed = self.batch.place(args)
         out = self.ahead.result()(*placed) if self.ahead is not None else self.f(*placed)
         return self.batch.cut(out)
-
-
-class _Done:
-    """A finished compile, in the shape of a future."""
-
-    def __init__(self, value):
-        self.value = value
-
-    def result(self):
-        return self.value

@@ -158,8 +158,9 @@ class HostRobotJob(host.Job):
         from mjx_mbrl.model import buffer as B
 
         buf = rs.buffer
-        for obs, actions, length in zip(*(self.prior.data or ((), (), ()))):
-            buf = B.add_episode(buf, obs, actions, length)  # data, not episodes of this run: counters stay
+        if self.prior.data is not None:
+            for obs, actions, length in zip(*self.prior.data):
+                buf = B.add_episode(buf, obs, actions, length)  # data, not episodes of this run: counters stay
         return rs.replace(train=self.prior.train, buffer=buf)
 
     def template(self, done, meta):
