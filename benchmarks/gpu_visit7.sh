@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# GPU visit for issue 30 (walk in half the data), 2026-12-17, ninth session. Carry .whl.
+# `bash benchmarks/gpu_visit7.sh A|B|F [SEEDS]`: learning runs of the paper preset with one lever
+# changed each, SEEDS seeds (0..SEEDS-1, default 16), run side by side as separate processes on the
+# one GPU (each run is latency-bound at 16 seeds). metrics.jsonl of each lever lands in
+# $OUT/<lever>.jsonl, copied every 20 s so a run cut by the time limit still returns its episodes.
+source benchmarks/gpu_env.sh
+export XLA_PYTHON_CLIENT_PREALLOCATE=false
+seeds=${2:-16}
+lever() {  # lever NAME PRESET [--set ...]
+  local name=$1 preset=$2; shift 2
+  timeout ${LIMIT:-530} $cli train --preset $preset --seeds $seeds --out /tmp/l_$name --no-video --no-progress \
+    "$@" >/tmp/l_$name.out 2>/tmp/l_$name.err
+  echo "[$name rc $? wall $(( $(date +%s) - t0 )) s]"; tail -2 /tmp/l_$name.err | cut -c1-300
+}
+sync_out() { while true; do for d in /tmp/l_*/; do n=${d#/tmp/l_}; n=${n%/}
+  [ -f $d/metrics.jsonl ] && cp $d/metrics.jsonl $out/$n.jsonl; done; sleep 20; done; }
+t0=$(date +%s); sync_out & syncer=$!
+case "${1:-A}" in
+A)
+  lever base paper & p1=$!
+  lever epr1 paper --set loop.episodes_per_round=1 & p2=$!
+  lever explore1 paper --set explore.episodes=1 & p3=$!
+  lever epochs40 paper --set model.epochs=40 & p4=$!
+  lever explore1_epr1 paper --set explore.episodes=1 --set loop.episodes_per_round=1 & p5=$!
+  wait $p1 $p2 $p3 $p4 $p5
+  ;;
+B)
+  shift 2; lever "${FAST_NAME:-fast}" "${FAST_PRESET:-fast}" "$@" &
+  wait $!
+  ;;
+esac
+kill $syncer; for d in /tmp/l_*/; do n=${d#/tmp/l_}; n=${n%/}; [ -f $d/metrics.jsonl ] && cp $d/metrics.jsonl $out/$n.jsonl; done
+ls -la $out; true
