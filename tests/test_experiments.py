@@ -49,3 +49,27 @@ def test_fig7_reads_thresholds_and_ratios_off_known_curves(tmp_path, capsys):
     table = (tmp_path / "out" / "fig7_table.md").read_text()
     assert "| PPO (Brax) | 2 | 4,000 | 4,000 (1/2) | 13.3 | 1,000 (1/2) | 5.0 |" in table
     assert (tmp_path / "out" / "fig7.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_data_efficiency_reads_first_walks_and_counts_off_known_rows(tmp_path):
+    """3 seeds x 20 episodes of 1,250 steps (episode 0 explores). Seed 0 walks (>= 0.55 m/s, no
+    fall) from episode 4 on (first at 5 x 1,250 = 6,250 steps); seed 1 reaches 0.6 m/s at episode 9
+    but falls there (an episode of 500 steps), so walks first at episode 10 (9 x 1,250 + 500 + 1,250
+    = 13,000 collected steps); seed 2 never walks. Median first walk: 13,000; 90th percentile: not
+    reached. At episode 18 (index 17): seeds 0 and 1 walk; at the last: the same; MPC falls: 1."""
+    de = _load("data_efficiency")
+    rows, steps = [], {0: 0, 1: 0, 2: 0}
+    for s in range(3):
+        for e in range(20):
+            fell = s == 1 and e == 9
+            steps[s] += 500 if fell else 1250
+            v = (0.6 if e >= 4 else 0.3) if s == 0 else (0.6 if e >= 9 else 0.3) if s == 1 else 0.4
+            rows.append({"seed": s, "episode": e, "kind": "explore" if e == 0 else "mpc", "env_steps": steps[s],
+                         "mean_speed_const": v, "fell": fell})
+    _write(tmp_path / "run", rows)
+    res = de.main([f"lever={tmp_path / 'run'}", "--out", str(tmp_path / "out")])["lever"]
+    assert (res["first_walk_median"], res["first_walk_p90"]) == (13000, None)
+    assert (res["walking_at_18"], res["walking_at_last"], res["mpc_falls"], res["episodes"]) == (2, 2, 1, 20)
+    assert res["final_speed"] == pytest.approx((0.6 + 0.6 + 0.4) / 3, abs=1e-3)
+    assert "| lever | 3 | 13,000 | not reached | 2/3 | 2/3 | 0.533 | 1 |" in (tmp_path / "out" / "levers.md").read_text()
+    assert (tmp_path / "out" / "levers.png").read_bytes()[:4] == b"\x89PNG"

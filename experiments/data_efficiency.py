@@ -1,0 +1,120 @@
+"""Issue 30, walking from less data: for each learning run (a lever), the control steps each seed
+needs to first walk (an MPC episode at >= 0.55 m/s after the ramp without a fall), their median and
+90th percentile over seeds, the seeds walking at episode 18 (22,500 control steps, half the paper's
+data) and at the last episode, the falls, and the learning curves side by side.
+
+    python experiments/data_efficiency.py paper=runs/paper fast=runs/fast --out runs/levers
+
+Each argument is NAME=PATH, PATH a run folder or its metrics.jsonl. Control steps are the run's
+own count of collected transitions (`env_steps`, so a fall's shortened episode counts as what it
+collected); a seed that never walks counts as infinitely many (the percentile is then "not reached").
+Writes levers.json, levers.md (the table) and levers.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+SPEED = 0.55
+HALF = 18  # episodes: 22,500 control steps of 1,250
+
+
+def read(path: Path) -> dict[int, list[dict]]:
+    """Rows of a run, per seed in episode order."""
+    path = path / "metrics.jsonl" if path.is_dir() else path
+    seeds: dict[int, list[dict]] = {}
+    for line in path.read_text().splitlines():
+        if line.strip():
+            r = json.loads(line)
+            seeds.setdefault(r["seed"], []).append(r)
+    return {s: sorted(rs, key=lambda r: r["episode"]) for s, rs in sorted(seeds.items())}
+
+
+def walks(r: dict) -> bool:
+    return r["kind"] != "explore" and r["mean_speed_const"] >= SPEED and not r["fell"]
+
+
+def summary(seeds: dict[int, list[dict]]) -> dict:
+    first = np.array([next((r["env_steps"] for r in rs if walks(r)), np.inf) for rs in seeds.values()])
+    n = len(seeds)
+
+    def pct(q):  # None where the percentile reaches into the seeds that never walk
+        reached = first[np.isfinite(first)]
+        v = float(np.percentile(np.where(np.isfinite(first), first, 1e18), q))
+        return int(round(v)) if reached.size and v <= reached.max() else None
+
+    at = lambda i: sum(len(rs) > i and walks(rs[i]) for rs in seeds.values())
+    last = [rs[-1] for rs in seeds.values()]
+    return {"seeds": n, "episodes": min(len(rs) for rs in seeds.values()),
+            "first_walk_median": pct(50), "first_walk_p90": pct(90),
+            "walking_at_18": at(HALF - 1), "walking_at_last": sum(walks(r) for r in last),
+            "final_speed": round(float(np.mean([r["mean_speed_const"] for r in last])), 3),
+            "mpc_falls": sum(r["fell"] for rs in seeds.values() for r in rs if r["kind"] != "explore")}
+
+
+def curve(seeds: dict[int, list[dict]]):
+    """(episodes (E,), control steps (E,) mean over seeds, speed after the ramp per seed (S, E))."""
+    e = min(len(rs) for rs in seeds.values())
+    steps = np.mean([[r["env_steps"] for r in rs[:e]] for rs in seeds.values()], axis=0)
+    return np.arange(1, e + 1), steps, np.array([[r["mean_speed_const"] for r in rs[:e]] for rs in seeds.values()])
+
+
+def table(res: dict[str, dict]) -> str:
+    fmt = lambda v: "not reached" if v is None else f"{v:,}"
+    lines = ["| lever | seeds | first walk: median | p90 | walking at ep. 18 | at the last ep. | final speed (m/s) | MPC falls |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    for name, s in res.items():
+        lines.append(f"| {name} | {s['seeds']} | {fmt(s['first_walk_median'])} | {fmt(s['first_walk_p90'])} | "
+                     f"{s['walking_at_18']}/{s['seeds']} | {s['walking_at_last']}/{s['seeds']} | "
+                     f"{s['final_speed']:.3f} | {s['mpc_falls']} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(runs: dict[str, dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, seeds in runs.items():
+        _, steps, speed = curve(seeds)
+        lo, med, hi = np.percentile(speed, [10, 50, 90], axis=0)
+        (line,) = ax.plot(steps, med, label=f"{name} ({speed.shape[0]} seeds)")
+        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.15)
+    ax.axhline(SPEED, color="k", lw=0.8, ls="--")
+    ax.axvline(HALF * 1250, color="gray", lw=0.8, ls=":")
+    ax.set_xlabel("control steps collected")
+    ax.set_ylabel("speed after the ramp (m/s): median, 10-90%")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", metavar="NAME=PATH", help="a lever's name and its run folder or metrics.jsonl")
+    p.add_argument("--out", type=Path, default=Path("runs/levers"))
+    a = p.parse_args(argv)
+    runs = {}
+    for arg in a.runs:
+        name, sep, path = arg.partition("=")
+        if not sep or not Path(path).exists():
+            p.error(f"{arg!r}: expected NAME=PATH with an existing run folder or metrics.jsonl")
+        runs[name] = read(Path(path))
+    res = {name: summary(seeds) for name, seeds in runs.items()}
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "levers.json").write_text(json.dumps(res, indent=1) + "\n")
+    (a.out / "levers.md").write_text(table(res))
+    plot(runs, a.out / "levers.png")
+    print(table(res), end="")
+    return res
+
+
+if __name__ == "__main__":
+    main()
