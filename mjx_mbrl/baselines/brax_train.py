@@ -39,6 +39,19 @@ def device_put_replicated(x, devices):
 def brax_compat() -> None:
     if not hasattr(jax, "device_put_replicated"):
         jax.device_put_replicated = device_put_replicated
+    from brax.training import acting
+
+    if not getattr(acting.Evaluator.run_evaluation, "_one_layout", False):
+        run_evaluation = acting.Evaluator.run_evaluation
+
+        def one_layout(self, policy_params, *args, **kwargs):
+            # Brax evaluates the initial policy, whose parameters hold a weakly typed float32 scalar,
+            # then trained ones, where it is strongly typed: a second compile of the whole evaluation
+            # unroll, as costly as the first. Host copies have one type (and one layout) every time.
+            return run_evaluation(self, jax.tree.map(np.asarray, policy_params), *args, **kwargs)
+
+        one_layout._one_layout = True
+        acting.Evaluator.run_evaluation = one_layout
 
 
 def min_steps(cfg: Config, algo: str) -> int:
