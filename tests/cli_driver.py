@@ -28,12 +28,10 @@ def spawn(commands: list[list[str]], stop_after: int | None = None, devices: int
                           text=True, env=env, cwd=ROOT, timeout=timeout)
 
 
-def spawn_processes(commands: list[list[str]], processes: int = 2, devices: int = 2, stop_after: dict | None = None,
-                    timeout: int = 900):
+def spawn_processes(commands: list[list[str]], processes: int = 2, devices: int = 2, timeout: int = 900):
     """This script in `processes` fresh processes joined by jax.distributed (a coordinator on a free
-    local port), each with `devices` forced host devices. stop_after {process id: N}: that process
-    stops abruptly after N saved phases; the others, left waiting for it in a collective, are then
-    killed as a cluster launcher would. Returns the processes' CompletedProcess-like results."""
+    local port), each with `devices` forced host devices. Returns the processes' CompletedProcess-like
+    results."""
     import socket
     import time
     from types import SimpleNamespace
@@ -46,19 +44,9 @@ def spawn_processes(commands: list[list[str]], processes: int = 2, devices: int 
         env = dict(os.environ, PYTHONPATH=str(ROOT), MJX_MBRL_COORDINATOR=f"127.0.0.1:{port}",
                    MJX_MBRL_NUM_PROCESSES=str(processes), MJX_MBRL_PROCESS_ID=str(i),
                    XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={devices}")
-        n = (stop_after or {}).get(i)
-        opts = ["--stop-after", str(n)] if n else []
-        procs.append(subprocess.Popen([sys.executable, __file__, *opts, json.dumps(commands)], stdout=subprocess.PIPE,
+        procs.append(subprocess.Popen([sys.executable, __file__, json.dumps(commands)], stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT))
     deadline = time.monotonic() + timeout
-    if stop_after:
-        stopping = [procs[i] for i in stop_after]
-        while any(p.poll() is None for p in stopping) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        time.sleep(1.0)
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
     out = []
     for p in procs:
         stdout, stderr = p.communicate(timeout=max(1.0, deadline - time.monotonic()))

@@ -1,8 +1,9 @@
 """Runs past one process (issue 18): a smoke training run and a smoke planner sweep started as 2
 processes x 2 forced host devices under jax.distributed (CPU collectives through gloo) give the
 results of 1 process x 4 devices exactly, and those of 1 process x 1 device (the shared smoke run)
-where the batch layout cannot matter; a run whose second process is killed resumes under both processes and
-ends as the uninterrupted one.
+where the batch layout cannot matter; a run resumed under both processes (from the first 2 phases of
+the 1-process run's checkpoint: the restore, not the kill, is what multi-process adds to the fault
+tests of tests/test_faults.py) ends as the uninterrupted one.
 
 Why exact across 2 x 2 and 1 x 4: the 4 runs sit one per device in both, so every device runs
 the same per-device program on the same inputs; the processes only exchange results. Against 1 x 1 (the runs vmapped on one device) XLA's kernels
@@ -12,6 +13,7 @@ episodes (open loop) are compared, to float tolerance."""
 
 import csv
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -36,22 +38,21 @@ def _csv(path):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """The same two commands (train, then a planner sweep of its checkpoint) as 2 processes x 2
-    devices, the first attempt's process 1 killed after 2 phases and the run resumed; and as
-    1 process x 4 devices."""
+    """The same two commands (train, then a planner sweep of its checkpoint) as 1 process x 4
+    devices, and as 2 processes x 2 devices resuming the train run from the first's steps 1-2."""
     d = tmp_path_factory.mktemp("dist")
-    killed = spawn_processes([TRAIN + ["--out", str(d / "p2")]], stop_after={1: 2})
-    assert killed[1].returncode == 3, killed[1].stderr[-2000:]
+    one = spawn([TRAIN + ["--out", str(d / "p1")], _sweep(d / "p1") + ["--out", str(d / "s1")]], devices=4)
+    assert one.returncode == 0 and json.loads(one.stdout.splitlines()[-1]) == [0, 0], one.stderr[-3000:]
+    shutil.copytree(d / "p1" / "checkpoints", d / "p2" / "checkpoints",
+                    ignore=lambda folder, names: [n for n in names if n.isdigit() and int(n) > 2])
     resumed = spawn_processes([TRAIN + ["--out", str(d / "p2"), "--resume"], _sweep(d / "p2") + ["--out", str(d / "s2")]])
     for r in resumed:
         assert r.returncode == 0 and json.loads(r.stdout.splitlines()[-1]) == [0, 0], r.stderr[-3000:]
-    one = spawn([TRAIN + ["--out", str(d / "p1")], _sweep(d / "p1") + ["--out", str(d / "s1")]], devices=4)
-    assert one.returncode == 0 and json.loads(one.stdout.splitlines()[-1]) == [0, 0], one.stderr[-3000:]
-    return d, killed, resumed
+    return d, resumed
 
 
 def test_two_processes_equal_one_process_of_four_devices(runs):
-    d, killed, resumed = runs
+    d, resumed = runs
     assert "resuming after phase 2/" in resumed[0].stderr
     assert _rows(d / "p2" / "metrics.jsonl") == _rows(d / "p1" / "metrics.jsonl")  # every field, every row
     assert _csv(d / "s2" / "results.csv") == _csv(d / "s1" / "results.csv")
@@ -65,7 +66,7 @@ def test_each_process_writes_its_shard_of_the_checkpoint(runs):
     from mjx_mbrl.io import checkpoint
     from mjx_mbrl.run import runner
 
-    d, _, _ = runs
+    d, _ = runs
     step = checkpoint.latest_step(d / "p2" / "checkpoints")
     state = d / "p2" / "checkpoints" / str(step) / "state"
     assert {p.name for p in state.glob("ocdbt.process_*")} == {"ocdbt.process_0", "ocdbt.process_1"}
@@ -85,7 +86,7 @@ def jax_leaves(tree):
 def test_exploration_equals_one_device_to_float_tolerance(runs, smoke_run):
     """Seeds 0 and 1 of the 2 x 2 run explore as the shared in-process smoke run's 2 seeds on one
     device (a run's keys do not depend on how many seeds it has: runner.seed_keys)."""
-    d, _, _ = runs
+    d, _ = runs
     rows1 = [r for r in smoke_run[1] if r["kind"] == "explore"]
     rows2 = [r for r in _rows(d / "p2" / "metrics.jsonl") if r["kind"] == "explore" and r["seed"] < 2]
     assert len(rows1) == len(rows2) == 2
