@@ -1,0 +1,120 @@
+"""Issue 28, MJX -> PyBullet: the zero-shot drives and the adapted runs of experiments/transfer.sh
+against PyBullet from scratch: PyBullet speed after the ramp per PyBullet episode (mean and spread
+over seeds), a table, and the issue's goal per seed (>= 0.55 m/s at the 6th PyBullet episode with no
+fall in any adapted episode, and a 9th-episode return at least the from-scratch run's 36th).
+
+    python experiments/transfer.py --zeroshot runs/transfer/zeroshot.jsonl \
+        --adapt prior36='runs/transfer/prior36_*' --scratch docs/results/pybullet_laptop_cpu --out runs/transfer
+
+Writes transfer.png, transfer.md and transfer.json to --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+from pathlib import Path
+
+import numpy as np
+
+SPEED, WITHIN, AFTER = 0.55, 6, 9
+
+
+def _rows(path: Path) -> list[dict]:
+    path = path / "metrics.jsonl" if path.is_dir() else path
+    return [json.loads(l) for l in path.read_text().splitlines() if l.strip()]
+
+
+def adapted(folders: list[Path]) -> dict:
+    """Per seed (folder): speeds, returns and falls of its PyBullet episodes, in order."""
+    runs = [sorted(_rows(f), key=lambda r: r["episode"]) for f in folders]
+    return {"speed": np.array([[r["mean_speed_const"] for r in rs] for rs in runs]),
+            "return": np.array([[r["return"] for r in rs] for rs in runs]),
+            "fell": np.array([[r["fell"] for r in rs] for rs in runs])}
+
+
+def goal(run: dict, scratch_return: float) -> list[bool]:
+    """Per seed: walks at the WITHIN-th episode, no fall in any, AFTER-th return >= scratch's last."""
+    s, r, f = run["speed"], run["return"], run["fell"]
+    return [bool(s[i, WITHIN - 1] >= SPEED and not f[i].any() and r[i, AFTER - 1] >= scratch_return)
+            for i in range(len(s))]
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--zeroshot", type=Path, help="zeroshot.jsonl of transfer.sh (one `drive` result per line)")
+    p.add_argument("--adapt", action="append", default=[], metavar="NAME=GLOB", help="adapted run folders (one per seed)")
+    p.add_argument("--scratch", type=Path, required=True, help="a `train --robot pybullet` run from scratch")
+    p.add_argument("--out", type=Path, default=Path("runs/transfer"))
+    a = p.parse_args(argv)
+    scratch = sorted(_rows(a.scratch), key=lambda r: r["episode"])
+    res = {"scratch": {"episodes": len(scratch), "last_speed": scratch[-1]["mean_speed_const"],
+                       "last_return": scratch[-1]["return"], "falls": sum(r["fell"] for r in scratch)}}
+    lines = ["| start | seeds | PyBullet episodes | speed after the ramp (m/s), mean +- sd: ep. 1-3 / 4-6 / 7-9 "
+             "| falls | return at ep. 9 | goal met |", "| --- | ---: | ---: | --- | ---: | ---: | ---: |"]
+    sc = res["scratch"]
+    lines.append(f"| from scratch (1 seed) | 1 | {sc['episodes']} | last: {sc['last_speed']:.3f} | {sc['falls']} | "
+                 f"{sc['last_return']:.3f} (ep. {sc['episodes']}) | - |")
+    if a.zeroshot:
+        drives = _rows(a.zeroshot)
+        for clock in ("virtual", "wall"):
+            d = [r for r in drives if r["clock"] == clock]
+            if d:
+                sp, rt = np.array([r["mean_speed_const"] for r in d]), np.array([r["return"] for r in d])
+                res[f"zero-shot {clock}"] = {"seeds": len(d), "speed": sp.tolist(), "return": rt.tolist(),
+                                              "falls": sum(r["fell"] for r in d)}
+                lines.append(f"| zero-shot, {clock} clock | {len(d)} | 1 | {sp.mean():.3f} +- {sp.std():.3f} | "
+                             f"{res[f'zero-shot {clock}']['falls']} | {rt.mean():.3f} (ep. 1) | - |")
+    runs = {}
+    for arg in a.adapt:
+        name, sep, pattern = arg.partition("=")
+        folders = sorted(Path(f) for f in glob.glob(pattern))
+        if not sep or not folders:
+            p.error(f"--adapt {arg!r}: expected NAME=GLOB matching run folders")
+        run = runs[name] = adapted(folders)
+        n, e = run["speed"].shape
+        met = goal(run, sc["last_return"]) if e >= AFTER else []
+        chunks = [run["speed"][:, i:i + 3] for i in range(0, e, 3)]
+        res[name] = {"seeds": n, "episodes": e, "speed": run["speed"].tolist(), "return": run["return"].tolist(),
+                     "falls": int(run["fell"].sum()), "goal_met": sum(met)}
+        lines.append(f"| {name} | {n} | {e} | " + " / ".join(f"{c.mean():.3f} +- {c.std():.3f}" for c in chunks)
+                     + f" | {int(run['fell'].sum())} | {run['return'][:, -1].mean():.3f} | {sum(met)}/{n} |")
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "transfer.json").write_text(json.dumps(res, indent=1) + "\n")
+    (a.out / "transfer.md").write_text("\n".join(lines) + "\n")
+    _plot(a.out / "transfer.png", runs, res, scratch)
+    print("\n".join(lines))
+    return res
+
+
+def _plot(path: Path, runs: dict, res: dict, scratch: list[dict]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(np.arange(1, len(scratch) + 1), [r["mean_speed_const"] for r in scratch], color="gray",
+            label="PyBullet from scratch (seed 0)")
+    for name, run in runs.items():
+        x = np.arange(1, run["speed"].shape[1] + 1)
+        m, sd = run["speed"].mean(0), run["speed"].std(0)
+        (line,) = ax.plot(x, m, marker="o", label=f"MJX prior, {name} ({run['speed'].shape[0]} seeds)")
+        ax.fill_between(x, m - sd, m + sd, color=line.get_color(), alpha=0.2)
+    for clock, mark in (("virtual", "s"), ("wall", "^")):
+        z = res.get(f"zero-shot {clock}")
+        if z:
+            ax.errorbar([1], [np.mean(z["speed"])], yerr=[np.std(z["speed"])], fmt=mark, color="k", capsize=3,
+                        label=f"zero-shot, {clock} clock ({z['seeds']} seeds)")
+    ax.axhline(SPEED, color="k", lw=0.8, ls="--")
+    ax.set_xlabel("PyBullet episodes")
+    ax.set_ylabel("speed after the ramp (m/s)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
