@@ -93,9 +93,10 @@ def _eval_keys(seed0, s, e):
 
 
 def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
-    """A 2 x 2 grid (gamma x iterations) x 2 seeds, padded to 2 iterations: its diagonal settings
-    (each gamma and each iteration count once, the padded one included) equal their episodes run
-    alone with their own (unpadded) config and the same keys. The reference keeps the
+    """A 2 x 2 grid (gamma x iterations) x 2 seeds, padded to 2 iterations: its setting (0.2, 1),
+    the padded one with a gamma off the base's, equals its episodes run alone with its own
+    (unpadded) config and the same keys (the unpadded settings are the base config with a gamma
+    knob, tests/test_cem.py's). The reference keeps the
     grid's batch width (8: each setting's 2 seeds repeated): kernels of other widths round
     differently, and the closed loop (contacts, elite selection) amplifies last-bit differences."""
     out_run, _ = smoke_run
@@ -109,9 +110,9 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     seeds = jnp.array([0, 1] * 4)
     params = jax.tree.map(lambda x: x[seeds], rs.train.best)
     keys = jax.vmap(lambda s: _eval_keys(0, s, 0))(seeds)
-    diagonal = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) in {(0.2, 1), (0.8, 2)}]
-    assert len(diagonal) == 2
-    for i in diagonal:
+    padded = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) == (0.2, 1)]
+    assert len(padded) == 1
+    for i in padded:
         setting = grid.settings[i]
         knobs = loop.knobs(setting)
         eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], knobs)[0]))(params, keys)
