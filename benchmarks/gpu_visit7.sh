@@ -25,6 +25,12 @@ A)
   lever explore1_epr1 paper --set explore.episodes=1 --set loop.episodes_per_round=1 & p5=$!
   wait $p1 $p2 $p3 $p4 $p5
   ;;
+A2)  # the short visit: three levers, the base being docs/results/paper64_h100 (same preset, 64 seeds)
+  lever epr1 paper --set loop.episodes_per_round=1 & p1=$!
+  lever explore1_epr1 paper --set explore.episodes=1 --set loop.episodes_per_round=1 & p2=$!
+  lever epochs40 paper --set model.epochs=40 & p3=$!
+  wait $p1 $p2 $p3
+  ;;
 B)
   shift 2; lever "${FAST_NAME:-fast}" "${FAST_PRESET:-fast}" "$@" &
   wait $!
