@@ -2,20 +2,23 @@
 # Issue 28's transfer measurements on the CPU: MJX-trained seeds driven zero-shot on PyBullet
 # (virtual and wall clock), then adapted there. `bash experiments/transfer.sh MJX_RUN OUT [SEEDS] [OPTION]`
 # MJX_RUN: a `train --seeds K` folder (K >= SEEDS); OUT gets zeroshot.jsonl (one JSON per drive) and a
-# folder per adapted seed. OPTION (default prior36): prior36 = the MJX run's 36 episodes in a
-# 45-episode buffer beside the robot's; prior36_lr3e-4 = the same at a 3x lower learning rate.
+# folder per adapted seed. OPTION (default prior36): prior36 = the zero-shot drives, then the MJX run's
+# 36 episodes in a 45-episode buffer beside the robot's; drives = the zero-shot drives alone;
+# prior36_lr3e-4 = the adaptation at a 3x lower learning rate.
 set -uo pipefail
 mjx=$1; out=$2; seeds=${3:-5}; option=${4:-prior36}
 cli=${CLI:-.venv/bin/mjx-mbrl}
 mkdir -p $out
-if [ "$option" = prior36 ]; then
+if [ "$option" = prior36 ] || [ "$option" = drives ]; then
   for k in $(seq 0 $((seeds - 1))); do
     for clock in --virtual ""; do
       $cli drive --checkpoint $mjx --run $k --seed $k --robot pybullet $clock 2>>$out/err.txt \
-        | python3 -c "import json,sys; r=json.loads(sys.stdin.read()); r['run']=$k; print(json.dumps(r))" >> $out/zeroshot.jsonl
+        | grep '^{' | tail -1 | python3 -c "import json,sys; r=json.load(sys.stdin); r['run']=$k; print(json.dumps(r))" \
+        >> $out/zeroshot.jsonl
     done
   done
 fi
+[ "$option" = drives ] && exit 0
 extra=()
 [ "$option" = prior36_lr3e-4 ] && extra=(--set model.learning_rate=3e-4)
 for k in $(seq 0 $((seeds - 1))); do
