@@ -49,7 +49,7 @@ def test_overrides_fail_naming_the_field(assignment, field):
 
 
 def test_unknown_preset_lists_known():
-    with pytest.raises(ConfigError, match="known: paper, paper_sim, laptop, smoke"):
+    with pytest.raises(ConfigError, match="known: paper, paper_sim, laptop, fast, smoke"):
         preset("nope")
 
 
@@ -119,3 +119,15 @@ def test_a_checkpoint_config_from_a_moved_clone_finds_this_copys_mjcf(tmp_path):
     d["robot"]["xml_path"] = str(tmp_path / "my_robot.xml")
     with pytest.raises(ConfigError, match="robot.xml_path: no such file"):
         Config.from_dict(d).validate()
+
+
+def test_fast_preset_is_the_paper_protocol_retrained_after_every_episode():
+    """`fast` (issue 30) differs from `paper` in two fields only, and its protocol collects the same
+    36 episodes: 1 exploration episode, then 35 rounds of one MPC episode, each after a retrain."""
+    from mjx_mbrl.learn import loop
+
+    fast = preset("fast").validate()
+    assert sorted(fast.differences(Config.paper())) == ["explore.episodes", "loop.episodes_per_round"]
+    steps = loop.phases(fast)
+    assert steps == ["explore"] + ["train", "collect"] * 35 + ["train"]
+    assert fast.explore.episodes + steps.count("collect") * fast.loop.episodes_per_round == 36

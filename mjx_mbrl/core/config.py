@@ -394,6 +394,15 @@ class Config:
                                  motor_strength=(0.92, 1.05)))
 
     @classmethod
+    def fast(cls) -> "Config":
+        """The paper preset with the levers that cut the data most so far (issue 30; docs/RESULTS.md,
+        "Walking from less data"): one exploration episode instead of 3, and retraining after every
+        MPC episode instead of every 3 (35 rounds of 1). Measured at laptop sizes on the CPU (2 seeds):
+        first walk at a median 31,250 control steps against the laptop base's not reached in 45,000;
+        the paper-sized, 64-seed confirmation is owed to a GPU visit."""
+        return cls(explore=ExploreConfig(episodes=1), loop=LoopConfig(episodes_per_round=1))
+
+    @classmethod
     def smoke(cls) -> "Config":
         return cls(task=TaskConfig(episode_time=0.6),
                    model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
@@ -501,7 +510,8 @@ def _positive(name: str, value) -> None:
         raise ConfigError(f"{name} must be positive, got {value}")
 
 
-PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop, "smoke": Config.smoke}
+PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop, "fast": Config.fast,
+           "smoke": Config.smoke}
 
 
 def preset(name: str) -> Config:
