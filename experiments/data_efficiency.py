@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_mbrl.io import plots, results
+
 SPEED = 0.55
 HALF = 18  # episodes: 22,500 control steps of 1,250
 
@@ -74,28 +76,6 @@ def table(res: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot(runs: dict[str, dict], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for name, seeds in runs.items():
-        _, steps, speed = curve(seeds)
-        lo, med, hi = np.percentile(speed, [10, 50, 90], axis=0)
-        (line,) = ax.plot(steps, med, label=f"{name} ({speed.shape[0]} seeds)")
-        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.15)
-    ax.axhline(SPEED, color="k", lw=0.8, ls="--")
-    ax.axvline(HALF * 1250, color="gray", lw=0.8, ls=":")
-    ax.set_xlabel("control steps collected")
-    ax.set_ylabel("speed after the ramp (m/s): median, 10-90%")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", metavar="NAME=PATH", help="a lever's name and its run folder or metrics.jsonl")
@@ -109,9 +89,9 @@ def main(argv=None) -> dict:
         runs[name] = read(Path(path))
     res = {name: summary(seeds) for name, seeds in runs.items()}
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "levers.json").write_text(json.dumps(res, indent=1) + "\n")
-    (a.out / "levers.md").write_text(table(res))
-    plot(runs, a.out / "levers.png")
+    results.write_json(a.out / "levers.json", res)
+    results.write_text(a.out / "levers.md", table(res))
+    plots.plot_data_efficiency(a.out / "levers.png", {n: curve(s)[1:] for n, s in runs.items()}, SPEED, HALF * 1250)
     print(table(res), end="")
     return res
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_mbrl.io import plots, results
+
 SPEED, WITHIN, AFTER = 0.55, 6, 9
 
 
@@ -81,39 +83,13 @@ def main(argv=None) -> dict:
         lines.append(f"| {name} | {n} | {e} | " + " / ".join(f"{c.mean():.3f} +- {c.std():.3f}" for c in chunks)
                      + f" | {int(run['fell'].sum())} | {run['return'][:, -1].mean():.3f} | {sum(met)}/{n} |")
     a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "transfer.json").write_text(json.dumps(res, indent=1) + "\n")
-    (a.out / "transfer.md").write_text("\n".join(lines) + "\n")
-    _plot(a.out / "transfer.png", runs, res, scratch)
+    results.write_json(a.out / "transfer.json", res)
+    results.write_text(a.out / "transfer.md", "\n".join(lines) + "\n")
+    zero_shot = {c: res[f"zero-shot {c}"]["speed"] for c in ("virtual", "wall") if f"zero-shot {c}" in res}
+    plots.plot_transfer(a.out / "transfer.png", [r["mean_speed_const"] for r in scratch],
+                        {n: r["speed"] for n, r in runs.items()}, zero_shot, SPEED)
     print("\n".join(lines))
     return res
-
-
-def _plot(path: Path, runs: dict, res: dict, scratch: list[dict]) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    ax.plot(np.arange(1, len(scratch) + 1), [r["mean_speed_const"] for r in scratch], color="gray",
-            label="PyBullet from scratch (seed 0)")
-    for name, run in runs.items():
-        x = np.arange(1, run["speed"].shape[1] + 1)
-        m, sd = run["speed"].mean(0), run["speed"].std(0)
-        (line,) = ax.plot(x, m, marker="o", label=f"MJX prior, {name} ({run['speed'].shape[0]} seeds)")
-        ax.fill_between(x, m - sd, m + sd, color=line.get_color(), alpha=0.2)
-    for clock, mark in (("virtual", "s"), ("wall", "^")):
-        z = res.get(f"zero-shot {clock}")
-        if z:
-            ax.errorbar([1], [np.mean(z["speed"])], yerr=[np.std(z["speed"])], fmt=mark, color="k", capsize=3,
-                        label=f"zero-shot, {clock} clock ({z['seeds']} seeds)")
-    ax.axhline(SPEED, color="k", lw=0.8, ls="--")
-    ax.set_xlabel("PyBullet episodes")
-    ax.set_ylabel("speed after the ramp (m/s)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 if __name__ == "__main__":

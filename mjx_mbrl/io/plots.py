@@ -232,3 +232,36 @@ def plot_sample_efficiency(path, curves: dict, target: float | None = None,
     ax.set_xscale("log")
     _finish(fig, ax, path, "environment steps (6 ms control steps)", "return (sum of r dt; a fall = standing still)",
             title)
+
+
+def plot_data_efficiency(path, curves: dict, speed: float, half_steps: int,
+                         title="Walking from less data (issue 30)") -> None:
+    """Speed after the ramp against control steps collected, median and 10-90% over seeds per
+    lever. curves: name -> (steps (E,), speed (seeds, E))."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    for name, (steps, sp) in curves.items():
+        lo, med, hi = np.percentile(sp, [10, 50, 90], axis=0)
+        (line,) = ax.plot(steps, med, label=f"{name} ({sp.shape[0]} seeds)")
+        ax.fill_between(steps, lo, hi, color=line.get_color(), alpha=0.15)
+    ax.axhline(speed, color="k", lw=0.8, ls="--")
+    ax.axvline(half_steps, color="gray", lw=0.8, ls=":")
+    _finish(fig, ax, path, "control steps collected", "speed after the ramp (m/s): median, 10-90%", title)
+
+
+def plot_transfer(path, scratch, adapted: dict, zero_shot: dict, speed: float,
+                  title="MJX -> PyBullet's Minitaur (issue 28)") -> None:
+    """PyBullet speed after the ramp per PyBullet episode: from scratch (one run's speeds (E,)),
+    adapted runs (name -> speeds (seeds, E), mean +- sd) and zero-shot drives (clock -> speeds)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot(np.arange(1, len(scratch) + 1), scratch, color="gray", label="PyBullet from scratch (seed 0)")
+    for name, sp in adapted.items():
+        x, m, sd = np.arange(1, sp.shape[1] + 1), sp.mean(0), sp.std(0)
+        (line,) = ax.plot(x, m, marker="o", label=f"MJX prior, {name} ({sp.shape[0]} seeds)")
+        ax.fill_between(x, m - sd, m + sd, color=line.get_color(), alpha=0.2)
+    for (clock, sp), mark in zip(zero_shot.items(), "s^"):
+        ax.errorbar([1], [np.mean(sp)], yerr=[np.std(sp)], fmt=mark, color="k", capsize=3,
+                    label=f"zero-shot, {clock} clock ({len(sp)} seeds)")
+    ax.axhline(speed, color="k", lw=0.8, ls="--")
+    _finish(fig, ax, path, "PyBullet episodes", "speed after the ramp (m/s)", title)
