@@ -34,14 +34,15 @@ def test_leg_model_mapping_inverts_convert_from_leg_model(env):
 
 
 def test_swing_and_extension_move_pybullets_toe_as_ours(env):
-    """On the rack (base held), a commanded (swing, extension): the toe direction from PyBullet's
-    kinematics (its symmetric 0.2 m lower links) is (pi/4) swing, as our leg model says, and a
-    larger extension gives a longer leg in both models."""
+    """On the rack (base held), a commanded (swing, extension): PyBullet's toe (the meeting point of
+    its two equal 0.2 m lower links) sits where our five-bar puts the ankle (the meeting point of our
+    two equal short lower links): at the angle (pi/4) swing from the vertical within 0.5 deg, at a
+    distance from the hip within 3 % (the URDF's upper links are about 3 mm longer than the MJCF's
+    0.112 m). Our toe proper lies further along the long link, leaning forward of the ankle."""
     c, m = env.client, env.minitaur
     m.Reset(reload_urdf=False)
     base = c.getBasePositionAndOrientation(m.quadruped)
-    angles, lengths = [], []
-    for swing, ext in ((0.3, 0.5), (-0.3, 0.5), (0.0, 0.3), (0.0, 1.0)):
+    for swing, ext in ((0.3, 0.5), (-0.3, 0.5), (0.0, 0.3), (0.0, 1.0), (0.2, 1.2)):
         for _ in range(1500):
             c.resetBasePositionAndOrientation(m.quadruped, [0, 0, 0.5], base[1])  # held in the air
             c.resetBaseVelocity(m.quadruped, [0, 0, 0], [0, 0, 0])
@@ -53,14 +54,13 @@ def test_swing_and_extension_move_pybullets_toe_as_ours(env):
             st = c.getLinkState(m.quadruped, link, computeForwardKinematics=True)
             tips.append(np.array(st[4]) + np.array(c.getMatrixFromQuaternion(st[5])).reshape(3, 3) @ [0, 0, 0.2])
         d = 0.5 * (tips[0] + tips[1]) - hip
-        angles.append(math.atan2(d[0], -d[2]))
-        lengths.append(math.hypot(d[0], d[2]))
-        ours = legs.five_bar(*[jnp.asarray(v) for v in legs.leg_to_motor(jnp.full((1, 4), swing), jnp.full((1, 4), ext))[0, :2]])[3]
-        ours_angle = math.atan2(float(ours[0]), -float(ours[1]))
-        # our toe (asymmetric lower links, the real robot's) leans further, but the same way
-        assert np.sign(ours_angle) == np.sign(angles[-1]) or swing == 0.0
-    assert abs(angles[0] - math.pi / 4 * 0.3) < math.radians(1.5) and abs(angles[1] + math.pi / 4 * 0.3) < math.radians(1.5)
-    assert lengths[3] > lengths[2]
+        motors = legs.leg_to_motor(jnp.full((1, 4), swing), jnp.full((1, 4), ext))[0, :2]
+        _, _, ankle, toe = (np.asarray(x, np.float64) for x in legs.five_bar(*motors))
+        pb_angle, our_angle = math.atan2(d[0], -d[2]), math.atan2(ankle[0], -ankle[1])
+        assert abs(pb_angle - math.pi / 4 * swing) < math.radians(0.5), (swing, ext, pb_angle)
+        assert abs(our_angle - pb_angle) < math.radians(0.5), (swing, ext, our_angle, pb_angle)
+        assert math.hypot(d[0], d[2]) == pytest.approx(math.hypot(*ankle), rel=0.03)
+        assert math.atan2(toe[0], -toe[1]) > our_angle
 
 
 def test_observation_layout_after_reset_and_a_stand(env):
@@ -70,14 +70,29 @@ def test_observation_layout_after_reset_and_a_stand(env):
     np.testing.assert_allclose(obs[O.PHASES], np.asarray(tg.initial_phase(cfg.tg)), atol=1e-6)
     assert np.abs(obs[O.VEL]).max() < 0.05 and np.abs(obs[3:5]).max() < 0.05
     swing, ext = tg.leg_command(jnp.asarray(obs[O.PHASES]), jnp.zeros(12), cfg.robot, cfg.tg, True)
-    np.testing.assert_allclose(obs[O.MOTORS], np.asarray(legs.leg_to_motor(swing, ext)), atol=0.15)  # PD sag
-    z0 = env.client.getBasePositionAndOrientation(env.minitaur.quadruped)[0][2]
+    command = np.asarray(legs.leg_to_motor(swing, ext))
+    c, q = env.client, env.minitaur.quadruped
+    z0 = c.getBasePositionAndOrientation(q)[0][2]
     stand = np.zeros(12, np.float32)  # no residuals, phases held: the start pose
     for _ in range(150):  # 0.9 s
         obs, _, fell, _, _ = env.step(stand)
         assert not fell
-    z1 = env.client.getBasePositionAndOrientation(env.minitaur.quadruped)[0][2]
+    z1 = c.getBasePositionAndOrientation(q)[0][2]
     assert abs(z1 - z0) < 0.01 and np.abs(obs[O.VEL][:2]).max() < 0.05
+    # The motors sag under the weight by the static PD law: a quarter of the URDF's mass on each
+    # vertical leg, both motors of a leg sharing F dr (virtual work), so each holds
+    # tau = (M g / 8) |dr/dgamma| against PyBullet's motor gain kp V kt / R (pwm kp 1.0, 16 V,
+    # kt 0.0954, 0.186 ohm), with r(gamma) PyBullet's toe distance (our ankle's, see the test above)
+    # at the sagged angle (a fixed point). Legs carry unequal shares (the mass centre is not
+    # centred), hence 0.015 rad per motor.
+    mass = sum(c.getDynamicsInfo(q, j)[0] for j in range(-1, c.getNumJoints(q)))
+    r = lambda g: float(np.hypot(*np.asarray(legs.five_bar(jnp.float32(g), jnp.float32(g))[2], np.float64)))
+    sag = 0.0
+    for _ in range(20):
+        g = command[0] + sag
+        sag = mass * 9.81 / 8 * abs(r(g + 1e-3) - r(g - 1e-3)) / 2e-3 / (1.0 * 16.0 * 0.0954 / 0.186)
+    assert np.ptp(command) < 1e-6 and 0.05 < sag < 0.15
+    np.testing.assert_allclose(obs[O.MOTORS] - command, sag, atol=0.015)
 
 
 @pytest.mark.parametrize("offset, sign", [(math.pi / 2, 1.0), (3 * math.pi / 2, -1.0)])
