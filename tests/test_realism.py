@@ -149,11 +149,61 @@ def test_randomized_physics_inside_ranges_and_per_seed(rough):
     np.testing.assert_allclose(m.pair_friction[:, 0], robot.mj_model.pair_friction[:, 0] * ph.friction[0], rtol=1e-6)
 
 
-def test_randomized_motor_model_episode_differs_and_stands(runs):
+def _c_mujoco_episode(robot, qpos0, targets, phys, kp, kv, motor_model):
+    """The rough robot's episode replayed in C MuJoCo, float64: the MJCF with its position actuators
+    made torque inputs, the episode's friction / base mass / base inertia multipliers written into
+    the model, and at every physics step the PD torque scaled by the motor strengths and clipped to
+    the 3.5 N m saturation and (motor_model) the DC motor's torque-speed line kt (+-V - kt w) / R."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_path(robot.robot_cfg.xml_path)
+    m.actuator_gainprm[:, 0], m.actuator_biasprm[:] = 1.0, 0.0
+    m.actuator_ctrllimited[:], m.actuator_forcelimited[:] = 0, 0
+    base = m.body("base").id
+    m.pair_friction[:, :2] *= float(phys.friction)
+    m.body_mass[base] *= float(phys.base_mass)
+    m.body_inertia[base] *= float(phys.base_inertia)
+    c, sat = SimConfig(), 3.5
+    kt, volt, res = c.torque_constant, c.voltage, c.resistance
+    strength = np.asarray(phys.motor_strength, np.float64)
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(qpos0, np.float64)
+    mq, mv = np.asarray(robot.motor_qpos), np.asarray(robot.motor_qvel)
+    out = [d.qpos.copy()]
+    for target in np.asarray(targets, np.float64):
+        for _ in range(robot.substeps):
+            w = d.qvel[mv]
+            tau = strength * (kp * (target - d.qpos[mq]) - kv * w)
+            low, high = (np.clip(kt * (sign * volt - kt * w) / res, -sat, sat) if motor_model else sign * sat
+                         for sign in (-1.0, 1.0))
+            d.ctrl[:] = np.clip(tau, low, high)
+            mujoco.mj_step(m, d)
+        out.append(d.qpos.copy())
+    return np.array(out)
+
+
+def test_randomized_physics_and_motor_model_episode_matches_c_mujoco(rough, runs):
+    """Run 3 (friction, base mass and inertia, motor strengths drawn; motor model on) against the
+    same episode in C MuJoCo, float64, with those values (above): within 1 mm on the base, 1e-3 on
+    the quaternion, 0.01 rad on the motors over the 120 steps; the same replay with the MJCF's
+    nominal values is further than that on each (the drawn physics are applied). In this trot the
+    motors stay below the torque-speed line (the replay without it is identical), so the line
+    itself is test_motor_limits_follow_pybullets_dc_motor's."""
+    robot, _ = rough
     ep = jax.tree.map(lambda x: x[3], runs)
-    neutral = jax.tree.map(lambda x: x[0], runs)
     assert not bool(ep.fell)
-    assert np.abs(np.asarray(ep.true_obs) - np.asarray(neutral.true_obs)).max() > 1e-3
+    knobs = _knobs(friction=(0.5, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.8, 1.2), motor_strength=(0.8, 1.1),
+                   motor_model=True)
+    phys = jax.device_get(jax.jit(lambda k: robot.reset(k, True, knobs).rough.physics)(jax.random.PRNGKey(0)))
+    kp = np.asarray(robot.mj_model.actuator_gainprm[:, 0], np.float64)
+    kv = -np.asarray(robot.mj_model.actuator_biasprm[:, 2], np.float64)
+    motors = np.asarray(robot.motor_qpos)
+    gaps = lambda r: (np.abs(r[:, :3] - ep.qpos[:, :3]).max(), np.abs(r[:, 3:7] - ep.qpos[:, 3:7]).max(),
+                      np.abs(r[:, motors] - ep.qpos[:, motors]).max())
+    tolerance = np.array([1e-3, 1e-3, 1e-2])
+    assert np.all(gaps(_c_mujoco_episode(robot, ep.qpos[0], ep.command, phys, kp, kv, True)) < tolerance)
+    nominal = realism.Physics(np.float64(1.0), np.float64(1.0), np.float64(1.0), np.ones(8))
+    assert np.all(gaps(_c_mujoco_episode(robot, ep.qpos[0], ep.command, nominal, kp, kv, True)) > tolerance)
 
 
 def test_sim_config_checks_and_preset():
