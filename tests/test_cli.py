@@ -84,6 +84,7 @@ def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_p
 
     got = rows(["plan", "--seeds", "3", "--repeats", "2", "--rollout", "xla,fused-bf16", "--set", "cem.horizon=16"])
     assert [(r["seeds"], r["rollout"], r["fused_dtype"]) for r in got] == [(3, "xla", "float32"), (3, "fused", "bfloat16")]
+    assert all(r["chain_ms"] > 0 for r in got)  # the MLP chain timed beside each plan
     assert {(r["iterations"], r["population"], r["horizon"]) for r in got} == {
         (smoke.cem.iterations, smoke.cem.population, 16)}
     (got,) = rows(["train", "--multi-step", "2", "--batch", "8", "--updates", "2"])

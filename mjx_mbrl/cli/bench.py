@@ -88,9 +88,10 @@ def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int
             "windows_per_s": round(updates * batch / best), "updates_per_s": round(updates / best, 1)}
 
 
-def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
+def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -> dict:
     """Wall time of one CEM plan through the learned model (random weights; the arithmetic does
-    not depend on their values), `seeds` plans vmapped; median over `repeats` after warm-up."""
+    not depend on their values), `seeds` plans vmapped; median over `repeats` after warm-up; and
+    (chain) beside it, in the same process, the plan's MLP chain alone."""
     import statistics
 
     from mjx_mbrl.plan import cem, controllers
@@ -108,26 +109,41 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30) -> dict:
     def one(key):
         return ctrl.planner.plan(ctrl.planner.init(mean, key), start, plan_knobs)[1].mean
 
-    fn = jax.jit(jax.vmap(one)) if seeds > 1 else jax.jit(one)
-    keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)
-    t0 = time.perf_counter()
-    compiled = fn.lower(keys).compile()
-    compile_s = time.perf_counter() - t0
-    for _ in range(3):
-        jax.block_until_ready(compiled(keys))
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(compiled(keys))
-        times.append(time.perf_counter() - t0)
-    med = statistics.median(times)
-    dt = cfg.robot.control_dt
     c = cfg.cem
+
+    def mlp_chain(key):
+        """The plan's MLP alone: iterations x horizon dependent steps of the model's network on a
+        (population, inputs) batch, each output fed back into the inputs (the floor a plan's
+        rollout cannot go under; issue 29 asks the plan for <= 1.25x it)."""
+        x = jax.random.normal(key, (c.population, model.in_dim))
+        body = lambda x, _: (x.at[:, : model.spec.delta_dim].add(1e-3 * model.net.apply(mp.net, x)), None)
+        return jax.lax.scan(body, x, None, length=c.iterations * c.horizon)[0]
+
+    keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)
+
+    def median_ms(f):
+        fn = jax.jit(jax.vmap(f)) if seeds > 1 else jax.jit(f)
+        t0 = time.perf_counter()
+        compiled = fn.lower(keys).compile()
+        compile_s = time.perf_counter() - t0
+        for _ in range(3):
+            jax.block_until_ready(compiled(keys))
+        times = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(keys))
+            times.append(time.perf_counter() - t0)
+        return compile_s, statistics.median(times), min(times)
+
+    compile_s, med, fastest = median_ms(one)
+    chain_med = median_ms(mlp_chain)[1] if chain else float("nan")
+    dt = cfg.robot.control_dt
     return {"bench": "plan", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "iterations": c.iterations, "population": c.population, "horizon": c.horizon,
             "unroll": c.unroll, "rollout": c.rollout, "fused_dtype": c.fused_dtype, "fused_block": c.fused_block,
             "hidden": list(cfg.model.hidden), "compile_s": round(compile_s, 2), "median_ms": round(1e3 * med, 3),
-            "min_ms": round(1e3 * min(times), 3), "latency_steps": int(-(-med // dt)),
+            "min_ms": round(1e3 * fastest, 3), "chain_ms": round(1e3 * chain_med, 3),
+            "plan_over_chain": round(med / chain_med, 2), "latency_steps": int(-(-med // dt)),
             "control_dt_ms": round(1e3 * dt, 3)}
 
 
@@ -207,7 +223,7 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
 
     batch = seeds * cfg.loop.episodes_per_round
     cycles = math.ceil(cfg.episode_steps / cfg.mpc.replan_every)
-    plan = bench_plan(cfg, batch, repeats=5)
+    plan = bench_plan(cfg, batch, repeats=5, chain=False)
     sim = bench_step(cfg, batch, cfg.mpc.replan_every * cycles, repeats=2)
     collect_later = phase("collect")["later_s"]
     plan_s = cycles * plan["median_ms"] / 1e3

@@ -575,7 +575,8 @@ def _bench(args) -> int:
             row = bench_plan(cfg.replace(cem=c).validate(), n, args.repeats)
             print(_dumps(row) if args.json else
                   f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']} ({r}): median "
-                  f"{row['median_ms']} ms (min {row['min_ms']}) on {row['device']} -> latency "
+                  f"{row['median_ms']} ms (min {row['min_ms']}), {row['plan_over_chain']}x its MLP chain alone "
+                  f"({row['chain_ms']} ms) on {row['device']} -> latency "
                   f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")
         return 0
     if args.what == "protocol":
