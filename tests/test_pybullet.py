@@ -13,7 +13,7 @@ import jax.numpy as jnp  # noqa: E402
 
 from mjx_mbrl.sim import legs, tg  # noqa: E402
 from mjx_mbrl.core import obs as O  # noqa: E402
-from mjx_mbrl.core.config import Config  # noqa: E402
+from mjx_mbrl.core.config import Config, SimConfig  # noqa: E402
 from mjx_mbrl.run import hostenv  # noqa: E402
 
 
@@ -87,10 +87,12 @@ def test_observation_layout_after_reset_and_a_stand(env):
     # centred), hence 0.015 rad per motor.
     mass = sum(c.getDynamicsInfo(q, j)[0] for j in range(-1, c.getNumJoints(q)))
     r = lambda g: float(np.hypot(*np.asarray(legs.five_bar(jnp.float32(g), jnp.float32(g))[2], np.float64)))
+    motor = SimConfig()  # PyBullet's motor constants (test_realism checks them against its motor.py)
+    gain = 1.0 * motor.voltage * motor.torque_constant / motor.resistance  # pwm kp 1.0 (hostenv)
     sag = 0.0
     for _ in range(20):
         g = command[0] + sag
-        sag = mass * 9.81 / 8 * abs(r(g + 1e-3) - r(g - 1e-3)) / 2e-3 / (1.0 * 16.0 * 0.0954 / 0.186)
+        sag = mass * 9.81 / 8 * abs(r(g + 1e-3) - r(g - 1e-3)) / 2e-3 / gain
     assert np.ptp(command) < 1e-6 and 0.05 < sag < 0.15
     np.testing.assert_allclose(obs[O.MOTORS] - command, sag, atol=0.015)
 

@@ -149,11 +149,11 @@ def test_randomized_physics_inside_ranges_and_per_seed(rough):
     np.testing.assert_allclose(m.pair_friction[:, 0], robot.mj_model.pair_friction[:, 0] * ph.friction[0], rtol=1e-6)
 
 
-def _c_mujoco_episode(robot, qpos0, targets, phys, kp, kv, motor_model):
+def _c_mujoco_episode(robot, qpos0, targets, phys, kp, kv):
     """The rough robot's episode replayed in C MuJoCo, float64: the MJCF with its position actuators
     made torque inputs, the episode's friction / base mass / base inertia multipliers written into
     the model, and at every physics step the PD torque scaled by the motor strengths and clipped to
-    the 3.5 N m saturation and (motor_model) the DC motor's torque-speed line kt (+-V - kt w) / R."""
+    the 3.5 N m saturation and the DC motor's torque-speed line kt (+-V - kt w) / R."""
     import mujoco
 
     m = mujoco.MjModel.from_xml_path(robot.robot_cfg.xml_path)
@@ -174,8 +174,7 @@ def _c_mujoco_episode(robot, qpos0, targets, phys, kp, kv, motor_model):
         for _ in range(robot.substeps):
             w = d.qvel[mv]
             tau = strength * (kp * (target - d.qpos[mq]) - kv * w)
-            low, high = (np.clip(kt * (sign * volt - kt * w) / res, -sat, sat) if motor_model else sign * sat
-                         for sign in (-1.0, 1.0))
+            low, high = (np.clip(kt * (sign * volt - kt * w) / res, -sat, sat) for sign in (-1.0, 1.0))
             d.ctrl[:] = np.clip(tau, low, high)
             mujoco.mj_step(m, d)
         out.append(d.qpos.copy())
@@ -187,7 +186,7 @@ def test_randomized_physics_and_motor_model_episode_matches_c_mujoco(rough, runs
     same episode in C MuJoCo, float64, with those values (above): within 1 mm on the base, 1e-3 on
     the quaternion, 0.01 rad on the motors over the 120 steps; the same replay with the MJCF's
     nominal values is further than that on each (the drawn physics are applied). In this trot the
-    motors stay below the torque-speed line (the replay without it is identical), so the line
+    motors stay below the torque-speed line (a replay without it was identical, measured once), so the line
     itself is test_motor_limits_follow_pybullets_dc_motor's."""
     robot, _ = rough
     ep = jax.tree.map(lambda x: x[3], runs)
@@ -201,9 +200,9 @@ def test_randomized_physics_and_motor_model_episode_matches_c_mujoco(rough, runs
     gaps = lambda r: (np.abs(r[:, :3] - ep.qpos[:, :3]).max(), np.abs(r[:, 3:7] - ep.qpos[:, 3:7]).max(),
                       np.abs(r[:, motors] - ep.qpos[:, motors]).max())
     tolerance = np.array([1e-3, 1e-3, 1e-2])
-    assert np.all(gaps(_c_mujoco_episode(robot, ep.qpos[0], ep.command, phys, kp, kv, True)) < tolerance)
+    assert np.all(gaps(_c_mujoco_episode(robot, ep.qpos[0], ep.command, phys, kp, kv)) < tolerance)
     nominal = realism.Physics(np.float64(1.0), np.float64(1.0), np.float64(1.0), np.ones(8))
-    assert np.all(gaps(_c_mujoco_episode(robot, ep.qpos[0], ep.command, nominal, kp, kv, True)) > tolerance)
+    assert np.all(gaps(_c_mujoco_episode(robot, ep.qpos[0], ep.command, nominal, kp, kv)) > tolerance)
 
 
 def test_sim_config_checks_and_preset():

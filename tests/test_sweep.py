@@ -110,18 +110,16 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     seeds = jnp.array([0, 1] * 4)
     params = jax.tree.map(lambda x: x[seeds], rs.train.best)
     keys = jax.vmap(lambda s: _eval_keys(0, s, 0))(seeds)
-    padded = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) == (0.2, 1)]
-    assert len(padded) == 1
-    for i in padded:
-        setting = grid.settings[i]
-        knobs = loop.knobs(setting)
-        eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], knobs)[0]))(params, keys)
-        for s in range(2):
-            m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
-            row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
-            assert row["cem.gamma"] == setting.cem.gamma and row["cem.iterations"] == setting.cem.iterations
-            np.testing.assert_allclose(row["return"], m["return"], rtol=1e-4, atol=1e-5)
-            np.testing.assert_allclose(row["tracking_error"], m["tracking_error"], rtol=1e-4, atol=1e-5)
+    (i,) = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) == (0.2, 1)]
+    setting = grid.settings[i]
+    knobs = loop.knobs(setting)
+    eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], knobs)[0]))(params, keys)
+    for s in range(2):
+        m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
+        row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
+        assert row["cem.gamma"] == setting.cem.gamma and row["cem.iterations"] == setting.cem.iterations
+        np.testing.assert_allclose(row["return"], m["return"], rtol=1e-4, atol=1e-5)
+        np.testing.assert_allclose(row["tracking_error"], m["tracking_error"], rtol=1e-4, atol=1e-5)
     assert {"results.csv", "summary.csv", "table.md"} <= set(res["files"])
     assert len(_read_csv(tmp_path / "sw" / "results.csv")) == 8
     summary = _read_csv(tmp_path / "sw" / "summary.csv")

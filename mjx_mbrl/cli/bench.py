@@ -121,7 +121,7 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -
 
     keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)
 
-    def median_ms(f):
+    def timed(f):  # -> (compile s, median s, min s)
         fn = jax.jit(jax.vmap(f)) if seeds > 1 else jax.jit(f)
         t0 = time.perf_counter()
         compiled = fn.lower(keys).compile()
@@ -135,8 +135,8 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -
             times.append(time.perf_counter() - t0)
         return compile_s, statistics.median(times), min(times)
 
-    compile_s, med, fastest = median_ms(one)
-    chain_med = median_ms(mlp_chain)[1] if chain else float("nan")
+    compile_s, med, fastest = timed(one)
+    chain_med = timed(mlp_chain)[1] if chain else float("nan")
     dt = cfg.robot.control_dt
     return {"bench": "plan", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "iterations": c.iterations, "population": c.population, "horizon": c.horizon,
