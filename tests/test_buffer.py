@@ -63,6 +63,26 @@ def test_sampling_is_uniform_over_windows():
     assert np.abs(counts - expected).max() < 5 * np.sqrt(expected)  # 5 sigma
 
 
+def test_prior_weight_scales_the_older_episodes_windows():
+    """Five episodes in a buffer of 4 (the oldest overwritten), the newest 2 the run's own: windows
+    of the 2 older ones kept are drawn with weight 0.25, so each slot's share is its windows times
+    its weight over the sum (lengths 10 / 4 / 7 / 9, n = 3: 8, 2, 5, 7 windows)."""
+    rng = np.random.default_rng(1)
+    buf, _ = tagged_buffer(rng, 4, 10, 5)
+    lengths = {1: 10, 2: 4, 3: 7, 4: 9}  # episode id -> length; slot = id % 4
+    buf = buf.replace(length=jnp.array([lengths[i] for i in (4, 1, 2, 3)]))
+    w = B.own_weights(buf, 2, 0.25)
+    np.testing.assert_array_equal(np.asarray(w), [1.0, 0.25, 0.25, 1.0])  # slots of ids 4, 1, 2, 3
+    mask = B.split_mask(buf, 1000, validation=False)
+    draws = 40000
+    _, _, obs, _ = B.sample_windows(buf, jax.random.PRNGKey(3), draws, 3, 1, mask, weights=w)
+    ids = np.asarray(obs[:, 0, 0]).astype(int)
+    mass = {e: (L - 2) * (0.25 if e < 3 else 1.0) for e, L in lengths.items()}
+    for e, m in mass.items():
+        p = m / sum(mass.values())
+        assert abs(np.mean(ids == e) - p) < 5 * np.sqrt(p * (1 - p) / draws), (e, np.mean(ids == e), p)
+
+
 def test_capacity_holds_the_paper_protocol():
     """The paper preset's buffer keeps every transition of its 36 x 7.5 s protocol (paper: ~45,000
     control steps): filled with the protocol's episodes, nothing is overwritten."""

@@ -1,5 +1,6 @@
 """Dynamics model: Eq. 1-2 against a float64 NumPy re-implementation; learning known linear systems."""
 
+import dataclasses
 import math
 
 import jax
@@ -204,3 +205,44 @@ def test_n20_beats_n1_when_the_single_step_fit_is_imperfect():
     e1 = long_horizon_error(m1, s1.best, np.random.default_rng(7))
     e20 = long_horizon_error(m20, s20.best, np.random.default_rng(7))
     assert e20 < 0.5 * e1, (e1, e20)
+
+
+def test_finetuning_the_last_layer_reaches_the_least_squares_fit_of_the_kept_features():
+    """model.finetune=last on a prior (random hidden layer, normaliser fitted to the data): the
+    hidden layer and the normaliser stay as they were, and the output layer trained with the
+    one-step loss reaches the float64 least-squares fit of the targets on the kept tanh features
+    (the known optimum of a linear regression) within 1 %; "all" moves the hidden layer."""
+    rng = np.random.default_rng(4)
+    buf = linear_buffer(rng, 10, 200)
+    spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
+    model = D.Dynamics(spec, hidden=(8,))
+    mcfg = ModelConfig(hidden=(8,), multi_step=1, batch_size=1024, epochs=20, steps_per_epoch=100,
+                       learning_rate=1e-2, val_every=5, val_windows=128, finetune="last")
+    state = D.init_train_state(model, mcfg, jax.random.PRNGKey(0))
+    train_mask = B.split_mask(buf, 5, validation=False)
+    norm = D.fit_normalizer(model, buf, train_mask)
+    prior = state.replace(params=state.params.replace(norm=norm), best=state.best.replace(norm=norm))
+    run = jax.jit(lambda s, c: D.train(model, c, s, buf, jax.random.PRNGKey(1), 1), static_argnums=1)
+    new, _ = run(prior, mcfg)
+    before, after = prior.params.net["params"], new.params.net["params"]
+    np.testing.assert_array_equal(np.asarray(after["Dense_0"]["kernel"]), np.asarray(before["Dense_0"]["kernel"]))
+    np.testing.assert_array_equal(np.asarray(after["Dense_0"]["bias"]), np.asarray(before["Dense_0"]["bias"]))
+    for a, b in zip(jax.tree.leaves(new.params.norm), jax.tree.leaves(norm)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the optimum: float64 least squares of the normalised targets on [tanh(W0 x + b0), 1]
+    hist, act, nxt, valid = (np.asarray(x) for x in B.transitions(buf, 1, train_mask))
+    hist, act, nxt = hist[valid].astype(np.float64), act[valid].astype(np.float64), nxt[valid].astype(np.float64)
+    x = (np.concatenate([hist[:, 0], act], 1) - np.asarray(norm.x_mean)) / np.asarray(norm.x_std)
+    y = (nxt - hist[:, 0] - np.asarray(norm.y_mean)) / np.asarray(norm.y_std)
+    h = np.tanh(x @ np.asarray(before["Dense_0"]["kernel"], np.float64) + np.asarray(before["Dense_0"]["bias"]))
+    h1 = np.concatenate([h, np.ones((len(h), 1))], 1)
+    coef = np.linalg.lstsq(h1, y, rcond=None)[0]
+    optimum = np.sum((h1 @ coef - y) ** 2) / len(y)
+    out = new.params.net["params"]["Dense_1"]
+    fitted = np.sum((h @ np.asarray(out["kernel"], np.float64) + np.asarray(out["bias"]) - y) ** 2) / len(y)
+    start = prior.params.net["params"]["Dense_1"]
+    initial = np.sum((h @ np.asarray(start["kernel"], np.float64) + np.asarray(start["bias"]) - y) ** 2) / len(y)
+    assert optimum < 0.5 * initial  # the regression has something to find
+    assert fitted <= 1.01 * optimum, (fitted, optimum, initial)
+    moved, _ = run(prior, dataclasses.replace(mcfg, finetune="all", epochs=1))
+    assert np.abs(np.asarray(moved.params.net["params"]["Dense_0"]["kernel"]) - np.asarray(before["Dense_0"]["kernel"])).max() > 1e-3

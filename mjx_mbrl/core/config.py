@@ -135,8 +135,19 @@ class ModelConfig:
     # each observed transition is paired with the action executed that many steps before it, and
     # the planner first rolls the observation forward through the last ones executed
     obs_delay: int = 0
+    # for a run that starts from a prior model (--init-from): "all" retrains every weight and refits
+    # the normaliser to the data; "last" keeps the prior's hidden layers and normaliser and retrains
+    # only the output layer
+    finetune: str = "all"
+    # sampling weight of the episodes this run did not collect itself (a prior's, --prior-episodes)
+    # against its own (1): below 1 a run's own episodes count more in each minibatch
+    prior_weight: float = 1.0
 
     def check(self) -> None:
+        if self.finetune not in FINETUNE:
+            raise ConfigError(f"model.finetune: unknown {self.finetune!r}; known: {', '.join(FINETUNE)}")
+        if not 0.0 < self.prior_weight <= 1.0:
+            raise ConfigError(f"model.prior_weight must be in (0, 1], got {self.prior_weight}")
         if not isinstance(self.obs_delay, int) or self.obs_delay < 0:
             raise ConfigError(f"model.obs_delay must be a whole number of control steps >= 0, got {self.obs_delay}")
         if not all(isinstance(h, int) and h > 0 for h in self.hidden):
@@ -452,6 +463,7 @@ class Config:
 
 
 ACTIVATIONS = ("tanh", "relu", "swish")
+FINETUNE = ("all", "last")
 MPC_MODES = ("ideal", "sync", "async")
 
 

@@ -117,10 +117,14 @@ def phases(cfg: Config) -> list[str]:
 
 
 def needs_prior(cfg: Config) -> None:
-    """A learning run with no exploration has no data for its first model: refuse it unless it
-    starts from a prior model (--init-from)."""
+    """A learning run with no exploration has no data for its first model, and one that retrains
+    only the last layer no hidden layers or normaliser to keep: refuse them unless the run starts
+    from a prior model (--init-from)."""
     if cfg.explore.episodes == 0:
         raise ConfigError("explore.episodes=0 needs a model to plan the first round: give --init-from RUN_DIR "
+                          "(with --robot pybullet)")
+    if cfg.model.finetune == "last":
+        raise ConfigError("model.finetune=last keeps a prior model's hidden layers: give --init-from RUN_DIR "
                           "(with --robot pybullet)")
 
 
@@ -164,7 +168,8 @@ def train_phase(model, cfg: Config, rs: RunState):
     from mjx_mbrl.model import dynamics
 
     key = jax.random.fold_in(jax.random.fold_in(rs.key, streams.TRAIN), rs.episodes)
-    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step)
+    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step,
+                                    own_episodes=rs.episodes)
     return rs.replace(train=train), metrics
 
 

@@ -65,6 +65,12 @@ def episode_ids(buf: Buffer):
     return jnp.where(ids >= 0, ids, -1)
 
 
+def own_weights(buf: Buffer, own, prior_weight: float):
+    """(capacity,) sampling weights: 1 for the newest `own` episodes (those a run collected itself),
+    `prior_weight` for the older ones (data it started with)."""
+    return jnp.where(episode_ids(buf) >= buf.count - own, 1.0, prior_weight)
+
+
 def split_mask(buf: Buffer, val_every: int, validation: bool):
     """Slots in the training (or validation) split: every val_every-th episode is validation."""
     ids = episode_ids(buf)
@@ -83,9 +89,10 @@ def window_counts(buf: Buffer, n, mask):
     return jnp.where(mask, jnp.maximum(buf.length - n + 1, 0), 0)
 
 
-def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask, active=None):
+def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask, active=None, weights=None):
     """Uniform over all valid `active`-step windows of the masked slots (active: traced, <= n,
-    default n), returned padded to n steps.
+    default n), returned padded to n steps; `weights` (capacity,) > 0, if given, scales each
+    slot's windows' probability.
 
     Returns (hist0 (B, history, D), actions (B, n, A), obs (B, n + 1, D)), obs[:, 0] == hist0[:, -1],
     and valid (B,) bool, all False when the masked slots hold no window. Steps past `active` are
@@ -96,6 +103,8 @@ def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask, act
     total = jnp.sum(counts)
     k_ep, k_t = jax.random.split(key)
     logits = jnp.where(counts > 0, jnp.log(jnp.maximum(counts, 1).astype(jnp.float32)), -jnp.inf)
+    if weights is not None:
+        logits = logits + jnp.log(weights)
     logits = jnp.where(total > 0, logits, 0.0)
     ep = jax.random.categorical(k_ep, logits, shape=(batch,))
     t = jnp.floor(jax.random.uniform(k_t, (batch,)) * counts[ep]).astype(jnp.int32)

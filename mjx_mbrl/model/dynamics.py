@@ -257,35 +257,51 @@ def init_train_state(model: Dynamics, mcfg: ModelConfig, key) -> TrainState:
     return TrainState(mp, mp, make_optimizer(mcfg).init(mp.net), jnp.zeros((), jnp.int32))
 
 
-def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step):
+def _last_layer_only(updates):
+    """The updates with every layer's but the network's last (its highest-numbered Dense) zeroed."""
+    layers = updates["params"]
+    last = max(layers, key=lambda name: int(name.rsplit("_", 1)[1]))
+    return {"params": {name: u if name == last else jax.tree.map(jnp.zeros_like, u) for name, u in layers.items()}}
+
+
+def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step,
+          own_episodes=None):
     """One training phase on everything in the buffer: refit the normaliser, then `epochs` epochs
     of `steps_per_epoch` Adam updates on uniformly drawn n-step windows; keep the epoch with the
     lowest loss on the held-out episodes (the training loss if none is held out yet).
     `multi_step` (a knob, traced, <= mcfg.multi_step) is the loss's n, computed
     inside windows padded to mcfg.multi_step so that one compile serves several n.
+    `own_episodes` (traced; default all): how many of the newest episodes the run collected itself;
+    the older ones' windows are drawn with weight mcfg.prior_weight. mcfg.finetune "last" keeps the
+    normaliser and every layer but the last.
     Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
     opt = make_optimizer(mcfg)
     hist_len = model.spec.history
     n = mcfg.multi_step  # the windows' (padded) length
     m = multi_step  # the loss's n
+    weights = None if own_episodes is None or mcfg.prior_weight == 1.0 else \
+        buf_lib.own_weights(buf, own_episodes, mcfg.prior_weight)
+    last_only = mcfg.finetune == "last"
     train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
     val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
     has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0
     val_mask = jnp.where(has_val, val_mask, train_mask)
-    norm = fit_normalizer(model, buf, train_mask)
+    norm = state.params.norm if last_only else fit_normalizer(model, buf, train_mask)
     params = state.params.replace(norm=norm)
     k_val, k_train = jax.random.split(key)
-    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m)
+    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m, weights)
 
     def val_loss(mp):
         return multi_step_loss(model, mp, *val_batch, steps=m)
 
     def update(carry, k):
         net, opt_state = carry
-        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m)
+        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m, weights)
         loss, grads = jax.value_and_grad(
             lambda w: multi_step_loss(model, ModelParams(w, norm), *batch, steps=m))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
+        if last_only:
+            upd = _last_layer_only(upd)
         return (optax.apply_updates(net, upd), opt_state), loss
 
     def epoch(carry, k):
