@@ -4,7 +4,10 @@
 # MJX_RUN: a `train --seeds K` folder (K >= SEEDS); OUT gets zeroshot.jsonl (one JSON per drive) and a
 # folder per adapted seed. OPTION (default prior36): prior36 = the zero-shot drives, then the MJX run's
 # 36 episodes in a 45-episode buffer beside the robot's; drives = the zero-shot drives alone;
-# prior36_lr3e-4 = the adaptation at a 3x lower learning rate.
+# prior36_lr3e-4 = the adaptation at a 3x lower learning rate; last = prior36 retraining only the
+# model's output layer (model.finetune=last); w025 = prior36 with the prior's episodes drawn at a
+# quarter of the weight of the robot's (model.prior_weight=0.25); prior12 = only the prior's newest
+# 12 episodes beside the robot's 9.
 set -uo pipefail
 mjx=$1; out=$2; seeds=${3:-5}; option=${4:-prior36}
 cli=${CLI:-.venv/bin/mjx-mbrl}
@@ -19,12 +22,19 @@ if [ "$option" = prior36 ] || [ "$option" = drives ]; then
   done
 fi
 [ "$option" = drives ] && exit 0
-extra=()
-[ "$option" = prior36_lr3e-4 ] && extra=(--set model.learning_rate=3e-4)
+prior=36; extra=()
+case "$option" in
+  prior36) ;;
+  prior36_lr3e-4) extra=(--set model.learning_rate=3e-4) ;;
+  last) extra=(--set model.finetune=last) ;;
+  w025) extra=(--set model.prior_weight=0.25) ;;
+  prior12) prior=12 ;;
+  *) echo "transfer.sh: unknown option $option" >&2; exit 2 ;;
+esac
 for k in $(seq 0 $((seeds - 1))); do
   s=$(date +%s)
-  $cli train --robot pybullet --init-from $mjx --init-run $k --prior-episodes 36 --seed $k \
-    --set buffer.capacity=45 --set explore.episodes=0 --set loop.total_episodes=9 "${extra[@]}" \
+  $cli train --robot pybullet --init-from $mjx --init-run $k --prior-episodes $prior --seed $k \
+    --set buffer.capacity=$((prior + 9)) --set explore.episodes=0 --set loop.total_episodes=9 "${extra[@]}" \
     --out $out/${option}_$k --no-video --no-progress 2>>$out/err.txt | tail -1
   echo "[$option seed $k: $(( $(date +%s) - s )) s]"
 done

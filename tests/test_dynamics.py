@@ -246,3 +246,39 @@ def test_finetuning_the_last_layer_reaches_the_least_squares_fit_of_the_kept_fea
     assert fitted <= 1.01 * optimum, (fitted, optimum, initial)
     moved, _ = run(prior, dataclasses.replace(mcfg, finetune="all", epochs=1))
     assert np.abs(np.asarray(moved.params.net["params"]["Dense_0"]["kernel"]) - np.asarray(before["Dense_0"]["kernel"])).max() > 1e-3
+
+
+def test_an_ensembles_members_train_as_single_models_and_the_planner_sees_their_mean():
+    """model.ensemble=3: member k after a training phase is exactly what one network trained from
+    member k's initial weights with key split(key, 3)[k] becomes; the members differ; and the model
+    step the planner takes is the float64 mean of the members' networks (numpy)."""
+    rng = np.random.default_rng(2)
+    buf = linear_buffer(rng, 10, 100)
+    spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
+    model = D.Dynamics(spec, hidden=(8,), ensemble=3)
+    mcfg = ModelConfig(hidden=(8,), multi_step=3, batch_size=32, epochs=3, steps_per_epoch=20,
+                       learning_rate=3e-3, val_every=5, val_windows=64, ensemble=3)
+    state = D.init_train_state(model, mcfg, jax.random.PRNGKey(0))
+    key = jax.random.PRNGKey(1)
+    new, metrics = jax.jit(lambda s: D.train(model, mcfg, s, buf, key, 3))(state)
+    single = dataclasses.replace(mcfg, ensemble=1)
+    pick = lambda tree, k: jax.tree.map(lambda x: x[k], tree)
+    for k, kk in enumerate(jax.random.split(key, 3)):
+        one = D.init_train_state(model.member, single, jax.random.PRNGKey(0))
+        one = one.replace(params=one.params.replace(net=pick(state.params.net, k)),
+                          best=one.best.replace(net=pick(state.best.net, k)), opt_state=pick(state.opt_state, k))
+        ref, _ = jax.jit(lambda s, kk: D.train(model.member, single, s, buf, kk, 3))(one, kk)
+        for a, b in zip(jax.tree.leaves(pick(new.best.net, k)), jax.tree.leaves(ref.best.net)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5)
+        for a, b in zip(jax.tree.leaves(new.params.norm), jax.tree.leaves(ref.params.norm)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    kernels = np.asarray(new.best.net["params"]["Dense_1"]["kernel"])
+    assert np.abs(kernels[0] - kernels[1]).max() > 1e-2 and np.abs(kernels[1] - kernels[2]).max() > 1e-2
+    assert metrics["best_val_loss"].shape == ()
+    h, a = rng.normal(size=(1, 4)), rng.normal(size=2)
+    mp = new.best
+    xm, xs, ym, ys = (np.asarray(v, np.float64) for v in (mp.norm.x_mean, mp.norm.x_std, mp.norm.y_mean, mp.norm.y_std))
+    x = (np.concatenate([h[0], a]) - xm) / xs
+    mean = np.mean([np_mlp(pick(mp.net, k), x) for k in range(3)], 0)
+    got = model.step(mp, jnp.asarray(h, jnp.float32), jnp.asarray(a, jnp.float32))
+    np.testing.assert_allclose(np.asarray(got[-1]), h[0] + ym + ys * mean, atol=1e-5)

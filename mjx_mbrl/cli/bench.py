@@ -116,7 +116,7 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -
         (population, inputs) batch, each output fed back into the inputs (the floor a plan's
         rollout cannot go under; issue 29 asks the plan for <= 1.25x it)."""
         x = jax.random.normal(key, (c.population, model.in_dim))
-        body = lambda x, _: (x.at[:, : model.spec.delta_dim].add(1e-3 * model.net.apply(mp.net, x)), None)
+        body = lambda x, _: (x.at[:, : model.spec.delta_dim].add(1e-3 * model.apply_net(mp.net, x)), None)
         return jax.lax.scan(body, x, None, length=c.iterations * c.horizon)[0]
 
     keys = jax.random.split(jax.random.PRNGKey(1), seeds) if seeds > 1 else jax.random.PRNGKey(1)

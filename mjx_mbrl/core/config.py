@@ -142,6 +142,9 @@ class ModelConfig:
     # sampling weight of the episodes this run did not collect itself (a prior's, --prior-episodes)
     # against its own (1): below 1 a run's own episodes count more in each minibatch
     prior_weight: float = 1.0
+    # members of an ensemble (PETS-style), each trained from its own initialisation on its own
+    # minibatch draws; the planner plans through their mean prediction. 1: one network (the paper)
+    ensemble: int = 1
 
     def check(self) -> None:
         if self.finetune not in FINETUNE:
@@ -155,7 +158,7 @@ class ModelConfig:
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"model.activation: unknown {self.activation!r}; known: {', '.join(ACTIVATIONS)}")
         for name in ("multi_step", "learning_rate", "batch_size", "epochs", "steps_per_epoch", "val_every",
-                     "val_windows", "grad_clip"):
+                     "val_windows", "grad_clip", "ensemble"):
             _positive(f"model.{name}", getattr(self, name))
 
 
@@ -488,6 +491,8 @@ def _check_across(cfg: Config) -> None:
             f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
     if c.rollout == "fused" and len(cfg.model.hidden) != 1:
         raise ConfigError(f"cem.rollout=fused runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
+    if c.rollout == "fused" and cfg.model.ensemble != 1:
+        raise ConfigError(f"cem.rollout=fused runs one network; model.ensemble is {cfg.model.ensemble}")
     if cfg.buffer.capacity < lp.total_episodes:
         raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
                           f"({lp.total_episodes})")

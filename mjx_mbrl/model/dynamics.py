@@ -17,6 +17,7 @@ frame, and phases enter as sin/cos so that the wrap at 2 pi is smooth.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -138,10 +139,16 @@ class Dynamics:
     spec: Any
     hidden: tuple[int, ...] = (256,)
     activation: str = "tanh"
+    ensemble: int = 1  # > 1: the network's weights carry a leading member axis; predictions are the mean
 
     @classmethod
     def from_config(cls, spec, mcfg: ModelConfig) -> "Dynamics":
-        return cls(spec, tuple(mcfg.hidden), mcfg.activation)
+        return cls(spec, tuple(mcfg.hidden), mcfg.activation, mcfg.ensemble)
+
+    @property
+    def member(self) -> "Dynamics":
+        """One member of the ensemble (the model itself when it is one network)."""
+        return dataclasses.replace(self, ensemble=1)
 
     @property
     def net(self) -> MLP:
@@ -153,14 +160,23 @@ class Dynamics:
                                       jnp.zeros(self.spec.act_dim)).shape[0])
 
     def init(self, key) -> ModelParams:
-        net = self.net.init(key, jnp.zeros(self.in_dim))
+        if self.ensemble == 1:
+            net = self.net.init(key, jnp.zeros(self.in_dim))
+        else:
+            net = jax.vmap(lambda k: self.net.init(k, jnp.zeros(self.in_dim)))(jax.random.split(key, self.ensemble))
         dx, dy = self.in_dim, self.spec.delta_dim
         norm = Normalizer(jnp.zeros(dx), jnp.ones(dx), jnp.zeros(dy), jnp.ones(dy))
         return ModelParams(net, norm)
 
+    def apply_net(self, net, x):
+        """The network on normalised inputs x: the members' mean for an ensemble."""
+        if self.ensemble == 1:
+            return self.net.apply(net, x)
+        return jnp.mean(jax.vmap(lambda w: self.net.apply(w, x))(net), 0)
+
     def delta_normalized(self, mp: ModelParams, history, action):
         x = (self.spec.features(history, action) - mp.norm.x_mean) / mp.norm.x_std
-        return self.net.apply(mp.net, x)
+        return self.apply_net(mp.net, x)
 
     def delta(self, mp: ModelParams, history, action):
         return mp.norm.y_mean + mp.norm.y_std * self.delta_normalized(mp, history, action)
@@ -254,7 +270,9 @@ def make_optimizer(mcfg: ModelConfig):
 
 def init_train_state(model: Dynamics, mcfg: ModelConfig, key) -> TrainState:
     mp = model.init(key)
-    return TrainState(mp, mp, make_optimizer(mcfg).init(mp.net), jnp.zeros((), jnp.int32))
+    opt_init = make_optimizer(mcfg).init
+    opt_state = opt_init(mp.net) if model.ensemble == 1 else jax.vmap(opt_init)(mp.net)
+    return TrainState(mp, mp, opt_state, jnp.zeros((), jnp.int32))
 
 
 def _last_layer_only(updates):
@@ -274,7 +292,12 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     `own_episodes` (traced; default all): how many of the newest episodes the run collected itself;
     the older ones' windows are drawn with weight mcfg.prior_weight. mcfg.finetune "last" keeps the
     normaliser and every layer but the last.
+    An ensemble's members train alike, member k from its own weights with key split(key, members)[k]
+    (its own minibatches and validation draw), each keeping its own best epoch; the metrics are
+    their means.
     Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
+    if model.ensemble > 1:
+        return _train_ensemble(model, mcfg, state, buf, key, multi_step, own_episodes)
     opt = make_optimizer(mcfg)
     hist_len = model.spec.history
     n = mcfg.multi_step  # the windows' (padded) length
@@ -321,6 +344,21 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     metrics = {"train_loss": train_losses, "val_loss": val_losses, "best_val_loss": best_val,
                "initial_val_loss": init_val, "held_out": has_val}
     return new, metrics
+
+
+def _train_ensemble(model, mcfg, state, buf, key, multi_step, own_episodes):
+    one = model.member
+
+    def member(net, best, opt_state, k):
+        st = TrainState(state.params.replace(net=net), state.best.replace(net=best), opt_state, state.updates)
+        return train(one, mcfg, st, buf, k, multi_step, own_episodes)
+
+    new, metrics = jax.vmap(member)(state.params.net, state.best.net, state.opt_state,
+                                    jax.random.split(key, model.ensemble))
+    first = lambda tree: jax.tree.map(lambda x: x[0], tree)  # the same in every member
+    norm, updates = first(new.params.norm), new.updates[0]
+    metrics = {k: (v[0] if k == "held_out" else jnp.mean(v, 0)) for k, v in metrics.items()}
+    return TrainState(ModelParams(new.params.net, norm), ModelParams(new.best.net, norm), new.opt_state, updates), metrics
 
 
 # -- evaluation ---------------------------------------------------------------------------------
