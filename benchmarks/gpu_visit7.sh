@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU visit for issue 30 (walk in half the data), 2026-12-17, ninth session. Carry .whl.
-# `bash benchmarks/gpu_visit7.sh A|B|F [SEEDS]`: learning runs of the paper preset with one lever
+# `bash benchmarks/gpu_visit7.sh A|A2|A3|B [SEEDS]`: learning runs of the paper preset with one lever
 # changed each, SEEDS seeds (0..SEEDS-1, default 16), run side by side as separate processes on the
 # one GPU (each run is latency-bound at 16 seeds). metrics.jsonl of each lever lands in
 # $OUT/<lever>.jsonl, copied every 20 s so a run cut by the time limit still returns its episodes.
@@ -29,6 +29,12 @@ A2)  # the short visit: three levers, the base being docs/results/paper64_h100 (
   lever epr1 paper --set loop.episodes_per_round=1 & p1=$!
   lever explore1_epr1 paper --set explore.episodes=1 --set loop.episodes_per_round=1 & p2=$!
   lever epochs40 paper --set model.epochs=40 & p3=$!
+  wait $p1 $p2 $p3
+  ;;
+A3)  # the ensemble (eleventh session): 5 members on the paper and fast presets, and fast with 2x training
+  lever ens5 paper --set model.ensemble=5 & p1=$!
+  lever fast_ens5 fast --set model.ensemble=5 & p2=$!
+  lever fast_epochs40 fast --set model.epochs=40 & p3=$!
   wait $p1 $p2 $p3
   ;;
 B)
