@@ -117,15 +117,23 @@ def phases(cfg: Config) -> list[str]:
 
 
 def needs_prior(cfg: Config) -> None:
-    """A learning run with no exploration has no data for its first model, and one that retrains
-    only the last layer no hidden layers or normaliser to keep: refuse them unless the run starts
-    from a prior model (--init-from)."""
+    """A learning run with no exploration has no data for its first model, one that retrains only
+    the last layer no hidden layers or normaliser to keep, and one that weighs a prior's episodes
+    none of them: refuse them unless the run starts from a prior model (--init-from)."""
     if cfg.explore.episodes == 0:
         raise ConfigError("explore.episodes=0 needs a model to plan the first round: give --init-from RUN_DIR "
                           "(with --robot pybullet)")
     if cfg.model.finetune == "last":
         raise ConfigError("model.finetune=last keeps a prior model's hidden layers: give --init-from RUN_DIR "
                           "(with --robot pybullet)")
+    no_prior_data(cfg)
+
+
+def no_prior_data(cfg: Config) -> None:
+    """model.prior_weight weighs episodes the run did not collect: refuse it where there are none."""
+    if cfg.model.prior_weight != 1.0:
+        raise ConfigError("model.prior_weight weighs a prior's episodes: give --init-from RUN_DIR "
+                          "--prior-episodes N (with --robot pybullet)")
 
 
 def init_run(cfg: Config, model, key, knobs: Knobs) -> RunState:

@@ -110,7 +110,9 @@ def load_prior(path, cfg: Config, run: int = 0, episodes: int = 0) -> Prior:
         raise ConfigError(f"--init-from: {path}'s model differs from this run's ({', '.join(fields) or 'its shape'})")
     one = jax.tree.map(lambda x: x[run], rs)
     data = None
-    if episodes:
+    if not episodes:
+        loop.no_prior_data(cfg)
+    else:
         if (prior_cfg.episode_steps, prior_cfg.model.obs_delay) != (cfg.episode_steps, cfg.model.obs_delay):
             raise ConfigError("--prior-episodes: the prior's episodes must have this run's length and model.obs_delay "
                               f"({prior_cfg.episode_steps} vs {cfg.episode_steps} steps, obs_delay "
