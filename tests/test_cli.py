@@ -90,6 +90,6 @@ def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_p
     (got,) = rows(["train", "--multi-step", "2", "--batch", "8", "--updates", "2"])
     assert (got["multi_step"], got["batch"], got["updates"], tuple(got["hidden"])) == (2, 8, 2, smoke.model.hidden)
     scratch = tmp_path / "scratch"
-    (row,) = rows(["checkpoint", "--seeds", "2", "--dir", str(scratch)])
+    (row,) = rows(["checkpoint", "--seeds", "2", "--dir", str(scratch), "--step-s", "0.1"])
     _, rs, _ = runner.load_run(smoke_run[0])
     assert row["mbytes"] == round(sum(x.nbytes for x in jax.tree.leaves(rs)) / 2**20, 1) and not scratch.exists()

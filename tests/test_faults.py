@@ -58,14 +58,16 @@ def test_kill_mid_phase_and_mid_save_then_resume_is_identical(smoke_run, tmp_pat
     args = ARGS + ["--out", str(out)]
     r = spawn([args], kill_at="rollout:2")
     assert r.returncode == -signal.SIGKILL, r.stderr
-    assert C.steps(out / "checkpoints") == [1, 2] and _rows(out) == _rows(ref)[:2]
+    # phase 2's checkpoint is written in the background while phase 3 runs: complete or not yet
+    done = C.steps(out / "checkpoints")
+    assert done in ([1], [1, 2]) and _rows(out) == _rows(ref)[:2]  # phase 1's rows (phase 2 has none)
     assert (out / ".lock").exists()
     assert cli.main(args) == 2 and "--resume" in _one_line(capsys.readouterr().err)
     r = spawn([args + ["--resume"]], kill_at="commit:1")
-    assert r.returncode == -signal.SIGKILL and "resuming after phase 2/4" in r.stderr, r.stderr
-    assert C.steps(out / "checkpoints") == [1, 2]
+    assert r.returncode == -signal.SIGKILL and f"resuming after phase {len(done)}/4" in r.stderr, r.stderr
+    assert C.steps(out / "checkpoints") == done
     assert cli.main(args + ["--resume"]) == 0
-    assert "resuming after phase 2/4" in capsys.readouterr().err
+    assert f"resuming after phase {len(done)}/4" in capsys.readouterr().err
     _same_as(out, ref)
 
 

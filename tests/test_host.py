@@ -85,3 +85,76 @@ def test_bench_protocol_times_the_train_protocol_itself(smoke_run, tmp_path):
     assert row["last_episode"] == {"speed": [r["mean_speed_const"] for r in last], "fell": [r["fell"] for r in last]}
     assert (row["explore"]["calls"], row["train"]["calls"], row["collect"]["calls"]) == (1, 2, 1)
     assert not (tmp_path / "bp").exists()
+
+
+class _Counting:
+    """A toy job for the loop alone: state = a counter array, step i adds i + 1 and returns one row;
+    each step records which checkpoints were complete when it began, and step `fail` raises."""
+
+    def __new__(cls, cfg, n, fail=None):
+        import jax.numpy as jnp
+
+        from mjx_mbrl.run import host
+
+        class Counting(host.Job):
+            kind, labels, ident = "model", [{"seed": 0}], {}
+
+            def __init__(self):
+                self.cfg, self.steps, self.seen, self.ckpt = cfg, [f"s{i}" for i in range(n)], [], None
+
+            def init(self):
+                return {"n": jnp.zeros(3)}
+
+            def template(self, done, meta):
+                return {"n": jnp.zeros(3)}
+
+            def step(self, i, state, emit):
+                from mjx_mbrl.io import checkpoint
+
+                self.seen.append(checkpoint.latest_step(self.ckpt))
+                if i == fail:
+                    raise RuntimeError("step failed")
+                n = state["n"] + (i + 1)
+                return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
+        return Counting()
+
+
+def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch):
+    """With each save slowed to 0.3 s, step i + 1 starts before checkpoint i is complete (it sees
+    checkpoint i - 1 as the newest), yet on_saved(k) comes only once step k is complete, in order,
+    and metrics.jsonl then holds the rows of steps 1..k; every checkpoint holds the counter's
+    analytic value sum(1..k). A step that fails leaves the step before it saved with its rows."""
+    import time
+
+    import numpy as np
+
+    from mjx_mbrl.core.config import Config
+    from mjx_mbrl.io import checkpoint
+    from mjx_mbrl.run import host
+
+    real = checkpoint.save
+    monkeypatch.setattr(checkpoint, "save", lambda *a, **kw: (time.sleep(0.3), real(*a, **kw)))
+    cfg = Config.smoke()
+    out = tmp_path / "run"
+    job = _Counting(cfg, 4)
+    job.ckpt = out / "checkpoints"
+    calls = []
+
+    def on_saved(k):
+        rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+        calls.append((k, checkpoint.latest_step(job.ckpt), [r["episode"] for r in rows]))
+
+    res = host.run(job, host.Options(out, progress=False, video=False, on_saved=on_saved))
+    assert job.seen == [None, None, 1, 2]  # step i + 1 began while checkpoint i was still being written
+    assert calls == [(k, k, list(range(k))) for k in (1, 2, 3, 4)]
+    for k in (1, 2, 3, 4):
+        assert float(np.asarray(checkpoint.restore(job.ckpt, {"n": np.zeros(3)}, k)["n"])[0]) == k * (k + 1) / 2
+    assert [r["total"] for r in res.rows] == [1.0, 3.0, 6.0, 10.0]
+
+    out2 = tmp_path / "failed"
+    job = _Counting(cfg, 4, fail=2)
+    job.ckpt = out2 / "checkpoints"
+    with pytest.raises(RuntimeError, match="step failed"):
+        host.run(job, host.Options(out2, progress=False, video=False))
+    assert checkpoint.steps(job.ckpt) == [1, 2]
+    assert [json.loads(l)["episode"] for l in (out2 / "metrics.jsonl").read_text().splitlines()] == [0, 1]

@@ -147,16 +147,21 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -
             "control_dt_ms": round(1e3 * dt, 3)}
 
 
-def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3) -> dict:
+def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_s: float = 1.0) -> dict:
     """Cost of the checkpoint checksums on a run state of the preset's sizes (`seeds` runs; random
     values): save and restore wall time (best of `repeats`), and within them the SHA-256 of every
-    array, which each save computes once and each restore once more."""
+    array, which each save computes once and each restore once more. Then the host loop's I/O on
+    the critical path: 1 + `repeats` steps of `step_s` seconds each (the host waiting, as on a
+    device) over that state, each checkpointed, with saves in line and in the background; the
+    median over the steps after the first of the time from a step's end to the next step's start."""
     import shutil
+    import statistics
     from pathlib import Path
 
     import numpy as np
 
     from mjx_mbrl.io import checkpoint
+    from mjx_mbrl.run import host
     from mjx_mbrl.run.runner import Runner
 
     template = Runner(cfg, seeds).template()
@@ -176,12 +181,30 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3) -> di
         t0 = time.perf_counter()
         checkpoint._digests(tree)
         digest.append(time.perf_counter() - t0)
+
+    class Hold(host.Job):  # the loop over this state, each step only waiting
+        kind, labels, ident = "model", [{"seed": s} for s in range(seeds)], {}
+        steps = [f"wait {i}" for i in range(1 + repeats)]
+
+        def init(self):
+            return tree
+
+        def step(self, i, state, emit):
+            time.sleep(step_s)
+            return state, [], ""
+    Hold.cfg = cfg
+    loop_io = {}
+    for background in (False, True):
+        shutil.rmtree(directory, ignore_errors=True)
+        res = host.run(Hold(), host.Options(directory, progress=False, video=False, background_saves=background))
+        loop_io[background] = statistics.median(t["io_s"] for t in res.timings[1:])
     shutil.rmtree(directory, ignore_errors=True)
     s, rs, d = min(save), min(restore), min(digest)
     return {"bench": "checkpoint", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
             "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
-            "checksum_share_of_restore": round(d / rs, 3)}
+            "checksum_share_of_restore": round(d / rs, 3), "step_s": step_s,
+            "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3)}
 
 
 def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> dict:

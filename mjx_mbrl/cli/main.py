@@ -292,11 +292,15 @@ def _bench_args(sub) -> None:
     bc = bsub.add_parser(
         "checkpoint", help="checkpoint save/restore time and what the checksums cost",
         description="Save and restore a run state of the preset's sizes (random values) through orbax, "
-                    "and time the SHA-256 checksums that each save writes and each restore verifies.")
+                    "and time the SHA-256 checksums that each save writes and each restore verifies; then "
+                    "the host loop's I/O between steps of --step-s seconds over that state, saving in line "
+                    "and in the background.")
     bc.add_argument("--seeds", type=_int_list, default=[1, 5], help="runs in the state (default: 1,5)")
     _bench_config_args(bc)
     bc.add_argument("--dir", type=Path, default=Path("bench_checkpoint"),
                     help="scratch folder, removed afterwards (default: ./bench_checkpoint)")
+    bc.add_argument("--step-s", type=float, default=1.0, metavar="S",
+                    help="length of each host-loop step (s) the saves may overlap (default: 1)")
     bc.add_argument("--json", action="store_true", help="print one JSON object per seed count")
     bpr = bsub.add_parser(
         "protocol", help="where the time of a learning run goes (compile, phases, host I/O, planning)",
@@ -588,12 +592,17 @@ def _bench(args) -> int:
     if args.what == "checkpoint":
         from mjx_mbrl.cli.bench import bench_checkpoint
 
+        if not args.step_s >= 0:
+            print("mjx-mbrl: --step-s must be >= 0", file=sys.stderr)
+            return 2
         for n in args.seeds:
-            row = bench_checkpoint(cfg, n, args.dir)
+            row = bench_checkpoint(cfg, n, args.dir, step_s=args.step_s)
             print(_dumps(row) if args.json else
                   f"{n} run(s), {row['mbytes']} MiB: save {row['save_s']} s, restore {row['restore_s']} s; "
                   f"checksums {row['checksum_s']} s each way ({100 * row['checksum_share_of_save']:.0f}% of a "
-                  f"save, {100 * row['checksum_share_of_restore']:.0f}% of a restore) on {row['device']}")
+                  f"save, {100 * row['checksum_share_of_restore']:.0f}% of a restore); host loop I/O a step "
+                  f"{row['loop_io_inline_s']} s saving in line, {row['loop_io_background_s']} s in the background "
+                  f"on {row['device']}")
         return 0
     if args.what == "train":
         if args.updates < 1:

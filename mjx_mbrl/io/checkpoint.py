@@ -19,6 +19,7 @@ import os
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from dataclasses import asdict, dataclass, field, fields
@@ -120,6 +121,37 @@ def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = No
         mngr.wait_until_finished()
     finally:
         mngr.close()
+
+
+class Saver:
+    """`save` in a background thread, one step at a time, so that the caller's next step runs
+    while this one is written (issue 29: host I/O off the critical path). The arrays are read in
+    that thread; jax arrays are immutable and nothing here donates them, so the caller may go on.
+    `wait` blocks until the step is complete (committed: `latest_step` sees it) and raises what
+    the write raised. One process only: a multi-process save is collective and stays in line."""
+
+    def __init__(self):
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+
+    def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None) -> None:
+        self.wait()
+
+        def write():
+            try:
+                save(directory, step, tree, cfg, meta)
+            except BaseException as e:  # handed to the caller's thread by wait()
+                self._error = e
+        self._thread = threading.Thread(target=write, name=f"checkpoint-{step}")
+        self._thread.start()
+
+    def wait(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        error, self._error = self._error, None
+        if error is not None:
+            raise error
 
 
 def latest_step(directory) -> int | None:

@@ -1,8 +1,8 @@
 """The one host loop. Every long run (`train` on MJX or a host robot, both sweep kinds' evaluation
 and learning, `baseline`, `bench protocol`) is a `Job`: a list of named steps over a state. This
 loop alone holds the run folder's lock, checks and performs resume, drives the progress bar, saves
-a checkpoint after every step, writes metrics.jsonl (and TensorBoard scalars) and calls
-`on_saved`.
+a checkpoint after every step (in the background while the next step runs), writes metrics.jsonl
+(and TensorBoard scalars) and calls `on_saved` once that checkpoint is complete.
 
 A step is a deterministic function of the checkpointed state, so a run killed at any point and
 resumed from its newest intact checkpoint writes the same rows as one never killed.
@@ -35,6 +35,7 @@ class Options:
     seed: int = 0  # the runs' key streams start from PRNGKey(seed)
     on_saved: Callable[[int], None] | None = None  # after each step's checkpoint and rows (steps done)
     tensorboard: bool = False  # also write the rows as TensorBoard scalars into out/tensorboard
+    background_saves: bool = True  # write each checkpoint while the next step runs (one process)
 
     def at(self, out) -> "Options":
         """The same options for another folder (a sweep's group)."""
@@ -158,6 +159,24 @@ def _run(job: Job, opts: Options) -> Result:
             bar.set_postfix_str(note)
             bar.refresh()
 
+    # one process: a step's checkpoint is written while the next step runs; its rows go to
+    # metrics.jsonl (and on_saved is called) once it is complete, so the file runs ahead of the
+    # newest checkpoint by no more than emit's rows. Several processes save in line (collective).
+    saver = checkpoint.Saver() if opts.background_saves and jax.process_count() == 1 else None
+    pending: list = []  # [(steps done, its rows)] being written, not yet complete
+
+    def committed() -> None:
+        done = pending[:]
+        pending.clear()  # a failed write drops its rows: the checkpoint's rows are the truth
+        if saver is not None:
+            saver.wait()
+        for step_done, new in done:
+            results.write_jsonl(out / "metrics.jsonl", rows)
+            if board:
+                board.add(new)
+            if opts.on_saved is not None:
+                opts.on_saved(step_done)
+
     try:
         for i in range(start, len(job.steps)):
             bar.set_description(job.describe(i, state))
@@ -165,18 +184,29 @@ def _run(job: Job, opts: Options) -> Result:
             state, new, note = job.step(i, state, emit)
             jax.block_until_ready(state)
             t1 = time.perf_counter()
+            committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
             meta = _meta(job, i + 1, rows, state, job.batch_meta())
-            checkpoint.save(ckpt, i + 1, job.stored(state), job.cfg, meta)
-            results.write_jsonl(out / "metrics.jsonl", rows)
-            if board:
-                board.add(new)
+            if saver is not None:
+                saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta)
+            else:
+                checkpoint.save(ckpt, i + 1, job.stored(state), job.cfg, meta)
+            pending.append((i + 1, new))
+            if saver is None:
+                committed()
             timings.append({"step": job.steps[i], "run_s": t1 - t0, "io_s": time.perf_counter() - t1})
             bar.set_postfix_str(f"{t1 - t0:.0f}s {note}".strip())
             bar.update(1)
-            if opts.on_saved is not None:
-                opts.on_saved(i + 1)
+        t2 = time.perf_counter()
+        committed()  # the last step's
+        if timings:
+            timings[-1]["io_s"] += time.perf_counter() - t2
     finally:
+        if pending:  # a step failed or was interrupted: the one before it is still kept
+            try:
+                committed()
+            except Exception:
+                pass  # the exception in flight says what went wrong first
         bar.close()
         if board:
             board.close()
