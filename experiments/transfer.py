@@ -45,7 +45,8 @@ def goal(run: dict, scratch_return: float) -> list[bool]:
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--zeroshot", type=Path, help="zeroshot.jsonl of transfer.sh (one `drive` result per line)")
+    p.add_argument("--zeroshot", action="append", default=[], metavar="[NAME=]FILE",
+                   help="zeroshot.jsonl of transfer.sh (one `drive` result per line); NAME labels its prior")
     p.add_argument("--adapt", action="append", default=[], metavar="NAME=GLOB", help="adapted run folders (one per seed)")
     p.add_argument("--scratch", type=Path, required=True, help="a `train --robot pybullet` run from scratch")
     p.add_argument("--out", type=Path, default=Path("runs/transfer"))
@@ -58,16 +59,17 @@ def main(argv=None) -> dict:
     sc = res["scratch"]
     lines.append(f"| from scratch (1 seed) | 1 | {sc['episodes']} | last: {sc['last_speed']:.3f} | {sc['falls']} | "
                  f"{sc['last_return']:.3f} (ep. {sc['episodes']}) | - |")
-    if a.zeroshot:
-        drives = _rows(a.zeroshot)
+    for arg in a.zeroshot:
+        name, sep, path = arg.rpartition("=")
+        drives = _rows(Path(path))
         for clock in ("virtual", "wall"):
             d = [r for r in drives if r["clock"] == clock]
             if d:
+                key = f"zero-shot {name + ' ' if name else ''}{clock}"
                 sp, rt = np.array([r["mean_speed_const"] for r in d]), np.array([r["return"] for r in d])
-                res[f"zero-shot {clock}"] = {"seeds": len(d), "speed": sp.tolist(), "return": rt.tolist(),
-                                              "falls": sum(r["fell"] for r in d)}
-                lines.append(f"| zero-shot, {clock} clock | {len(d)} | 1 | {sp.mean():.3f} +- {sp.std():.3f} | "
-                             f"{res[f'zero-shot {clock}']['falls']} | {rt.mean():.3f} (ep. 1) | - |")
+                res[key] = {"seeds": len(d), "speed": sp.tolist(), "return": rt.tolist(), "falls": sum(r["fell"] for r in d)}
+                lines.append(f"| zero-shot{', ' + name if name else ''}, {clock} clock | {len(d)} | 1 | "
+                             f"{sp.mean():.3f} +- {sp.std():.3f} | {res[key]['falls']} | {rt.mean():.3f} (ep. 1) | - |")
     runs = {}
     for arg in a.adapt:
         name, sep, pattern = arg.partition("=")
@@ -85,7 +87,7 @@ def main(argv=None) -> dict:
     a.out.mkdir(parents=True, exist_ok=True)
     results.write_json(a.out / "transfer.json", res)
     results.write_text(a.out / "transfer.md", "\n".join(lines) + "\n")
-    zero_shot = {c: res[f"zero-shot {c}"]["speed"] for c in ("virtual", "wall") if f"zero-shot {c}" in res}
+    zero_shot = {k[len("zero-shot "):]: v["speed"] for k, v in res.items() if k.startswith("zero-shot ")}
     plots.plot_transfer(a.out / "transfer.png", [r["mean_speed_const"] for r in scratch],
                         {n: r["speed"] for n, r in runs.items()}, zero_shot, SPEED)
     print("\n".join(lines))

@@ -6,7 +6,8 @@
 # 36 episodes in a 45-episode buffer beside the robot's; drives = the zero-shot drives alone;
 # prior36_lr3e-4 = the adaptation at a 3x lower learning rate; last = prior36 retraining only the
 # model's output layer (model.finetune=last); w025 = prior36 with the prior's episodes drawn at a
-# quarter of the weight of the robot's (model.prior_weight=0.25; w05 0.5, w01 0.1); prior12 = only the prior's newest
+# quarter of the weight of the robot's (model.prior_weight=0.25; w05 0.5, w01 0.1); w025_epr1 = w025
+# retraining after every PyBullet episode (loop.episodes_per_round=1: the prior plans only the first); prior12 = only the prior's newest
 # 12 episodes beside the robot's 9.
 set -uo pipefail
 mjx=$1; out=$2; seeds=${3:-5}; option=${4:-prior36}
@@ -27,6 +28,7 @@ case "$option" in
   prior36) ;;
   prior36_lr3e-4) extra=(--set model.learning_rate=3e-4) ;;
   last) extra=(--set model.finetune=last) ;;
+  w0*_epr1) w=${option%_epr1}; extra=(--set model.prior_weight=0.${w#w0} --set loop.episodes_per_round=1) ;;
   w0*) extra=(--set model.prior_weight=0.${option#w0}) ;;  # w025: 0.25, w05: 0.5, w01: 0.1
   prior12) prior=12 ;;
   *) echo "transfer.sh: unknown option $option" >&2; exit 2 ;;

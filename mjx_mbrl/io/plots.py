@@ -252,7 +252,8 @@ def plot_data_efficiency(path, curves: dict, speed: float, half_steps: int,
 def plot_transfer(path, scratch, adapted: dict, zero_shot: dict, speed: float,
                   title="MJX -> PyBullet's Minitaur (issue 28)") -> None:
     """PyBullet speed after the ramp per PyBullet episode: from scratch (one run's speeds (E,)),
-    adapted runs (name -> speeds (seeds, E), mean +- sd) and zero-shot drives (clock -> speeds)."""
+    adapted runs (name -> speeds (seeds, E), mean +- sd) and zero-shot drives ("[prior ]clock" ->
+    speeds)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     ax.plot(np.arange(1, len(scratch) + 1), scratch, color="gray", label="PyBullet from scratch (seed 0)")
@@ -260,7 +261,7 @@ def plot_transfer(path, scratch, adapted: dict, zero_shot: dict, speed: float,
         x, m, sd = np.arange(1, sp.shape[1] + 1), sp.mean(0), sp.std(0)
         (line,) = ax.plot(x, m, marker="o", label=f"MJX prior, {name} ({sp.shape[0]} seeds)")
         ax.fill_between(x, m - sd, m + sd, color=line.get_color(), alpha=0.2)
-    for (clock, sp), mark in zip(zero_shot.items(), "s^"):
+    for (clock, sp), mark in zip(zero_shot.items(), "s^Dvpo"):
         ax.errorbar([1], [np.mean(sp)], yerr=[np.std(sp)], fmt=mark, color="k", capsize=3,
                     label=f"zero-shot, {clock} clock ({len(sp)} seeds)")
     ax.axhline(speed, color="k", lw=0.8, ls="--")
