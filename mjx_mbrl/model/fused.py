@@ -5,8 +5,9 @@ each of the H steps is a handful of small kernels (features, two matrix products
 observation), so on a GPU one plan (5 x 75 dependent steps) costs launches, not arithmetic. Here
 the model is re-laid out once per plan (`pack`) so that one step is six small matrix products on
 fixed-width tiles, and the whole H-step loop runs inside one Pallas kernel per block of samples
-(`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). `rollout_scan` is the same
-packed step in the package's one rollout primitive (XLA, any device).
+(`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). Off a GPU,
+`rollout_carried` runs the same arithmetic in the package's one rollout primitive (XLA) with the
+model's input row as the loop's carry, so that a step is a few kernels (issue 29 item 6).
 
 The packed step computes exactly what `Dynamics.step` computes for `MinitaurSpec`, rearranged:
 - the normaliser is folded into the weights (x -> (x - m) / s, y -> m + s y);
@@ -14,8 +15,8 @@ The packed step computes exactly what `Dynamics.step` computes for `MinitaurSpec
   18..21, so that sin (14..17) and cos (18..21) of the phases come out of one elementwise pass
   and the frame's 22 features meet their rows of the first layer in one product per frame;
 - the yaw relative to the newest frame (the one feature that mixes frames) is an outer product.
-The reference is the XLA path of `cem.CEM` with `Dynamics.step`; tests/test_fused.py checks both
-fused rollouts against it (same predictions, returns and elites on the same noise).
+The reference is the XLA path of `cem.CEM` with `Dynamics.step`; tests/test_fused.py checks the
+Pallas kernel (interpreted) and the carried rollout against it (same predictions, returns and elites on the same noise).
 """
 
 from __future__ import annotations
@@ -127,17 +128,62 @@ def _dot(dtype):
     return dot
 
 
-def rollout_scan(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32):
-    """frames0 (F, WIDTH); a (H, P, ACT), inc (H, P, WIDTH) time-major -> frames (H, P, WIDTH)."""
-    p = a.shape[1]
-    start = tuple(jnp.broadcast_to(f, (p, WIDTH)) for f in frames0)
+@struct.dataclass
+class Folded:
+    """A one-hidden-layer model with its normaliser folded into the weights, inputs in the model's
+    own feature order (MinitaurSpec.features): the carried rollout's layout."""
 
-    def one(fr, x):
-        new = step(pk, fr, x[0], x[1], activation, _dot(dtype))
-        return fr[1:] + (new,)
+    w1: jax.Array  # (in, N)
+    b1: jax.Array  # (N,)
+    w2: jax.Array  # (N, 14) into the physical components (y_std folded)
+    b2: jax.Array  # (14,)
 
-    _, out = rollout(one, start, (a, inc), lambda fr, x: fr[-1])
-    return out
+
+def fold(mp, dtype=jnp.float32) -> Folded:
+    (d0, d1) = (mp.net["params"]["Dense_0"], mp.net["params"]["Dense_1"])
+    w1 = d0["kernel"] / mp.norm.x_std[:, None]
+    b1 = d0["bias"] - (mp.norm.x_mean / mp.norm.x_std) @ d0["kernel"]
+    return Folded(w1.astype(dtype), b1, (d1["kernel"] * mp.norm.y_std[None]).astype(dtype),
+                  d1["bias"] * mp.norm.y_std + mp.norm.y_mean)
+
+
+def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32):
+    """The XLA rollout for CPUs (issue 29 item 6): history0 (F, 18), samples (P, H, A) -> the new
+    observations (H, P, 18). What `Dynamics.step` computes, with the model's input row itself as
+    the loop's carry: each step is one product per layer and one elementwise pass that writes the
+    next row (the frames shifted, the new frame's sin and cos, the yaws relative to the newest, the
+    next clipped action), a handful of kernels where the reference's step has a dozen (on a CPU the
+    per-kernel cost, not the arithmetic, is what the reference spends beyond the MLP's own)."""
+    f = history0.shape[0]
+    p = samples.shape[0]
+    dot = _dot(dtype)
+    low, high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
+
+    def frame(o):  # (..., 18) -> (..., 22): the frame's features, the yaw raw
+        return jnp.concatenate([o[..., : O.PHASES.start], jnp.sin(o[..., O.PHASES]), jnp.cos(o[..., O.PHASES])], -1)
+
+    def row(frames, yaws, a):  # frames (P, F, 22) raw yaws (P, F) -> the model's input (P, F * 22 + A)
+        rel = _wrap(yaws - yaws[:, -1:])
+        frames = frames.at[:, :, O.YAW].set(rel)
+        return jnp.concatenate([frames.reshape(p, -1), jnp.clip(a, low, high)], 1)
+
+    def step(carry, a_next):
+        x, obs = carry  # this step's input row, the newest observation (P, 18)
+        delta = dot(activation(fd.b1 + dot(x, fd.w1)), fd.w2) + fd.b2
+        a = x[:, f * 22:]
+        phys = obs[:, O.PHYSICAL] + delta
+        phys = phys.at[:, O.YAW].set(_wrap(phys[:, O.YAW]))
+        new = jnp.concatenate([phys, jnp.mod(obs[:, O.PHASES] + a[:, 8:12] * spec.control_dt, TWO_PI)], 1)
+        frames = x[:, : f * 22].reshape(p, f, 22)
+        # the frames' raw yaws: each relative yaw plus the newest's (equal up to the wrap, which
+        # row() applies again)
+        yaws = jnp.concatenate([frames[:, 1:, O.YAW] + obs[:, O.YAW:O.YAW + 1], phys[:, O.YAW:O.YAW + 1]], 1)
+        return row(jnp.concatenate([frames[:, 1:], frame(new)[:, None]], 1), yaws, a_next), new
+
+    h = jnp.broadcast_to(history0, (p,) + history0.shape)
+    x0 = row(frame(h), h[..., O.YAW], samples[:, 0])
+    nexts = jnp.swapaxes(jnp.concatenate([samples[:, 1:], samples[:, -1:]], 1), 0, 1)  # the last is unused
+    return rollout(step, (x0, h[:, -1]), nexts, lambda s, a: s[1])[1]
 
 
 def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
@@ -198,14 +244,20 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
     why = supports(model)
     if why:
         raise ValueError(f"the fused rollout cannot run this model: {why}")
-    pk = pack(model, mp, dtype)
     act = _ACT[model.activation]
-    run = rollout_scan if kernel == "scan" else functools.partial(rollout_pallas, block=block)
+    if kernel == "scan":
+        fd = fold(mp, dtype)
+        run = lambda h, samples: rollout_carried(fd, model.spec, h, samples, act, dtype)
+    else:
+        pk = pack(model, mp, dtype)
+
+        def run(h, samples):
+            a, inc = action_tiles(model.spec, jnp.swapaxes(samples, 0, 1))
+            return rollout_pallas(pk, frame_tiles(h), a, inc, act, dtype=dtype, block=block)[..., : O.DIM]
 
     def batch(state, samples):
-        a, inc = action_tiles(model.spec, jnp.swapaxes(samples, 0, 1))
         f_model = model.spec.history  # the state's history may keep more observations than the model sees
-        out = run(pk, frame_tiles(state.history[-f_model:]), a, inc, act, dtype=dtype)[..., : O.DIM]
+        out = run(state.history[-f_model:], samples)
         seq = jnp.concatenate([jnp.broadcast_to(state.history, (out.shape[1],) + state.history.shape),
                                jnp.swapaxes(out, 0, 1)], 1)  # (P, F + H, 18)
         f, horizon = state.history.shape[0], samples.shape[1]
