@@ -67,7 +67,8 @@ def main(argv=None) -> dict:
             if d:
                 key = f"zero-shot {name + ' ' if name else ''}{clock}"
                 sp, rt = np.array([r["mean_speed_const"] for r in d]), np.array([r["return"] for r in d])
-                res[key] = {"seeds": len(d), "speed": sp.tolist(), "return": rt.tolist(), "falls": sum(r["fell"] for r in d)}
+                res[key] = {"prior": name, "clock": clock, "seeds": len(d), "speed": sp.tolist(), "return": rt.tolist(),
+                            "falls": sum(r["fell"] for r in d)}
                 lines.append(f"| zero-shot{', ' + name if name else ''}, {clock} clock | {len(d)} | 1 | "
                              f"{sp.mean():.3f} +- {sp.std():.3f} | {res[key]['falls']} | {rt.mean():.3f} (ep. 1) | - |")
     runs = {}
@@ -87,7 +88,8 @@ def main(argv=None) -> dict:
     a.out.mkdir(parents=True, exist_ok=True)
     results.write_json(a.out / "transfer.json", res)
     results.write_text(a.out / "transfer.md", "\n".join(lines) + "\n")
-    zero_shot = {k[len("zero-shot "):]: v["speed"] for k, v in res.items() if k.startswith("zero-shot ")}
+    zero_shot = {f"{v['prior'] + ', ' if v['prior'] else ''}{v['clock']}": v["speed"]
+                 for k, v in res.items() if k.startswith("zero-shot ")}
     plots.plot_transfer(a.out / "transfer.png", [r["mean_speed_const"] for r in scratch],
                         {n: r["speed"] for n, r in runs.items()}, zero_shot, SPEED)
     print("\n".join(lines))
