@@ -42,11 +42,11 @@ def _reference(model, mp, state, samples):
     return jax.vmap(lambda a: jax.lax.scan(lambda s, x: (step(s, x),) * 2, state, a)[1])(samples)
 
 
-@pytest.mark.parametrize("kernel, block", [("scan", 16), ("pallas", 16), ("pallas", 32)])
-def test_fused_rollout_equals_the_model_step(problem, kernel, block):
+@pytest.mark.parametrize("kernel, block, unroll", [("scan", 16, 1), ("scan", 16, 5), ("pallas", 16, 1), ("pallas", 32, 1)])
+def test_fused_rollout_equals_the_model_step(problem, kernel, block, unroll):
     model, mp, state, samples, _ = problem
     ref = _reference(model, mp, state, samples)
-    out = jax.jit(fused.model_rollout(model, mp, kernel, block=block))(state, samples)
+    out = jax.jit(fused.model_rollout(model, mp, kernel, block=block, unroll=unroll))(state, samples)
     assert out.history.shape == ref.history.shape == (P, H, 4, O.DIM)
     np.testing.assert_array_equal(out.t, ref.t)
     np.testing.assert_allclose(out.history, ref.history, atol=1e-4, rtol=0)

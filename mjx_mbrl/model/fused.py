@@ -147,7 +147,7 @@ def fold(mp, dtype=jnp.float32) -> Folded:
                   d1["bias"] * mp.norm.y_std + mp.norm.y_mean)
 
 
-def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32):
+def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32, unroll: int = 1):
     """The XLA rollout for CPUs (issue 29 item 6): history0 (F, 18), samples (P, H, A) -> the new
     observations (H, P, 18). What `Dynamics.step` computes, with the model's input row itself as
     the loop's carry: each step is one product per layer and one elementwise pass that writes the
@@ -183,7 +183,7 @@ def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.f
     h = jnp.broadcast_to(history0, (p,) + history0.shape)
     x0 = row(frame(h), h[..., O.YAW], samples[:, 0])
     nexts = jnp.swapaxes(jnp.concatenate([samples[:, 1:], samples[:, -1:]], 1), 0, 1)  # the last is unused
-    return rollout(step, (x0, h[:, -1]), nexts, lambda s, a: s[1])[1]
+    return rollout(step, (x0, h[:, -1]), nexts, lambda s, a: s[1], unroll)[1]
 
 
 def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
@@ -235,10 +235,11 @@ def _triton_params(num_warps: int):
     return plt.CompilerParams(num_warps=num_warps, num_stages=1)
 
 
-def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 16):
+def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 16, unroll: int = 1):
     """A batched rollout for `cem.CEM(..., rollout=...)`: (ModelState, samples (P, H, A)) -> the
     model states after each step, leaves (P, H, ...), as `Dynamics.step` would give them (the
-    state: anything with .history (F, 18) and .t, such as controllers.ModelState)."""
+    state: anything with .history (F, 18) and .t, such as controllers.ModelState). `unroll`: the
+    carried rollout's scan unrolling (kernel "scan")."""
     from mjx_mbrl.model.dynamics import _ACT
 
     why = supports(model)
@@ -247,7 +248,7 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
     act = _ACT[model.activation]
     if kernel == "scan":
         fd = fold(mp, dtype)
-        run = lambda h, samples: rollout_carried(fd, model.spec, h, samples, act, dtype)
+        run = lambda h, samples: rollout_carried(fd, model.spec, h, samples, act, dtype, unroll)
     else:
         pk = pack(model, mp, dtype)
 

@@ -41,7 +41,8 @@ def model_controller(cfg: Config, model, params, low, high) -> Controller:
     batch = None
     if cfg.cem.rollout == "fused":
         kernel = "pallas" if jax.default_backend() == "gpu" else "scan"
-        batch = fused.model_rollout(model, params, kernel, jnp.dtype(cfg.cem.fused_dtype), cfg.cem.fused_block)
+        batch = fused.model_rollout(model, params, kernel, jnp.dtype(cfg.cem.fused_dtype), cfg.cem.fused_block,
+                                    cfg.cem.unroll)
     d = cfg.model.obs_delay  # the observation history shows step t - d: mpc.episode catches it up
     return Controller(observe=lambda rs: ModelState(rs.history, rs.t - d),
                       planner=CEM(cfg.cem, step, task_reward(cfg), low, high, batch), delay=d)
