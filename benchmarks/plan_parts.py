@@ -1,75 +1,92 @@
-"""Where one CEM plan's time goes (issue 15), each part timed alone at the paper's sizes (5
-iterations x 400 samples x 75 steps, MLP 100 -> 256 tanh -> 14): the whole plan, the MLP chain alone
-(375 dependent steps of a (400, 100) batch), the sampling noise (5 x 75 x 400 x 12 normals; the
-PRNG bits and the normal transform apart), the task reward alone. Median (min) of 15 runs.
+"""Where one CEM plan's time goes (issues 15 and 29), each part beside the plan's MLP chain in one
+process, the parts timed in turn within each repeat (so that a machine whose speed drifts, as this
+project's 2-core CPUs do, slows every part alike): the whole plan on the XLA path and on the
+fused path (off a GPU: the carried rollout), each at scan unroll 1 and 5; the chain alone
+(iterations x horizon dependent steps of the model's network on a (population, inputs) batch, as
+`bench plan` times it); the sampling noise; the iterations' rollouts alone, XLA and carried.
+Median over the repeats, and the ratio to the chain.
 
-    python benchmarks/plan_parts.py
+    python benchmarks/plan_parts.py [--preset paper] [--repeats 20]
 """
 
+import argparse
+import statistics
 import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from mjx_mbrl.plan import cem, controllers
-from mjx_mbrl.core import tasks
-from mjx_mbrl.sim import tg
-from mjx_mbrl.model import dynamics as D
 from mjx_mbrl.core import obs as O
-from mjx_mbrl.core.config import Config
-
-
-def timeit(f, *args, n=15):
-    f = jax.jit(f)
-    for _ in range(2):
-        jax.block_until_ready(f(*args))
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        jax.block_until_ready(f(*args))
-        ts.append(time.perf_counter() - t)
-    return f"{1e3 * np.median(ts):7.1f} ms (min {1e3 * min(ts):.1f})"
+from mjx_mbrl.core.config import preset
+from mjx_mbrl.core.rollout import rollout
+from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import fused
+from mjx_mbrl.plan import cem, controllers
+from mjx_mbrl.sim import tg
 
 
 def main():
-    cfg = Config.paper().validate()
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--preset", default="paper")
+    p.add_argument("--repeats", type=int, default=20)
+    a = p.parse_args()
+    cfg = preset(a.preset).validate()
     c = cfg.cem
     model = D.build(cfg)
     mp = model.init(jax.random.PRNGKey(0))
-    ctrl = controllers.model_controller(cfg, model, mp, *tg.action_bounds(cfg.robot))
+    low, high = tg.action_bounds(cfg.robot)
     start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (c.horizon, 1))
-    knobs, planner = cem.knobs(c), ctrl.planner
+    knobs = cem.knobs(c)
+    samples = jnp.clip(mean + 0.1 * jax.random.normal(jax.random.PRNGKey(2), (c.population,) + mean.shape), low, high)
+
+    def plan(overrides):
+        planner = controllers.model_controller(cfg.override(overrides).validate(), model, mp, low, high).planner
+        return lambda k: planner.plan(planner.init(mean, k), start, knobs)[1].mean
+
+    def chain(k):
+        x = jax.random.normal(k, (c.population, model.in_dim))
+        body = lambda x, _: (x.at[:, : model.spec.delta_dim].add(1e-3 * model.apply_net(mp.net, x)), None)
+        return jax.lax.scan(body, x, None, length=c.iterations * c.horizon)[0]
+
+    def noise(k):
+        keys = jax.random.split(k, c.iterations)
+        return jax.vmap(lambda kk: cem.correlated_noise(kk, (c.population,) + mean.shape, knobs.gamma))(keys)
+
+    step = controllers.model_controller(cfg, model, mp, low, high).planner.step
+    fd = fused.fold(mp)
+
+    def iterations(roll):  # the plan's rollouts alone: one per iteration, each feeding the next
+        def body(s, _):
+            return s + 1e-6 * roll(s).sum(), None
+        return lambda k: jax.lax.scan(body, samples, None, length=c.iterations)[0]
+
+    xla_roll = jax.vmap(lambda acts: rollout(step, start, acts, lambda s, _: s.history[-1, 0])[1])
+    parts = {
+        "plan, xla": plan([]), "plan, xla, unroll 5": plan(["cem.unroll=5"]),
+        "plan, fused": plan(["cem.rollout=fused"]),
+        "plan, fused, unroll 5": plan(["cem.rollout=fused", "cem.unroll=5"]),
+        "MLP chain alone": chain, "sampling noise": noise,
+        "rollouts, xla": iterations(xla_roll),
+        "rollouts, carried": iterations(lambda s: fused.rollout_carried(fd, model.spec, start.history, s, jnp.tanh)[..., 0]),
+        "rollouts, carried, unroll 5": iterations(
+            lambda s: fused.rollout_carried(fd, model.spec, start.history, s, jnp.tanh, unroll=5)[..., 0]),
+    }
     key = jax.random.PRNGKey(1)
-    print(f"device: {jax.devices()[0].device_kind}")
-    print("whole plan               ", timeit(lambda k: planner.plan(planner.init(mean, k), start, knobs)[1].mean, key))
-
-    steps = c.iterations * c.horizon
-    x = jax.random.normal(key, (c.population, 100))
-    w1, w2 = 0.1 * jax.random.normal(key, (100, 256)), 0.1 * jax.random.normal(key, (256, 14))
-
-    def chain(act):
-        def body(h, _):
-            return h.at[:, :14].add(0.01 * (act(h @ w1) @ w2)), None
-        return lambda x: jax.lax.scan(body, x, None, length=steps)[0]
-
-    print("MLP chain, tanh          ", timeit(chain(jnp.tanh), x))
-    print("MLP chain, no activation ", timeit(chain(lambda h: h), x))
-    shape = (c.iterations, c.horizon, c.population, 12)
-    print("noise: normals           ", timeit(lambda k: jax.random.normal(k, shape), key))
-    print("noise: PRNG bits only    ", timeit(lambda k: jax.random.bits(k, shape), key))
-    u = jnp.linspace(-0.99, 0.99, int(np.prod(shape))).reshape(shape)
-    print("noise: erf_inv only      ", timeit(jax.lax.erf_inv, u))
-    h, a = jnp.zeros((c.population, cfg.robot.history, O.DIM)), jnp.zeros((c.population, 12))
-
-    def rewards(h):
-        def body(h, _):
-            r = jax.vmap(lambda hh, aa: tasks.reward(hh, aa, 0.1, cfg.task, cfg.robot.control_dt)[0])(h, a)
-            return h + 1e-6 * r[:, None, None], None
-        return jax.lax.scan(body, h, None, length=steps)[0]
-
-    print("task reward              ", timeit(rewards, h))
+    compiled = {n: jax.jit(f).lower(key).compile() for n, f in parts.items()}
+    times = {n: [] for n in parts}
+    for _ in range(a.repeats):
+        for n, f in compiled.items():
+            jax.block_until_ready(f(key))
+            t0 = time.perf_counter()
+            jax.block_until_ready(f(key))
+            times[n].append(time.perf_counter() - t0)
+    med = {n: statistics.median(t) for n, t in times.items()}
+    print(f"{a.preset}: {c.iterations} x {c.population} x {c.horizon}, hidden {cfg.model.hidden}, "
+          f"{jax.devices()[0].device_kind}, median of {a.repeats}")
+    print("| part | ms | x the chain |\n| --- | ---: | ---: |")
+    for n, m in med.items():
+        print(f"| {n} | {1e3 * m:.1f} | {m / med['MLP chain alone']:.2f} |")
 
 
 if __name__ == "__main__":
