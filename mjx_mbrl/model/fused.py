@@ -7,7 +7,7 @@ the model is re-laid out once per plan (`pack`) so that one step is six small ma
 fixed-width tiles, and the whole H-step loop runs inside one Pallas kernel per block of samples
 (`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). Off a GPU,
 `rollout_carried` runs the same arithmetic in the package's one rollout primitive (XLA) with the
-model's input row as the loop's carry, so that a step is a few kernels (issue 29 item 6).
+model's input row as the loop's carry (issue 29 item 6).
 
 The packed step computes exactly what `Dynamics.step` computes for `MinitaurSpec`, rearranged:
 - the normaliser is folded into the weights (x -> (x - m) / s, y -> m + s y);
@@ -150,10 +150,11 @@ def fold(mp, dtype=jnp.float32) -> Folded:
 def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32, unroll: int = 1):
     """The XLA rollout for CPUs (issue 29 item 6): history0 (F, 18), samples (P, H, A) -> the new
     observations (H, P, 18). What `Dynamics.step` computes, with the model's input row itself as
-    the loop's carry: each step is one product per layer and one elementwise pass that writes the
-    next row (the frames shifted, the new frame's sin and cos, the yaws relative to the newest, the
-    next clipped action), a handful of kernels where the reference's step has a dozen (on a CPU the
-    per-kernel cost, not the arithmetic, is what the reference spends beyond the MLP's own)."""
+    the loop's carry: each step is one product per layer on that flat row and the passes that
+    write the next row (the frames shifted, the new frame's sin and cos, the yaws relative to the
+    newest, the next clipped action), instead of rebuilding every frame's features from the (P, F,
+    18) history; measured ~10 % faster than the reference rollout on a 2-core CPU
+    (benchmarks/plan_parts.py)."""
     f = history0.shape[0]
     p = samples.shape[0]
     dot = _dot(dtype)
