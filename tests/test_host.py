@@ -5,11 +5,12 @@ planner sweep over every sweepable field of the table (fields.FIELDS) writes its
 import json
 import struct
 
+import jax.numpy as jnp
 import pytest
 import damage
 
 from mjx_mbrl.cli import main as cli
-from mjx_mbrl.run import fields
+from mjx_mbrl.run import fields, host
 
 
 def read_events(folder):
@@ -87,36 +88,29 @@ def test_bench_protocol_times_the_train_protocol_itself(smoke_run, tmp_path):
     assert not (tmp_path / "bp").exists()
 
 
-class _Counting:
+class _Counting(host.Job):
     """A toy job for the loop alone: state = a counter array, step i adds i + 1 and returns one row;
     each step records which checkpoints were complete when it began, and step `fail` raises."""
 
-    def __new__(cls, cfg, n, fail=None):
-        import jax.numpy as jnp
+    kind, labels, ident = "model", [{"seed": 0}], {}
 
-        from mjx_mbrl.run import host
+    def __init__(self, cfg, n, ckpt, fail=None):
+        self.cfg, self.steps, self.ckpt, self.fail, self.seen = cfg, [f"s{i}" for i in range(n)], ckpt, fail, []
 
-        class Counting(host.Job):
-            kind, labels, ident = "model", [{"seed": 0}], {}
+    def init(self):
+        return {"n": jnp.zeros(3)}
 
-            def __init__(self):
-                self.cfg, self.steps, self.seen, self.ckpt = cfg, [f"s{i}" for i in range(n)], [], None
+    def template(self, done, meta):
+        return {"n": jnp.zeros(3)}
 
-            def init(self):
-                return {"n": jnp.zeros(3)}
+    def step(self, i, state, emit):
+        from mjx_mbrl.io import checkpoint
 
-            def template(self, done, meta):
-                return {"n": jnp.zeros(3)}
-
-            def step(self, i, state, emit):
-                from mjx_mbrl.io import checkpoint
-
-                self.seen.append(checkpoint.latest_step(self.ckpt))
-                if i == fail:
-                    raise RuntimeError("step failed")
-                n = state["n"] + (i + 1)
-                return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
-        return Counting()
+        self.seen.append(checkpoint.latest_step(self.ckpt))
+        if i == self.fail:
+            raise RuntimeError("step failed")
+        n = state["n"] + (i + 1)
+        return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
 
 
 def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch):
@@ -130,14 +124,12 @@ def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch)
 
     from mjx_mbrl.core.config import Config
     from mjx_mbrl.io import checkpoint
-    from mjx_mbrl.run import host
 
     real = checkpoint.save
     monkeypatch.setattr(checkpoint, "save", lambda *a, **kw: (time.sleep(0.3), real(*a, **kw)))
     cfg = Config.smoke()
     out = tmp_path / "run"
-    job = _Counting(cfg, 4)
-    job.ckpt = out / "checkpoints"
+    job = _Counting(cfg, 4, out / "checkpoints")
     calls = []
 
     def on_saved(k):
@@ -152,8 +144,7 @@ def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch)
     assert [r["total"] for r in res.rows] == [1.0, 3.0, 6.0, 10.0]
 
     out2 = tmp_path / "failed"
-    job = _Counting(cfg, 4, fail=2)
-    job.ckpt = out2 / "checkpoints"
+    job = _Counting(cfg, 4, out2 / "checkpoints", fail=2)
     with pytest.raises(RuntimeError, match="step failed"):
         host.run(job, host.Options(out2, progress=False, video=False))
     assert checkpoint.steps(job.ckpt) == [1, 2]

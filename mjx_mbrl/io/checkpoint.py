@@ -124,18 +124,22 @@ def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = No
 
 
 class Saver:
-    """`save` in a background thread, one step at a time, so that the caller's next step runs
-    while this one is written (issue 29: host I/O off the critical path). The arrays are read in
-    that thread; jax arrays are immutable and nothing here donates them, so the caller may go on.
-    `wait` blocks until the step is complete (committed: `latest_step` sees it) and raises what
-    the write raised. One process only: a multi-process save is collective and stays in line."""
+    """`save`, one step at a time; with `background` in a thread, so that the caller's next step
+    runs while this one is written (issue 29: host I/O off the critical path). The arrays are read
+    in that thread; jax arrays are immutable and nothing here donates them, so the caller may go
+    on. `wait` blocks until the step is complete (committed: `latest_step` sees it) and raises what
+    the write raised. In the background for one process only: a multi-process save is collective."""
 
-    def __init__(self):
+    def __init__(self, background: bool = True):
+        self.background = background
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
 
     def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None) -> None:
         self.wait()
+        if not self.background:
+            save(directory, step, tree, cfg, meta)
+            return
 
         def write():
             try:

@@ -153,7 +153,7 @@ def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.f
     the loop's carry: each step is one product per layer on that flat row and the passes that
     write the next row (the frames shifted, the new frame's sin and cos, the yaws relative to the
     newest, the next clipped action), instead of rebuilding every frame's features from the (P, F,
-    18) history; measured ~10 % faster than the reference rollout on a 2-core CPU
+    18) history; measured 9-18 % faster than the reference rollout on a 2-core CPU
     (benchmarks/plan_parts.py)."""
     f = history0.shape[0]
     p = samples.shape[0]
@@ -182,7 +182,7 @@ def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.f
         return row(jnp.concatenate([frames[:, 1:], frame(new)[:, None]], 1), yaws, a_next), new
 
     h = jnp.broadcast_to(history0, (p,) + history0.shape)
-    x0 = row(frame(h), h[..., O.YAW], samples[:, 0])
+    x0 = jax.vmap(spec.features)(h, samples[:, 0])
     nexts = jnp.swapaxes(jnp.concatenate([samples[:, 1:], samples[:, -1:]], 1), 0, 1)  # the last is unused
     return rollout(step, (x0, h[:, -1]), nexts, lambda s, a: s[1], unroll)[1]
 

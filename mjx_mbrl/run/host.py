@@ -162,20 +162,19 @@ def _run(job: Job, opts: Options) -> Result:
     # one process: a step's checkpoint is written while the next step runs; its rows go to
     # metrics.jsonl (and on_saved is called) once it is complete, so the file runs ahead of the
     # newest checkpoint by no more than emit's rows. Several processes save in line (collective).
-    saver = checkpoint.Saver() if opts.background_saves and jax.process_count() == 1 else None
-    pending: list = []  # [(steps done, its rows)] being written, not yet complete
+    saver = checkpoint.Saver(opts.background_saves and jax.process_count() == 1)
+    pending: tuple | None = None  # (steps done, its rows) of the checkpoint being written
 
     def committed() -> None:
-        done = pending[:]
-        pending.clear()  # a failed write drops its rows: the checkpoint's rows are the truth
-        if saver is not None:
-            saver.wait()
-        for step_done, new in done:
+        nonlocal pending
+        done, pending = pending, None  # a failed write drops its rows: the checkpoint's rows are the truth
+        saver.wait()
+        if done is not None:
             results.write_jsonl(out / "metrics.jsonl", rows)
             if board:
-                board.add(new)
+                board.add(done[1])
             if opts.on_saved is not None:
-                opts.on_saved(step_done)
+                opts.on_saved(done[0])
 
     try:
         for i in range(start, len(job.steps)):
@@ -187,12 +186,9 @@ def _run(job: Job, opts: Options) -> Result:
             committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
             meta = _meta(job, i + 1, rows, state, job.batch_meta())
-            if saver is not None:
-                saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta)
-            else:
-                checkpoint.save(ckpt, i + 1, job.stored(state), job.cfg, meta)
-            pending.append((i + 1, new))
-            if saver is None:
+            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta)
+            pending = (i + 1, new)
+            if not saver.background:
                 committed()
             timings.append({"step": job.steps[i], "run_s": t1 - t0, "io_s": time.perf_counter() - t1})
             bar.set_postfix_str(f"{t1 - t0:.0f}s {note}".strip())
@@ -202,7 +198,7 @@ def _run(job: Job, opts: Options) -> Result:
         if timings:
             timings[-1]["io_s"] += time.perf_counter() - t2
     finally:
-        if pending:  # a step failed or was interrupted: the one before it is still kept
+        if pending is not None:  # a step failed or was interrupted: the one before it is still kept
             try:
                 committed()
             except Exception:
