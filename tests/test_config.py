@@ -75,6 +75,7 @@ def test_bad_value_is_refused_before_any_compile(tmp_path, monkeypatch, capsys):
 
 
 @pytest.mark.parametrize("args, name", [(["bench", "step", "--envs", "0"], "--envs"),
+                                        (["bench", "train", "--dtype", "f16"], "--dtype"),
                                         (["demo", "--seconds", "-1"], "--seconds"),
                                         (["train", "--preset", "huge"], "--preset"),
                                         (["baseline", "--algo", "ppo"], "--steps")])

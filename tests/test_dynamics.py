@@ -105,6 +105,34 @@ def test_multi_step_loss_matches_float64_numpy(minitaur_model, n):
     np.testing.assert_allclose(float(got32), want, rtol=2e-3)
 
 
+def test_unrolled_and_bfloat16_losses_against_float64(minitaur_model):
+    """model.loss_unroll: the same sums as the plain recursion (float64, numpy's value); model
+    train_dtype=bfloat16: the loss within a few bfloat16 roundings (2^-8 each) of float64 and
+    further from it than float32's, so the products really are bfloat16; and `train` multiplies in
+    bfloat16 exactly when asked to."""
+    model = minitaur_model
+    rng = np.random.default_rng(7)
+    hist0, actions, traj = random_data(rng, 4, 20)
+    mp = model.init(jax.random.PRNGKey(7))
+    want = np_multi_step(mp.net, mp.norm, hist0, actions, traj, model.spec)
+    with jax.enable_x64(True):
+        mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
+        got = D.multi_step_loss(model, mp64, *(jnp.asarray(x) for x in (hist0, actions, traj)), unroll=4)
+        np.testing.assert_allclose(float(got), want, rtol=1e-10)
+    data = [jnp.asarray(x, jnp.float32) for x in (hist0, actions, traj)]
+    err32 = abs(float(D.multi_step_loss(model, mp, *data)) - want)
+    err16 = abs(float(D.multi_step_loss(dataclasses.replace(model, dtype="bfloat16"), mp, *data)) - want)
+    assert err32 < err16 < 4 * 2.0**-8 * want
+    buf = linear_buffer(rng, 6, 40)
+    plain = D.Dynamics(D.PlainSpec(obs_dim=4, act_dim=2), hidden=(8,))
+    for dtype in ("float32", "bfloat16"):
+        mcfg = ModelConfig(hidden=(8,), multi_step=3, batch_size=8, epochs=1, steps_per_epoch=2, val_windows=8,
+                           train_dtype=dtype)
+        state = D.init_train_state(plain, mcfg, jax.random.PRNGKey(0))
+        jaxpr = str(jax.make_jaxpr(lambda s: D.train(plain, mcfg, s, buf, jax.random.PRNGKey(1), 3))(state))
+        assert ("bf16" in jaxpr) == (dtype == "bfloat16")
+
+
 def test_multi_step_gradient_flows_through_recursion(minitaur_model):
     """The gradient of the last term alone reaches the weights through the predicted history: it
     differs from the gradient with the recursion cut (stop_gradient on the fed-back states)."""

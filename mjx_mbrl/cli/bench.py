@@ -56,36 +56,59 @@ def print_table(rows: list[dict], as_json: bool) -> None:
               f"per control step")
 
 
-def bench_train(cfg: Config, n: int, batch: int, updates: int = 50, repeats: int = 3) -> dict:
-    """Multi-step-loss training throughput: Adam updates on n-step windows drawn from a buffer of
-    random data the size of the paper protocol (36 episodes of 1250 steps)."""
+def bench_train(cfg: Config, variants: list[dict], seeds: int = 1, updates: int = 50, epochs: int = 1,
+                repeats: int = 3, trace=None) -> list[dict]:
+    """Multi-step-loss training throughput: training phases of `epochs` x `updates` Adam updates
+    (the normaliser fit and each epoch's validation pass included) on n-step windows drawn from a
+    buffer of random data the size of the paper protocol (36 episodes of 1250 steps), `seeds`
+    models vmapped (each with its own buffer), as the learning loop trains them. `variants`: dicts
+    of model config fields (e.g. multi_step, batch_size, train_dtype, loss_unroll), each compiled
+    first, then timed in interleaved rounds (best of `repeats`). `trace`: a folder for one
+    jax.profiler trace of the first variant's phase."""
+    import dataclasses
+
     from mjx_mbrl.model import buffer as B
     from mjx_mbrl.model import dynamics as D
-    from mjx_mbrl.core.config import ModelConfig
 
-    mcfg = ModelConfig(**{**cfg.model.__dict__, "multi_step": n, "batch_size": batch, "epochs": 1,
-                          "steps_per_epoch": updates})
-    model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
     key = jax.random.PRNGKey(0)
     steps = cfg.episode_steps
-    buf = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, O.DIM)), actions=jax.random.normal(key, (36, steps, 12)),
+    one = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, O.DIM)), actions=jax.random.normal(key, (36, steps, 12)),
                    length=jnp.full((36,), steps, jnp.int32), count=jnp.array(36, jnp.int32))
-    state = D.init_train_state(model, mcfg, key)
-    run = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, n)[0].params.net)
-    t0 = time.perf_counter()
-    compiled = run.lower(state, buf, key).compile()
-    compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(state, buf, key))
-    times = []
-    for r in range(repeats):
+    buf = jax.tree.map(lambda x: jnp.array(jnp.broadcast_to(x, (seeds,) + x.shape)), one)
+    keys = jax.random.split(key, seeds)
+    runs = []
+    for v in variants:
+        mcfg = dataclasses.replace(cfg.model, **{**v, "epochs": epochs, "steps_per_epoch": updates})
+        model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
+        state = jax.vmap(lambda k: D.init_train_state(model, mcfg, k))(keys)
+        fn = jax.jit(jax.vmap(lambda s, b, k, model=model, mcfg=mcfg:
+                              D.train(model, mcfg, s, b, k, mcfg.multi_step)[0].params.net))
         t0 = time.perf_counter()
-        jax.block_until_ready(compiled(state, buf, jax.random.fold_in(key, r)))
-        times.append(time.perf_counter() - t0)
-    best = min(times)
-    return {"bench": "train", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
-            "multi_step": n, "batch": batch, "hidden": list(mcfg.hidden), "updates": updates,
-            "compile_s": round(compile_s, 2), "run_s": round(best, 4),
-            "windows_per_s": round(updates * batch / best), "updates_per_s": round(updates / best, 1)}
+        compiled = fn.lower(state, buf, keys).compile()
+        compile_s = time.perf_counter() - t0
+        jax.block_until_ready(compiled(state, buf, keys))  # warm-up
+        runs.append((v, mcfg, compiled, state, compile_s, []))
+    if trace is not None:
+        _, _, compiled, state, _, _ = runs[0]
+        with jax.profiler.trace(str(trace)):
+            jax.block_until_ready(compiled(state, buf, keys))
+    for r in range(repeats):
+        ks = jax.vmap(lambda k: jax.random.fold_in(k, r + 1))(keys)
+        for _, _, compiled, state, _, times in runs:
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(state, buf, ks))
+            times.append(time.perf_counter() - t0)
+    rows = []
+    for v, mcfg, _, _, compile_s, times in runs:
+        best = min(times)
+        n = epochs * updates
+        rows.append({"bench": "train", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+                     "seeds": seeds, "multi_step": mcfg.multi_step, "batch": mcfg.batch_size, "hidden": list(mcfg.hidden),
+                     "train_dtype": mcfg.train_dtype, "loss_unroll": mcfg.loss_unroll, "epochs": epochs,
+                     "updates": n, "compile_s": round(compile_s, 2), "run_s": round(best, 4),
+                     "windows_per_s": round(seeds * n * mcfg.batch_size / best),
+                     "updates_per_s": round(n / best, 1)})
+    return rows
 
 
 def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -> dict:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from mjx_mbrl.io.checkpoint import CheckpointError
-from mjx_mbrl.core.config import PRESETS, ConfigError
+from mjx_mbrl.core.config import PRESETS, TRAIN_DTYPES, ConfigError
 from mjx_mbrl.run.fields import fields_help
 
 
@@ -21,12 +21,14 @@ def _int_list(text: str) -> list[int]:
     return values
 
 
-def _rollout_list(text: str) -> list[str]:
-    values = [v for v in text.split(",") if v]
-    bad = [v for v in values if v not in ("xla", "fused", "fused-bf16")]
-    if not values or bad:
-        raise argparse.ArgumentTypeError(f"expected some of xla,fused,fused-bf16, got {text!r}")
-    return values
+def _choice_list(*known: str):
+    """An argparse type: a comma-separated list of some of `known`."""
+    def parse(text: str) -> list[str]:
+        values = [v for v in text.split(",") if v]
+        if not values or any(v not in known for v in values):
+            raise argparse.ArgumentTypeError(f"expected some of {','.join(known)}, got {text!r}")
+        return values
+    return parse
 
 
 def _positive_float(text: str) -> float:
@@ -272,7 +274,18 @@ def _bench_args(sub) -> None:
                     "protocol (36 x 1250 steps); the validation pass of each epoch is included.")
     bt.add_argument("--multi-step", type=_int_list, default=[20], help="n values (default: 20)")
     bt.add_argument("--batch", type=_int_list, default=[256], help="batch sizes (default: 256)")
-    bt.add_argument("--updates", type=int, default=50, help="updates per timed run (default: 50)")
+    bt.add_argument("--updates", type=int, default=50, help="updates per epoch (default: 50)")
+    bt.add_argument("--epochs", type=int, default=1,
+                    help="epochs per timed phase, each with its validation pass (default: 1; the paper's "
+                         "round: --epochs 20 --updates 100)")
+    bt.add_argument("--seeds", type=_int_list, default=[1], help="models trained vmapped, each on its own "
+                    "buffer, as the learning loop does (default: 1)")
+    bt.add_argument("--dtype", type=_choice_list(*TRAIN_DTYPES), default=["float32"],
+                    help="model.train_dtype values: float32, bfloat16 (default: float32)")
+    bt.add_argument("--unroll", type=_int_list, default=[1], help="model.loss_unroll values (default: 1)")
+    bt.add_argument("--repeats", type=int, default=3, help="timed runs of each setting, interleaved (default: 3)")
+    bt.add_argument("--trace", type=Path, default=None, metavar="DIR",
+                    help="write a jax.profiler trace of the first setting at the first --seeds to DIR")
     _bench_config_args(bt)
     bt.add_argument("--json", action="store_true", help="print one JSON object per setting")
     bp = bsub.add_parser(
@@ -285,7 +298,7 @@ def _bench_args(sub) -> None:
     bp.add_argument("--repeats", type=int, default=30, help="timed runs (default: 30)")
     _bench_config_args(bp)
     bp.add_argument("--unroll", type=_int_list, default=[1], help="scan unroll values to try (default: 1)")
-    bp.add_argument("--rollout", type=_rollout_list, default=["xla", "fused"],
+    bp.add_argument("--rollout", type=_choice_list("xla", "fused", "fused-bf16"), default=["xla", "fused"],
                     help="planner rollouts to time side by side: xla, fused, fused-bf16 "
                          "(fused with bfloat16 products) (default: xla,fused)")
     bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
@@ -605,15 +618,23 @@ def _bench(args) -> int:
                   f"on {row['device']}")
         return 0
     if args.what == "train":
-        if args.updates < 1:
-            print("mjx-mbrl: --updates must be positive", file=sys.stderr)
+        if min(args.updates, args.epochs, args.repeats) < 1:
+            print("mjx-mbrl: --updates, --epochs and --repeats must be positive", file=sys.stderr)
             return 2
-        for n in args.multi_step:
-            for b in args.batch:
-                row = bench_train(cfg, n, b, args.updates)
+        import dataclasses
+
+        variants = [{"multi_step": n, "batch_size": b, "train_dtype": d, "loss_unroll": u}
+                    for n in args.multi_step for b in args.batch for d in args.dtype for u in args.unroll]
+        for v in variants:  # each variant's model section checked before anything compiles
+            cfg.replace(model=dataclasses.replace(cfg.model, **v)).validate()
+        for i, seeds in enumerate(args.seeds):
+            trace = args.trace / f"seeds{seeds}" if args.trace is not None and i == 0 else None
+            for row in bench_train(cfg, variants, seeds, args.updates, args.epochs, args.repeats, trace):
                 print(_dumps(row) if args.json else
-                      f"n={n} batch={b}: {row['windows_per_s']:,} windows/s ({row['updates_per_s']} updates/s, "
-                      f"compile {row['compile_s']} s) on {row['device']}")
+                      f"{seeds} model(s), n={row['multi_step']} batch={row['batch']} {row['train_dtype']} "
+                      f"unroll={row['loss_unroll']}: {row['run_s']} s for {row['updates']} updates "
+                      f"({row['updates_per_s']} updates/s, {row['windows_per_s']:,} windows/s, compile "
+                      f"{row['compile_s']} s) on {row['device']}", flush=True)
         return 0
     if args.steps < 1:
         print("mjx-mbrl: --steps must be positive", file=sys.stderr)

@@ -145,8 +145,16 @@ class ModelConfig:
     # members of an ensemble (PETS-style), each trained from its own initialisation on its own
     # minibatch draws; the planner plans through their mean prediction. 1: one network (the paper)
     ensemble: int = 1
+    # number type of the network's matrix products in the training losses (issue 29): "bfloat16"
+    # multiplies bfloat16 inputs and weights with float32 accumulation (weights, optimiser, the
+    # validation loss that picks the best epoch and the planner stay float32)
+    train_dtype: str = "float32"
+    # steps of the multi-step loss's recursion per loop iteration (scan unroll); the same sums
+    loss_unroll: int = 1
 
     def check(self) -> None:
+        if self.train_dtype not in TRAIN_DTYPES:
+            raise ConfigError(f"model.train_dtype: unknown {self.train_dtype!r}; known: {', '.join(TRAIN_DTYPES)}")
         if self.finetune not in FINETUNE:
             raise ConfigError(f"model.finetune: unknown {self.finetune!r}; known: {', '.join(FINETUNE)}")
         if not 0.0 < self.prior_weight <= 1.0:
@@ -158,7 +166,7 @@ class ModelConfig:
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"model.activation: unknown {self.activation!r}; known: {', '.join(ACTIVATIONS)}")
         for name in ("multi_step", "learning_rate", "batch_size", "epochs", "steps_per_epoch", "val_every",
-                     "val_windows", "grad_clip", "ensemble"):
+                     "val_windows", "grad_clip", "ensemble", "loss_unroll"):
             _positive(f"model.{name}", getattr(self, name))
 
 
@@ -466,6 +474,7 @@ class Config:
 
 
 ACTIVATIONS = ("tanh", "relu", "swish")
+TRAIN_DTYPES = ("float32", "bfloat16")
 FINETUNE = ("all", "last")
 MPC_MODES = ("ideal", "sync", "async")
 

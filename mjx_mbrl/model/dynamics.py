@@ -18,6 +18,7 @@ frame, and phases enter as sin/cos so that the wrap at 2 pi is smooth.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -110,12 +111,16 @@ class MLP(nn.Module):
     hidden: tuple[int, ...]
     out: int
     activation: str = "tanh"
+    dtype: str = "float32"  # "bfloat16": bfloat16 products, float32 accumulation and activations
 
     @nn.compact
     def __call__(self, x):
+        kw = {} if self.dtype == "float32" else {
+            "dtype": jnp.dtype(self.dtype),
+            "dot_general": functools.partial(jax.lax.dot_general, preferred_element_type=jnp.float32)}
         for h in self.hidden:
-            x = _ACT[self.activation](nn.Dense(h)(x))
-        return nn.Dense(self.out)(x)
+            x = _ACT[self.activation](nn.Dense(h, **kw)(x))
+        return nn.Dense(self.out, **kw)(x)
 
 
 @struct.dataclass
@@ -140,6 +145,7 @@ class Dynamics:
     hidden: tuple[int, ...] = (256,)
     activation: str = "tanh"
     ensemble: int = 1  # > 1: the network's weights carry a leading member axis; predictions are the mean
+    dtype: str = "float32"  # the network's products (MLP.dtype); training sets it from model.train_dtype
 
     @classmethod
     def from_config(cls, spec, mcfg: ModelConfig) -> "Dynamics":
@@ -152,7 +158,7 @@ class Dynamics:
 
     @property
     def net(self) -> MLP:
-        return MLP(self.hidden, self.spec.delta_dim, self.activation)
+        return MLP(self.hidden, self.spec.delta_dim, self.activation, self.dtype)
 
     @property
     def in_dim(self) -> int:
@@ -207,18 +213,18 @@ def single_step_loss(model: Dynamics, mp: ModelParams, history, action, next_obs
     return _masked_mean(jax.vmap(one)(history, action, next_obs), valid)
 
 
-def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None):
+def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None, unroll=1):
     """Eq. 2. hist0 (B, H, D) true history at t, actions (B, n, A), obs (B, n + 1, D) true
     observations t .. t + n. Each term compares the true difference s_{t+tau} - s_{t+tau-1} with
     the model's prediction from its own recursively predicted history; gradients flow through the
     whole recursion. `steps` (traced, <= n; default n) averages over the first `steps` terms only:
-    the rest is padding."""
+    the rest is padding. `unroll`: recursion steps per loop iteration (the same sums)."""
     def one(h0, acts, ob):
         def body(h, k):
             pred = model.delta_normalized(mp, h, acts[k])
             err = model.target_normalized(mp, ob[k], ob[k + 1]) - pred
             return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
-        _, errs = jax.lax.scan(body, h0, jnp.arange(acts.shape[0]))
+        _, errs = jax.lax.scan(body, h0, jnp.arange(acts.shape[0]), unroll=unroll)
         if steps is None:
             return jnp.mean(errs)
         return jnp.sum(jnp.where(jnp.arange(errs.shape[0]) < steps, errs, 0.0)) / steps
@@ -291,7 +297,8 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     inside windows padded to mcfg.multi_step so that one compile serves several n.
     `own_episodes` (traced; default all): how many of the newest episodes the run collected itself;
     the older ones' windows are drawn with weight mcfg.prior_weight. mcfg.finetune "last" keeps the
-    normaliser and every layer but the last.
+    normaliser and every layer but the last. mcfg.train_dtype sets the number type of the training
+    loss's products (the validation loss stays float32); mcfg.loss_unroll the loss recursion's unroll.
     An ensemble's members train alike, member k from its own weights with key split(key, members)[k]
     (its own minibatches and validation draw), each keeping its own best epoch; the metrics are
     their means.
@@ -315,13 +322,15 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m, weights)
 
     def val_loss(mp):
-        return multi_step_loss(model, mp, *val_batch, steps=m)
+        return multi_step_loss(model, mp, *val_batch, steps=m, unroll=mcfg.loss_unroll)
+
+    fit_model = dataclasses.replace(model, dtype=mcfg.train_dtype)
 
     def update(carry, k):
         net, opt_state = carry
         batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m, weights)
-        loss, grads = jax.value_and_grad(
-            lambda w: multi_step_loss(model, ModelParams(w, norm), *batch, steps=m))(net)
+        loss, grads = jax.value_and_grad(lambda w: multi_step_loss(
+            fit_model, ModelParams(w, norm), *batch, steps=m, unroll=mcfg.loss_unroll))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
         if last_only:
             upd = _last_layer_only(upd)
