@@ -60,6 +60,35 @@ def test_save_and_restore_every_array(tmp_path, cfg):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+def test_sliced_arrays_write_each_episode_once(tmp_path, cfg):
+    """A buffer-like array saved with `sliced`: step 2, with one slot changed since step 1, adds
+    exactly one slice file (the files are the distinct slots over both steps, counted with numpy);
+    each step restores to its own arrays exactly, its shape refusal still names the array, and the
+    step itself no longer holds the buffer's bytes."""
+    rng = np.random.default_rng(1)
+    obs = np.zeros((2, 5, 300, 6), np.float32)
+    obs[:, :2] = rng.normal(size=(2, 2, 300, 6))
+    t1 = {"buffer": {"obs": jnp.asarray(obs)}, "w": jnp.asarray(rng.normal(size=(2, 3)), jnp.float32)}
+    obs2 = obs.copy()
+    obs2[:, 2] = rng.normal(size=(2, 300, 6))
+    t2 = {"buffer": {"obs": jnp.asarray(obs2)}, "w": t1["w"] + 1}
+    d = tmp_path / "c"
+    C.save(d, 1, t1, cfg, sliced=("buffer.obs",))
+    assert len(list((d / C.SLICES).iterdir())) == 3  # slots 0, 1 and the empty ones
+    C.save(d, 2, t2, cfg, sliced=("buffer.obs",))
+    distinct = {o[:, j].tobytes() for o in (obs, obs2) for j in range(5)}
+    assert len(list((d / C.SLICES).iterdir())) == len(distinct) == 4
+    assert sum(f.stat().st_size for f in (d / "2").rglob("*") if f.is_file()) < obs.nbytes / 2
+    template = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), t1)
+    for step, tree in ((1, t1), (2, t2)):
+        back = C.restore(d, template, step)
+        for x, y in zip(jax.tree.leaves(tree), jax.tree.leaves(back)):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    wrong = {**template, "buffer": {"obs": jax.ShapeDtypeStruct((2, 6, 300, 6), jnp.float32)}}
+    with pytest.raises(C.CheckpointError, match=r"buffer.obs has shape \(2, 5, 300, 6\)"):
+        C.restore(d, wrong, 2)
+
+
 def test_wrong_shape_is_refused_in_one_line(smoke_run):
     out = smoke_run[0]
     cfg, _, meta = runner.load_run(out)

@@ -121,6 +121,32 @@ def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capfd):
     _same_as(out, ref)
 
 
+def test_a_damaged_episode_slice_fails_the_steps_that_name_it_and_is_written_again(smoke_run, tmp_path, capfd):
+    """The buffer is stored one episode slice per file, shared by the steps: flipped bytes in a slice
+    that steps 3 and 4 name (an episode of the collect phase) fail both; the loader says so in one
+    line and uses step 2; the bad file goes to checkpoints-damaged/slices/, and --resume writes it
+    again and ends identical to the uninterrupted run."""
+    ref = smoke_run[0]
+    out = tmp_path / "slice"
+    shutil.copytree(ref / "checkpoints", out / "checkpoints")
+    named = lambda s: set(C.checksums(out / "checkpoints", s)["slices"]["buffer.obs"]["slices"])
+    new = sorted(named(3) - named(2))
+    assert new and named(4) >= set(new)
+    f = out / "checkpoints" / C.SLICES / f"{new[0]}.npy"
+    data = bytearray(f.read_bytes())
+    data[-64:] = bytes(b ^ 0xFF for b in data[-64:])
+    f.write_bytes(bytes(data))
+
+    runner.load_run(out)
+    line = _one_line(capfd.readouterr().err)
+    assert "step 4 is damaged: buffer.obs" in line and "using step 2" in line, line
+    assert (out / "checkpoints-damaged" / C.SLICES / f.name).exists() and not f.exists()
+    assert cli.main(ARGS + ["--out", str(out), "--resume"]) == 0
+    assert "using step 2" in capfd.readouterr().err
+    assert f.read_bytes() == (ref / "checkpoints" / C.SLICES / f.name).read_bytes()
+    _same_as(out, ref)
+
+
 def test_damaged_meta_is_found_and_no_intact_step_is_one_line(smoke_run, tmp_path):
     """A changed value in a step's JSON (still valid JSON) fails its checksum, and the config comes
     from the newest intact step; with every step damaged, loading is refused in one line."""

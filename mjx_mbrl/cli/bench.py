@@ -175,8 +175,10 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     values): save and restore wall time (best of `repeats`), and within them the SHA-256 of every
     array, which each save computes once and each restore once more. Then the host loop's I/O on
     the critical path: 1 + `repeats` steps of `step_s` seconds each (the host waiting, as on a
-    device) over that state, each checkpointed, with saves in line and in the background; the
-    median over the steps after the first of the time from a step's end to the next step's start."""
+    device) over that state, each adding loop.episodes_per_round new episodes to the buffer and
+    checkpointed as `train` does (the buffer slice by slice: only the new episodes are written),
+    with saves in line and in the background; the median over the steps after the first of the time
+    from a step's end to the next step's start, and the bytes a step wrote."""
     import shutil
     import statistics
     from pathlib import Path
@@ -184,6 +186,7 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     import numpy as np
 
     from mjx_mbrl.io import checkpoint
+    from mjx_mbrl.learn import loop
     from mjx_mbrl.run import host
     from mjx_mbrl.run.runner import Runner
 
@@ -205,8 +208,11 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
         checkpoint._digests(tree)
         digest.append(time.perf_counter() - t0)
 
-    class Hold(host.Job):  # the loop over this state, each step only waiting
-        kind, labels, ident = "model", [{"seed": s} for s in range(seeds)], {}
+    new = cfg.loop.episodes_per_round
+    capacity = tree.buffer.obs.shape[1]
+
+    class Hold(host.Job):  # the loop over this state, each step waiting and adding `new` episodes
+        kind, labels, ident, sliced = "model", [{"seed": s} for s in range(seeds)], {}, loop.EPISODE_ARRAYS
         steps = [f"wait {i}" for i in range(1 + repeats)]
 
         def init(self):
@@ -214,20 +220,29 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
 
         def step(self, i, state, emit):
             time.sleep(step_s)
-            return state, [], ""
+            slots = jnp.arange(i * new, (i + 1) * new) % capacity
+            b = state.buffer
+            b = b.replace(obs=b.obs.at[:, slots].set(jnp.asarray(rng.normal(size=b.obs[:, slots].shape), b.obs.dtype)),
+                          actions=b.actions.at[:, slots].set(
+                              jnp.asarray(rng.normal(size=b.actions[:, slots].shape), b.actions.dtype)))
+            return state.replace(buffer=b), [], ""
     Hold.cfg = cfg
-    loop_io = {}
+    loop_io, sizes = {}, []
+    size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())
     for background in (False, True):
         shutil.rmtree(directory, ignore_errors=True)
-        res = host.run(Hold(), host.Options(directory, progress=False, video=False, background_saves=background))
+        res = host.run(Hold(), host.Options(directory, progress=False, video=False, background_saves=background,
+                                            on_saved=None if background else lambda done: sizes.append(size())))
         loop_io[background] = statistics.median(t["io_s"] for t in res.timings[1:])
+    written = statistics.median(b - a for a, b in zip(sizes, sizes[1:]))  # a step after the first
     shutil.rmtree(directory, ignore_errors=True)
     s, rs, d = min(save), min(restore), min(digest)
     return {"bench": "checkpoint", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
             "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
             "checksum_share_of_restore": round(d / rs, 3), "step_s": step_s,
-            "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3)}
+            "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3),
+            "new_episodes_per_step": new, "mbytes_written_per_step": round(written / 2**20, 1)}
 
 
 def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> dict:

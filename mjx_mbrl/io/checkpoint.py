@@ -8,6 +8,14 @@ verified on restore, so flipped bytes are found as surely as a truncated file. R
 array's shape against what the config expects first, so a checkpoint of another model shape fails
 with one line naming the array, the shapes and the config fields that differ. A damaged step fails
 with one line (`Damaged`); `load` then falls back to the newest intact step and says which.
+
+Only what changed (issue 29): arrays named in `save(sliced=...)` (a run's buffer, whose axis 1 is
+the episode slot) are stored slice by slice (one file per slot, over all runs) in `slices/`
+beside the steps, each file named by the SHA-256 of its bytes and written once: a step writes only
+the episodes that are new since any step before it. A slice file is complete before the step that
+names it commits (written under a temporary name, then renamed), so a kill leaves at most unnamed
+files; a damaged slice fails every step that names it, and restore moves it aside so that a resumed
+run writes it again.
 """
 
 from __future__ import annotations
@@ -109,11 +117,88 @@ def _digests(tree) -> dict[str, str]:
     return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(devices.host(tree))}
 
 
-def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None) -> None:
-    """Write `tree` (a pytree of arrays), {config, **meta} and their checksums as checkpoint `step`."""
+SLICES = "slices"  # the folder of slice files, beside the steps
+_PLACEHOLDER = np.zeros((), np.uint8)  # what the orbax state holds in place of a sliced array
+
+
+def _at_paths(tree, paths, fn):
+    """`tree` with each leaf whose path string is in `paths` replaced by fn(path, leaf)."""
+    return jax.tree_util.tree_map_with_path(lambda p, x: fn(_path_str(p), x) if _path_str(p) in paths else x, tree)
+
+
+def _write_slices(directory: Path, host_tree, sliced) -> dict:
+    """Each array of `sliced` (paths) as one file per index of its axis 1 in directory/slices,
+    the files that exist already left alone; {path: {shape, dtype, slices: [digest per index]}}."""
+    folder = directory / SLICES
+    folder.mkdir(parents=True, exist_ok=True)
+    index = {}
+    for p, x in jax.tree_util.tree_leaves_with_path(host_tree):
+        name = _path_str(p)
+        if name not in sliced:
+            continue
+        x = np.asarray(x)
+        digests = []
+        for j in range(x.shape[1]):
+            part = np.ascontiguousarray(x[:, j])
+            d = _digest(part)
+            target = folder / f"{d}.npy"
+            if not target.exists():
+                tmp = folder / f".{d}.{os.getpid()}.{threading.get_ident()}.tmp"
+                with open(tmp, "wb") as f:
+                    np.save(f, part)
+                os.replace(tmp, target)
+            digests.append(d)
+        index[name] = {"shape": list(x.shape), "dtype": x.dtype.str, "slices": digests}
+    return index
+
+
+def _read_slices(directory: Path, step: int, index: dict) -> dict:
+    """{path: array} from the slice files `index` names; Damaged for a missing or unreadable one."""
+    out = {}
+    for name, rec in index.items():
+        parts = []
+        for d in rec["slices"]:
+            try:
+                parts.append(np.load(directory / SLICES / f"{d}.npy", allow_pickle=False))
+            except Exception as e:
+                raise Damaged(f"checkpoint {directory} step {step}: slice {d[:12]} of {name} is missing or "
+                              f"unreadable ({_brief(e)})") from None
+        x = np.stack(parts, 1)
+        if list(x.shape) != rec["shape"] or x.dtype.str != rec["dtype"]:
+            raise Damaged(f"checkpoint {directory} step {step}: the slices of {name} do not make its shape")
+        out[name] = x
+    return out
+
+
+def _set_aside_bad_slices(directory: Path, index: dict) -> None:
+    """Move the slice files whose bytes no longer match their names into <directory>-damaged/slices/."""
+    for rec in index.values():
+        for d in set(rec["slices"]):
+            f = directory / SLICES / f"{d}.npy"
+            try:
+                good = f.exists() and _digest(np.load(f, allow_pickle=False)) == d
+            except Exception:
+                good = False
+            if f.exists() and not good:
+                target = directory.with_name(directory.name + "-damaged") / SLICES
+                target.mkdir(parents=True, exist_ok=True)
+                shutil.move(str(f), str(target / f.name))
+
+
+def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=()) -> None:
+    """Write `tree` (a pytree of arrays), {config, **meta} and their checksums as checkpoint `step`.
+    `sliced`: paths of arrays (axis 1 the episode slot) stored as slice files, each written once
+    (one process only; with several, everything goes into the step)."""
+    from mjx_mbrl.core import devices
+
     ocp = _ocp()
     payload = json.loads(json.dumps({"config": cfg.to_dict(), **(meta.to_json() if meta else {})}))  # as it reads back
-    integrity = {"arrays": _digests(tree), "meta": _digest_json(payload)}
+    host_tree = devices.host(tree)
+    integrity = {"arrays": _digests(host_tree), "meta": _digest_json(payload)}
+    sliced = set(sliced) if jax.process_count() == 1 else set()
+    if sliced:
+        integrity["slices"] = _write_slices(Path(directory).resolve(), host_tree, sliced)
+        tree = _at_paths(host_tree, sliced, lambda _, x: _PLACEHOLDER)
     mngr = _manager(directory, create=True)
     try:
         mngr.save(step, args=ocp.args.Composite(state=ocp.args.StandardSave(tree), meta=ocp.args.JsonSave(payload),
@@ -135,15 +220,15 @@ class Saver:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
 
-    def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None) -> None:
+    def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=()) -> None:
         self.wait()
         if not self.background:
-            save(directory, step, tree, cfg, meta)
+            save(directory, step, tree, cfg, meta, sliced)
             return
 
         def write():
             try:
-                save(directory, step, tree, cfg, meta)
+                save(directory, step, tree, cfg, meta, sliced)
             except BaseException as e:  # handed to the caller's thread by wait()
                 self._error = e
         self._thread = threading.Thread(target=write, name=f"checkpoint-{step}")
@@ -247,7 +332,11 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
         if stored != size:
             template = jax.tree.map(lambda x: jax.ShapeDtypeStruct((stored,) + x.shape[1:], x.dtype)
                                     if x.shape[:1] == (size,) else x, template)
-        _check_shapes(directory, step, saved, template, cfg)
+        index = (integrity or {}).get("slices", {})
+        have = {**_shapes(saved), **{name: tuple(rec["shape"]) for name, rec in index.items()}}
+        _check_shapes(directory, step, have, _shapes(template), cfg)
+        parts = _read_slices(directory, step, index)
+        template = _at_paths(template, set(index), lambda _, x: jax.ShapeDtypeStruct((), np.uint8))
         # onto this process's first device, whatever the topology it was saved from (a sweep sharded
         # over 8 GPUs resumes or serves zero-shot on 1); the runner re-shards what it restores
         one = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
@@ -259,9 +348,12 @@ def restore(directory, template: Any, step: int | None = None, cfg: Config | Non
             raise Damaged(f"checkpoint {directory} step {step} is incomplete or corrupt ({_brief(e)})") from None
     finally:
         mngr.close()
+    tree = _at_paths(tree, set(index), lambda name, _: jax.device_put(parts[name], one))
     if integrity is not None:
         have = _digests(tree)
         bad = sorted(k for k, v in integrity["arrays"].items() if have.get(k) != v)
+        if any(k in index for k in bad):
+            _set_aside_bad_slices(directory, {k: index[k] for k in bad if k in index})
         if bad:
             more = f" (and {len(bad) - 1} more arrays)" if len(bad) > 1 else ""
             raise Damaged(f"checkpoint {directory} step {step} is damaged: {bad[0]}{more} does not match its checksum")
@@ -386,8 +478,8 @@ def _shapes(tree) -> dict[str, tuple]:
             if leaf is not None}
 
 
-def _check_shapes(directory, step, saved, template, cfg: Config | None) -> None:
-    have, want = _shapes(saved), _shapes(template)
+def _check_shapes(directory, step, have: dict, want: dict, cfg: Config | None) -> None:
+    """`have` (the step's array shapes by path) against `want` (the template's)."""
     problem = None
     missing = sorted(set(want) - set(have))
     extra = sorted(set(have) - set(want))

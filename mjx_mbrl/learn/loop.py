@@ -106,6 +106,11 @@ class RunState:
     knobs: Knobs  # this run's setting
 
 
+# a RunState's arrays whose axis 1 (after the runs' axis) is the buffer's episode slot: a checkpoint
+# writes each episode once (checkpoint.save's `sliced`)
+EPISODE_ARRAYS = ("buffer.obs", "buffer.actions")
+
+
 def phases(cfg: Config) -> list[str]:
     """explore, then (train, collect) per round, then a last train so the saved model saw all data.
     Without exploration (explore.episodes = 0: a run that starts from a prior model) the prior

@@ -133,6 +133,7 @@ class HostRobotJob(host.Job):
     switch), with its episodes stepped from Python."""
 
     kind = "model"
+    sliced = loop.EPISODE_ARRAYS
 
     def __init__(self, cfg: Config, env, seed: int = 0, prior: Prior | None = None):
         if prior is None:

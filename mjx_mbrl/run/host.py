@@ -53,6 +53,7 @@ class Job:
     robot: str = "mjx"
     unit: str = "phase"
     x_axis: str = "env_steps"  # the row field TensorBoard steps along (rows without it: their index)
+    sliced: tuple[str, ...] = ()  # stored arrays saved slice by slice along axis 1 (checkpoint.save)
 
     def init(self) -> Any:
         """The state before the first step."""
@@ -186,7 +187,7 @@ def _run(job: Job, opts: Options) -> Result:
             committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
             meta = _meta(job, i + 1, rows, state, job.batch_meta())
-            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta)
+            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced)
             pending = (i + 1, new)
             if not saver.background:
                 committed()

@@ -84,6 +84,7 @@ class LearnJob(host.Job):
     labels[b] names run b in the metrics rows."""
 
     kind = "model"
+    sliced = loop.EPISODE_ARRAYS
 
     def __init__(self, cfg: Config, keys, knobs: loop.Knobs, labels: list[dict], desc: str = "",
                  compile_ahead: bool = True):
