@@ -95,3 +95,22 @@ def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_p
     (row,) = rows(["checkpoint", "--seeds", "2", "--dir", str(scratch), "--step-s", "0.1"])
     _, rs, _ = runner.load_run(smoke_run[0])
     assert row["mbytes"] == round(sum(x.nbytes for x in jax.tree.leaves(rs)) / 2**20, 1) and not scratch.exists()
+
+
+def test_compiles_counts_each_xla_compilation():
+    """bench protocol's compile record: a function jitted and called at two shapes (and again at
+    the first) is compiled exactly twice, and is the one named as compiled more than once."""
+    import jax
+    import jax.numpy as jnp
+
+    from mjx_mbrl.cli.bench import compile_summary, compiles
+
+    def doubled_for_the_compile_test(x):
+        return 2 * x
+
+    f = jax.jit(doubled_for_the_compile_test)
+    a, b = jnp.ones(3), jnp.ones(4)
+    with compiles() as seen:
+        f(a), f(a), f(b)
+    row = compile_summary(seen)
+    assert row["more_than_once"] == {"jit(doubled_for_the_compile_test)": 2} and row["count"] == 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 
@@ -245,6 +246,41 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
             "new_episodes_per_step": new, "mbytes_written_per_step": round(written / 2**20, 1)}
 
 
+@contextlib.contextmanager
+def compiles():
+    """Every XLA compilation while inside: yields a dict {function name: [compiles, seconds]} that
+    fills as they happen (any thread), and "cache hits": how many came from the persistent cache."""
+    seen: dict = {"cache hits": 0}
+
+    def duration(event, secs, **kw):
+        if event == "/jax/core/compile/backend_compile_duration":
+            seen.setdefault(kw.get("fun_name", "?"), [0, 0.0])
+            seen[kw.get("fun_name", "?")][0] += 1
+            seen[kw.get("fun_name", "?")][1] += secs
+
+    def event(name, **kw):
+        if name == "/jax/compilation_cache/cache_hits":
+            seen["cache hits"] += 1
+
+    jax.monitoring.register_event_duration_secs_listener(duration)
+    jax.monitoring.register_event_listener(event)
+    try:
+        yield seen
+    finally:
+        jax.monitoring.unregister_event_duration_listener(duration)
+        jax.monitoring.unregister_event_listener(event)
+
+
+def compile_summary(seen: dict) -> dict:
+    """compiles()'s record as a row: totals, the functions compiled more than once, the largest."""
+    fns = {k: v for k, v in seen.items() if k != "cache hits"}
+    big = sorted(fns.items(), key=lambda kv: -kv[1][1])
+    return {"count": sum(c for c, _ in fns.values()), "s": round(sum(t for _, t in fns.values()), 2),
+            "cache_hits": seen["cache hits"], "functions": len(fns),
+            "more_than_once": {k: c for k, (c, _) in sorted(fns.items()) if c > 1},
+            "largest": {k: [c, round(t, 2)] for k, (c, t) in big[:8]}}
+
+
 def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> dict:
     """Where the time of one learning run (`train --preset ...`, `seeds` vmapped seeds) goes. Every
     phase of the protocol runs as `train` runs it, device-synchronised and timed: a phase kind's
@@ -264,10 +300,11 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     directory = Path(directory)
     shutil.rmtree(directory, ignore_errors=True)
     t0 = time.perf_counter()
-    job = LearnJob(cfg, seed_keys(0, seeds), seed_knobs(cfg, seeds), [{"seed": s} for s in range(seeds)],
-                   compile_ahead=ahead)
-    built = time.perf_counter() - t0
-    res = host.run(job, host.Options(directory, progress=False, video=False))
+    with compiles() as seen:
+        job = LearnJob(cfg, seed_keys(0, seeds), seed_knobs(cfg, seeds), [{"seed": s} for s in range(seeds)],
+                       compile_ahead=ahead)
+        built = time.perf_counter() - t0
+        res = host.run(job, host.Options(directory, progress=False, video=False))
     shutil.rmtree(directory, ignore_errors=True)
     setup = built + res.setup_s  # building the phases, the first state and the compiles started ahead
     calls: dict[str, list[float]] = {"explore": [], "train": [], "collect": []}
@@ -291,7 +328,7 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     last = [r for r in rows if r["episode"] == rows[-1]["episode"]]  # the last episode
     return {"bench": "protocol", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "phases": len(loop.phases(cfg)), "compile_ahead": ahead,
-            "rollout": cfg.cem.rollout, "setup_s": round(setup, 2),
+            "rollout": cfg.cem.rollout, "setup_s": round(setup, 2), "compiles": compile_summary(seen),
             "explore": phase("explore"), "train": phase("train"), "collect": phase("collect"),
             "host_io_s": round(sum(io), 2), "host_io_per_phase_s": round(statistics.median(io), 3),
             "wall_s": round(setup + sum(map(sum, calls.values())) + sum(io), 1),
