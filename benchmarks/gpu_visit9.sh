@@ -4,6 +4,8 @@
 #    in one process: float32 vs bfloat16 products, loss unroll 1 vs 4, batch 256 x 100 vs 1024 x 25
 #    updates an epoch (same windows, 4x fewer dependent steps); at 5 seeds the same; then the host
 #    loop's checkpoint I/O at 64 seeds in line vs in the background (10 s steps).
+# P: bench protocol --preset paper --seeds 5 with an empty compilation cache, then again with it warm
+#    (issue 29 item 4: every compile counted per program, cold and warm figures apart).
 # L: `train --preset paper --seeds 64` with model.train_dtype=$DTYPE (default bfloat16), rows to
 #    $OUT/paper64_$DTYPE.jsonl (copied every 20 s), wall time printed.
 source benchmarks/gpu_env.sh
@@ -18,6 +20,13 @@ T)
   tar -C /tmp -czf /tmp/trace.tgz trace && split -b 15M /tmp/trace.tgz $out/trace.tgz.
   t $cli bench checkpoint --preset paper --seeds 64 --step-s 10 --dir /tmp/bc --json 2>>$out/err_ck.txt | tee $out/checkpoint64.jsonl
   tail -3 $out/err_train.txt $out/err_ck.txt | cut -c1-300
+  ;;
+P)
+  rm -rf /tmp/jaxcache
+  for c in cold warm; do
+    t $cli bench protocol --preset paper --seeds 5 --dir /tmp/bp 2>>$out/err_bp.txt | tee -a $out/protocol5_$c.jsonl
+  done
+  tail -3 $out/err_bp.txt | cut -c1-300
   ;;
 L)
   d=${DTYPE:-bfloat16}

@@ -26,6 +26,12 @@ from mjx_mbrl.io.render import render_or_warn
 from mjx_mbrl.sim.robot import Robot
 
 
+def _named(name: str, fn):
+    """fn under `name` (what compile logs and profiles call its program)."""
+    fn.__name__ = fn.__qualname__ = name
+    return fn
+
+
 class Runner:
     """The learning loop's phases, jitted and vmapped over a batch of RunStates (seeds, or a sweep's
     settings x seeds), sharded over the local devices (see Batch)."""
@@ -36,9 +42,9 @@ class Runner:
         self.model = dynamics.build(cfg)
         self.batch = Batch(size)
         r, m = self.robot, self.model
-        self.explore = self.batch.jit(lambda rs: loop.explore_phase(r, cfg, rs))
-        self.train = self.batch.jit(lambda rs: loop.train_phase(m, cfg, rs))
-        self.collect = self.batch.jit(lambda rs: loop.collect_phase(r, m, cfg, rs)[:2])
+        self.explore = self.batch.jit(_named("explore_phase", lambda rs: loop.explore_phase(r, cfg, rs)))
+        self.train = self.batch.jit(_named("train_phase", lambda rs: loop.train_phase(m, cfg, rs)))
+        self.collect = self.batch.jit(_named("collect_phase", lambda rs: loop.collect_phase(r, m, cfg, rs)[:2]))
         self.metrics = results.episode_metrics_fn(cfg)
 
     @staticmethod
@@ -61,7 +67,7 @@ class Runner:
 
     def init(self, keys, knobs: loop.Knobs):
         """RunStates for a batch of keys (size,) and knobs (size, ...)."""
-        return jax.jit(jax.vmap(lambda k, n: loop.init_run(self.cfg, self.model, k, n)))(keys, knobs)
+        return jax.jit(jax.vmap(_named("init_runs", lambda k, n: loop.init_run(self.cfg, self.model, k, n))))(keys, knobs)
 
     def template(self):
         keys = jax.ShapeDtypeStruct((self.size, 2), jnp.uint32)
