@@ -12,12 +12,12 @@ source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]"; }
 case "${1:-T}" in
 T)
-  t $cli bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --dtype float32,bfloat16 --unroll 1,4 \
+  t $cli bench train --preset paper --seeds ${T_SEEDS:-64,5} --epochs 2 --updates 100 --dtype float32,bfloat16 --unroll 1,4 \
     --trace /tmp/trace --json 2>>$out/err_train.txt | tee $out/train_rounds.jsonl
-  t $cli bench train --preset paper --seeds 64 --epochs 2 --updates 25 --batch 1024 --dtype float32,bfloat16 \
-    --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl
   python3 benchmarks/trace_summary.py /tmp/trace 40 | tee $out/trace_summary.txt | head -30
   tar -C /tmp -czf /tmp/trace.tgz trace && split -b 15M /tmp/trace.tgz $out/trace.tgz.
+  t $cli bench train --preset paper --seeds 64 --epochs 2 --updates 25 --batch 1024 --dtype float32,bfloat16 \
+    --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl
   t $cli bench checkpoint --preset paper --seeds 64 --step-s 10 --dir /tmp/bc --json 2>>$out/err_ck.txt | tee $out/checkpoint64.jsonl
   tail -3 $out/err_train.txt $out/err_ck.txt | cut -c1-300
   ;;
