@@ -123,7 +123,9 @@ def test_a_pybullet_run_starts_from_an_mjx_model_and_its_data(smoke_run, tmp_pat
     exploration: the first round plans with that model (checkpoint 1, before any training on
     PyBullet, holds its TrainState exactly); the buffer (first in, first out, 4 slots) ends with the
     prior's newest episode and the robot's 3; the rows count the robot's episodes only; the
-    checkpoints record the prior, and a resume naming another one is refused in one line."""
+    checkpoints record the prior; stopped after its first checkpoint and resumed, it writes the same
+    rows; a resume naming another prior, a folder that is not a run and a prior of another model
+    shape or observation layout are refused in one line."""
     from mjx_mbrl.io import checkpoint as C
     from mjx_mbrl.model import buffer as B
 
@@ -149,8 +151,22 @@ def test_a_pybullet_run_starts_from_an_mjx_model_and_its_data(smoke_run, tmp_pat
         n = int(buf.length[slot])
         assert n == r["length"] and float(buf.obs[slot, 1:n + 1, 0].mean()) == pytest.approx(r["mean_speed"], rel=1e-4, abs=1e-5)
     assert int(rs.episodes[0]) == 3 and int(rs.env_steps[0]) == sum(r["length"] for r in rows)
+    # killed after its first checkpoint (the prior's round), resumed: the rows of the run never stopped
+    stopped = base[:-4] + ["--out", str(tmp_path / "stopped")] + args[len(base):]
+
+    def stop(done):
+        if done == 1:
+            raise _Stop
+    with pytest.raises(_Stop):
+        cli.main(stopped, on_saved=stop)
+    assert cli.main(stopped + ["--resume"]) == 0
+    assert (tmp_path / "stopped" / "metrics.jsonl").read_text() == (out / "metrics.jsonl").read_text()
+    (tmp_path / "not_a_run").mkdir()
     capsys.readouterr()
     refusals = [(base + ["--init-from", str(smoke_run[0]), "--init-run", "0", "--resume"], "other"),
+                (base[:-4] + ["--out", str(tmp_path / "n"), "--init-from", str(tmp_path / "not_a_run")], "not_a_run"),
+                (base[:-4] + ["--out", str(tmp_path / "l"), "--init-from", str(smoke_run[0]), "--set", "robot.history=2"],
+                 "robot.history"),
                 (base[:-4] + ["--out", str(tmp_path / "b"), "--init-from", str(smoke_run[0]), "--init-run", "5"],
                  "holds runs 0..1"),
                 (base[:-4] + ["--out", str(tmp_path / "c"), "--init-from", str(smoke_run[0]), "--prior-episodes", "9"],
