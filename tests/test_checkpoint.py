@@ -64,7 +64,8 @@ def test_sliced_arrays_write_each_episode_once(tmp_path, cfg):
     """A buffer-like array saved with `sliced`: step 2, with one slot changed since step 1, adds
     exactly one slice file (the files are the distinct slots over both steps, counted with numpy);
     each step restores to its own arrays exactly, its shape refusal still names the array, and the
-    step itself no longer holds the buffer's bytes."""
+    step itself no longer holds the buffer's bytes; a truncated slice fails the step naming it and
+    is set aside, so that the next save writes it again."""
     rng = np.random.default_rng(1)
     obs = np.zeros((2, 5, 300, 6), np.float32)
     obs[:, :2] = rng.normal(size=(2, 2, 300, 6))
@@ -84,6 +85,17 @@ def test_sliced_arrays_write_each_episode_once(tmp_path, cfg):
         back = C.restore(d, template, step)
         for x, y in zip(jax.tree.leaves(tree), jax.tree.leaves(back)):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # a truncated slice that only step 2 names: step 2 is Damaged, the file set aside, step 1 intact;
+    # saving the same arrays again writes it anew
+    (only2,) = set(C.checksums(d, 2)["slices"]["buffer.obs"]["slices"]) - set(C.checksums(d, 1)["slices"]["buffer.obs"]["slices"])
+    f = d / C.SLICES / f"{only2}.npy"
+    f.write_bytes(f.read_bytes()[:100])
+    with pytest.raises(C.Damaged, match="buffer.obs"):
+        C.restore(d, template, 2)
+    assert not f.exists() and (tmp_path / "c-damaged" / C.SLICES / f.name).exists()
+    C.restore(d, template, 1)
+    C.save(d, 3, t2, cfg, sliced=("buffer.obs",))
+    np.testing.assert_array_equal(np.asarray(C.restore(d, template, 3)["buffer"]["obs"]), obs2)
     wrong = {**template, "buffer": {"obs": jax.ShapeDtypeStruct((2, 6, 300, 6), jnp.float32)}}
     with pytest.raises(C.CheckpointError, match=r"buffer.obs has shape \(2, 5, 300, 6\)"):
         C.restore(d, wrong, 2)

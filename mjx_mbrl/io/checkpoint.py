@@ -158,9 +158,12 @@ def _read_slices(directory: Path, step: int, index: dict) -> dict:
     for name, rec in index.items():
         parts = []
         for d in rec["slices"]:
+            f = directory / SLICES / f"{d}.npy"
             try:
-                parts.append(np.load(directory / SLICES / f"{d}.npy", allow_pickle=False))
+                parts.append(np.load(f, allow_pickle=False))
             except Exception as e:
+                if f.exists():  # unreadable: out of the way, so that a resumed run writes it again
+                    _move_aside(directory, f)
                 raise Damaged(f"checkpoint {directory} step {step}: slice {d[:12]} of {name} is missing or "
                               f"unreadable ({_brief(e)})") from None
         x = np.stack(parts, 1)
@@ -180,9 +183,13 @@ def _set_aside_bad_slices(directory: Path, index: dict) -> None:
             except Exception:
                 good = False
             if f.exists() and not good:
-                target = directory.with_name(directory.name + "-damaged") / SLICES
-                target.mkdir(parents=True, exist_ok=True)
-                shutil.move(str(f), str(target / f.name))
+                _move_aside(directory, f)
+
+
+def _move_aside(directory: Path, f: Path) -> None:
+    target = directory.with_name(directory.name + "-damaged") / SLICES
+    target.mkdir(parents=True, exist_ok=True)
+    shutil.move(str(f), str(target / f.name))
 
 
 def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=()) -> None:
