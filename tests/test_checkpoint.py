@@ -60,7 +60,7 @@ def test_save_and_restore_every_array(tmp_path, cfg):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_sliced_arrays_write_each_episode_once(tmp_path, cfg):
+def test_sliced_arrays_write_each_episode_once(tmp_path, cfg, monkeypatch):
     """A buffer-like array saved with `sliced`: step 2, with one slot changed since step 1, adds
     exactly one slice file (the files are the distinct slots over both steps, counted with numpy);
     each step restores to its own arrays exactly, its shape refusal still names the array, and the
@@ -94,6 +94,15 @@ def test_sliced_arrays_write_each_episode_once(tmp_path, cfg):
         C.restore(d, template, 2)
     assert not f.exists() and (tmp_path / "c-damaged" / C.SLICES / f.name).exists()
     C.restore(d, template, 1)
+    # a full disk while that slice is written again: the save fails, no partial file, no step 3
+    def full(f, arr):
+        f.write(b"partial")
+        raise OSError(28, "No space left on device")
+    with monkeypatch.context() as m:
+        m.setattr(np, "save", full)
+        with pytest.raises(OSError, match="No space"):
+            C.save(d, 3, t2, cfg, sliced=("buffer.obs",))
+    assert not list((d / C.SLICES).glob(".*.tmp")) and C.steps(d) == [1, 2]
     C.save(d, 3, t2, cfg, sliced=("buffer.obs",))
     np.testing.assert_array_equal(np.asarray(C.restore(d, template, 3)["buffer"]["obs"]), obs2)
     wrong = {**template, "buffer": {"obs": jax.ShapeDtypeStruct((2, 6, 300, 6), jnp.float32)}}

@@ -254,9 +254,9 @@ def compiles():
 
     def duration(event, secs, **kw):
         if event == "/jax/core/compile/backend_compile_duration":
-            seen.setdefault(kw.get("fun_name", "?"), [0, 0.0])
-            seen[kw.get("fun_name", "?")][0] += 1
-            seen[kw.get("fun_name", "?")][1] += secs
+            record = seen.setdefault(kw.get("fun_name", "?"), [0, 0.0])
+            record[0] += 1
+            record[1] += secs
 
     def event(name, **kw):
         if name == "/jax/compilation_cache/cache_hits":

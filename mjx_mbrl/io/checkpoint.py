@@ -144,8 +144,12 @@ def _write_slices(directory: Path, host_tree, sliced) -> dict:
             target = folder / f"{d}.npy"
             if not target.exists():
                 tmp = folder / f".{d}.{os.getpid()}.{threading.get_ident()}.tmp"
-                with open(tmp, "wb") as f:
-                    np.save(f, part)
+                try:
+                    with open(tmp, "wb") as f:
+                        np.save(f, part)
+                except OSError:
+                    tmp.unlink(missing_ok=True)  # a full disk: no partial file stays behind
+                    raise
                 os.replace(tmp, target)
             digests.append(d)
         index[name] = {"shape": list(x.shape), "dtype": x.dtype.str, "slices": digests}
