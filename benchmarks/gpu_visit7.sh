@@ -37,6 +37,11 @@ A3)  # the ensemble (eleventh session): 5 members on the paper and fast presets,
   lever fast_epochs40 fast --set model.epochs=40 & p3=$!
   wait $p1 $p2 $p3
   ;;
+B2)  # the fast preset and fast with loss n = 10 side by side (fourteenth session)
+  lever fast fast & p1=$!
+  lever fast_n10 fast --set model.multi_step=10 & p2=$!
+  wait $p1 $p2
+  ;;
 B)
   shift 2; lever "${FAST_NAME:-fast}" "${FAST_PRESET:-fast}" "$@" &
   wait $!
