@@ -419,9 +419,10 @@ class Config:
     def fast(cls) -> "Config":
         """The paper preset with the levers that cut the data most so far (issue 30; docs/RESULTS.md,
         "Walking from less data"): one exploration episode instead of 3, and retraining after every
-        MPC episode instead of every 3 (35 rounds of 1). Measured at laptop sizes on the CPU (2 seeds):
-        first walk at a median 31,250 control steps against the laptop base's not reached in 45,000;
-        the paper-sized, 64-seed confirmation is owed to a GPU visit."""
+        MPC episode instead of every 3 (35 rounds of 1). Measured at paper sizes over 64 seeds (H200):
+        the median seed first walks at 23,750 control steps against the paper preset's 27,500, and 58
+        of 64 seeds walk from the 24th episode on against the paper's 28th; 13 of 64 by 22,500 steps,
+        short of the issue's 58."""
         return cls(explore=ExploreConfig(episodes=1), loop=LoopConfig(episodes_per_round=1))
 
     @classmethod
