@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
 # GPU visit for issue 30 (walk in half the data), 2026-12-17, ninth session. Carry .whl.
-# `bash benchmarks/gpu_visit7.sh A|A2|A3|B [SEEDS]`: learning runs of the paper preset with one lever
+# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|S [SEEDS]`: learning runs of the paper preset with one lever
 # changed each, SEEDS seeds (0..SEEDS-1, default 16), run side by side as separate processes on the
 # one GPU (each run is latency-bound at 16 seeds). metrics.jsonl of each lever lands in
 # $OUT/<lever>.jsonl, copied every 20 s so a run cut by the time limit still returns its episodes.
 source benchmarks/gpu_env.sh
 export XLA_PYTHON_CLIENT_PREALLOCATE=false
 seeds=${2:-16}
-lever() {  # lever NAME PRESET [--set ...]
-  local name=$1 preset=$2; shift 2
+lever() {  # lever NAME PRESET [--set ...]; resumes a run a cut call left on a still-warm machine
+  local name=$1 preset=$2 resume=""; shift 2
+  [ -d /tmp/l_$name/checkpoints ] && resume=--resume
   timeout ${LIMIT:-530} $cli train --preset $preset --seeds $seeds --out /tmp/l_$name --no-video --no-progress \
-    "$@" >/tmp/l_$name.out 2>/tmp/l_$name.err
+    $resume "$@" >/tmp/l_$name.out 2>/tmp/l_$name.err
   echo "[$name rc $? wall $(( $(date +%s) - t0 )) s]"; tail -2 /tmp/l_$name.err | cut -c1-300
 }
 sync_out() { while true; do for d in /tmp/l_*/; do n=${d#/tmp/l_}; n=${n%/}
@@ -41,6 +42,10 @@ B2)  # the fast preset and fast with loss n = 10 side by side (fourteenth sessio
   lever fast fast & p1=$!
   lever fast_n10 fast --set model.multi_step=10 & p2=$!
   wait $p1 $p2
+  ;;
+S)  # the fast levers on the rough simulator (issue 30: "on paper_sim, report the same figures")
+  lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 & p1=$!
+  wait $p1
   ;;
 B)
   shift 2; lever "${FAST_NAME:-fast}" "${FAST_PRESET:-fast}" "$@" &
