@@ -1,7 +1,8 @@
 """Issue 30, walking from less data: for each learning run (a lever), the control steps each seed
 needs to first walk (an MPC episode at >= 0.55 m/s after the ramp without a fall), their median and
 90th percentile over seeds, the seeds walking at episode 18 (22,500 control steps, half the paper's
-data) and at the last episode, the falls, and the learning curves side by side.
+data) and at the last episode, where 90 % of the seeds walk in every episode from then on (the
+issue's 58 of 64), the falls, and the learning curves side by side.
 
     python experiments/data_efficiency.py paper=runs/paper fast=runs/fast --out runs/levers
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +25,7 @@ from mjx_mbrl.io import plots, results
 
 SPEED = 0.55
 HALF = 18  # episodes: 22,500 control steps of 1,250
+MOST = 0.9  # the share of seeds in the issue's goal (58 of 64)
 
 
 def read(path: Path) -> dict[int, list[dict]]:
@@ -51,9 +54,15 @@ def summary(seeds: dict[int, list[dict]]) -> dict:
 
     at = lambda i: sum(len(rs) > i and walks(rs[i]) for rs in seeds.values())
     last = [rs[-1] for rs in seeds.values()]
-    return {"seeds": n, "episodes": min(len(rs) for rs in seeds.values()),
+    episodes = min(len(rs) for rs in seeds.values())
+    held = [at(i) >= math.ceil(MOST * n) for i in range(episodes)]
+    # the first episode from which MOST of the seeds walk in every later one: its median control steps
+    since = next((i for i in range(episodes) if all(held[i:])), None)
+    most_from = None if since is None else int(np.median([rs[since]["env_steps"] for rs in seeds.values()]))
+    return {"seeds": n, "episodes": episodes,
             "first_walk_median": pct(50), "first_walk_p90": pct(90),
             "walking_at_18": at(HALF - 1), "walking_at_last": sum(walks(r) for r in last),
+            "most_walking_from": most_from,
             "final_speed": round(float(np.mean([r["mean_speed_const"] for r in last])), 3),
             "mpc_falls": sum(r["fell"] for rs in seeds.values() for r in rs if r["kind"] != "explore")}
 
@@ -67,12 +76,13 @@ def curve(seeds: dict[int, list[dict]]):
 
 def table(res: dict[str, dict]) -> str:
     fmt = lambda v: "not reached" if v is None else f"{v:,}"
-    lines = ["| lever | seeds | first walk: median | p90 | walking at ep. 18 | at the last ep. | final speed (m/s) | MPC falls |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines = ["| lever | seeds | first walk: median | p90 | walking at ep. 18 | at the last ep. | 90 % walking from | "
+             "final speed (m/s) | MPC falls |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for name, s in res.items():
         lines.append(f"| {name} | {s['seeds']} | {fmt(s['first_walk_median'])} | {fmt(s['first_walk_p90'])} | "
                      f"{s['walking_at_18']}/{s['seeds']} | {s['walking_at_last']}/{s['seeds']} | "
-                     f"{s['final_speed']:.3f} | {s['mpc_falls']} |")
+                     f"{fmt(s['most_walking_from'])} | {s['final_speed']:.3f} | {s['mpc_falls']} |")
     return "\n".join(lines) + "\n"
 
 

@@ -71,8 +71,18 @@ def test_data_efficiency_reads_first_walks_and_counts_off_known_rows(tmp_path):
     assert (res["first_walk_median"], res["first_walk_p90"]) == (13000, None)
     assert (res["walking_at_18"], res["walking_at_last"], res["mpc_falls"], res["episodes"]) == (2, 2, 1, 20)
     assert res["final_speed"] == pytest.approx((0.6 + 0.6 + 0.4) / 3, abs=1e-3)
-    assert "| lever | 3 | 13,000 | not reached | 2/3 | 2/3 | 0.533 | 1 |" in (tmp_path / "out" / "levers.md").read_text()
+    assert res["most_walking_from"] is None  # 90 % of 3 seeds is all 3, and seed 2 never walks
+    assert "| lever | 3 | 13,000 | not reached | 2/3 | 2/3 | not reached | 0.533 | 1 |" in (tmp_path / "out" / "levers.md").read_text()
     assert (tmp_path / "out" / "levers.png").read_bytes()[:4] == b"\x89PNG"
+    # seed 2 walking at episode 10 once, then from 12 on: all three walk in every episode from
+    # index 12, where seeds 0 and 2 have collected 13 x 1,250 = 16,250 steps and seed 1 (one fall of
+    # 500) 15,500: median 16,250 (index 10, where all three walk too, is not held at 11)
+    for r in rows:
+        if r["seed"] == 2 and (r["episode"] >= 12 or r["episode"] == 10):
+            r["mean_speed_const"] = 0.6
+    _write(tmp_path / "run2", rows)
+    res = de.main([f"lever={tmp_path / 'run2'}", "--out", str(tmp_path / "out2")])["lever"]
+    assert res["most_walking_from"] == 16250
 
 
 def test_transfer_reads_the_goal_off_known_runs(tmp_path):
