@@ -43,9 +43,10 @@ B2)  # the fast preset and fast with loss n = 10 side by side (fourteenth sessio
   lever fast_n10 fast --set model.multi_step=10 & p2=$!
   wait $p1 $p2
   ;;
-S)  # the fast levers on the rough simulator (issue 30: "on paper_sim, report the same figures")
+S)  # the fast levers on the rough simulator (issue 30: "on paper_sim, report the same figures"), and its base
   lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 & p1=$!
-  wait $p1
+  lever paper_sim paper_sim & p2=$!
+  wait $p1 $p2
   ;;
 B)
   shift 2; lever "${FAST_NAME:-fast}" "${FAST_PRESET:-fast}" "$@" &
