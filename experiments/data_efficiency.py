@@ -76,8 +76,8 @@ def curve(seeds: dict[int, list[dict]]):
 
 def table(res: dict[str, dict]) -> str:
     fmt = lambda v: "not reached" if v is None else f"{v:,}"
-    lines = ["| lever | seeds | first walk: median | p90 | walking at ep. 18 | at the last ep. | 90 % walking from | "
-             "final speed (m/s) | MPC falls |",
+    lines = ["| lever | seeds | first walk: median | p90 | walking at ep. 18 | at the last ep. | "
+             f"{MOST * 100:.0f} % walking from | final speed (m/s) | MPC falls |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for name, s in res.items():
         lines.append(f"| {name} | {s['seeds']} | {fmt(s['first_walk_median'])} | {fmt(s['first_walk_p90'])} | "
