@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU visit for issue 30 (walk in half the data), 2026-12-17, ninth session. Carry .whl.
-# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|S [SEEDS]`: learning runs of the paper preset with one lever
+# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|E|S [SEEDS]`: learning runs of the paper preset with one lever
 # changed each, SEEDS seeds (0..SEEDS-1, default 16), run side by side as separate processes on the
 # one GPU (each run is latency-bound at 16 seeds). metrics.jsonl of each lever lands in
 # $OUT/<lever>.jsonl, copied every 20 s so a run cut by the time limit still returns its episodes.
@@ -37,6 +37,10 @@ A3)  # the ensemble (eleventh session): 5 members on the paper and fast presets,
   lever fast_ens5 fast --set model.ensemble=5 & p2=$!
   lever fast_epochs40 fast --set model.epochs=40 & p3=$!
   wait $p1 $p2 $p3
+  ;;
+E)  # the ensemble on the fast preset (fifteenth session): 3 members, the laptop row that steepened the climb
+  lever fast_ens3 fast --set model.ensemble=3 &
+  wait $!
   ;;
 B2)  # the fast preset and fast with loss n = 10 side by side (fourteenth session)
   lever fast fast & p1=$!
