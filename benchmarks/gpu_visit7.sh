@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU visit for issue 30 (walk in half the data), 2026-12-17, ninth session. Carry .whl.
-# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|E|S [SEEDS]`: learning runs of the paper preset with one lever
+# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|E|LT|S [SEEDS]`: learning runs of the paper preset with one lever
 # changed each, SEEDS seeds (0..SEEDS-1, default 16), run side by side as separate processes on the
 # one GPU (each run is latency-bound at 16 seeds). metrics.jsonl of each lever lands in
 # $OUT/<lever>.jsonl, copied every 20 s so a run cut by the time limit still returns its episodes.
@@ -41,6 +41,16 @@ A3)  # the ensemble (eleventh session): 5 members on the paper and fast presets,
 E)  # the ensemble on the fast preset (fifteenth session): 3 members, the laptop row that steepened the climb
   lever fast_ens3 fast --set model.ensemble=3 &
   wait $!
+  ;;
+LT)  # laptop sizes (the README default) on the card, 10 seeds a row: the ensemble's width against its members
+  L="--set explore.episodes=1 --set loop.episodes_per_round=1"
+  lever lt_base laptop & p1=$!
+  lever lt_e1r1 laptop $L & p2=$!
+  lever lt_ens3 laptop $L --set model.ensemble=3 & p3=$!
+  lever lt_ens3h86 laptop $L --set model.ensemble=3 --set model.hidden=86 & p4=$!
+  lever lt_ens3h86_r3 laptop --set explore.episodes=1 --set model.ensemble=3 --set model.hidden=86 & p5=$!
+  lever lt_h768 laptop $L --set model.hidden=768 & p6=$!
+  wait $p1 $p2 $p3 $p4 $p5 $p6
   ;;
 B2)  # the fast preset and fast with loss n = 10 side by side (fourteenth session)
   lever fast fast & p1=$!
