@@ -48,17 +48,18 @@ LT)  # laptop sizes (the README default) on the card, 10 seeds a row: the ensemb
   lever lt_e1r1 laptop $L & p2=$!
   lever lt_ens3 laptop $L --set model.ensemble=3 & p3=$!
   lever lt_ens3h86 laptop $L --set model.ensemble=3 --set model.hidden=86 & p4=$!
-  lever lt_ens3h86_r3 laptop --set explore.episodes=1 --set model.ensemble=3 --set model.hidden=86 & p5=$!
+  lever lt_base_ens3h86 laptop --set model.ensemble=3 --set model.hidden=86 & p5=$!
   lever lt_h768 laptop $L --set model.hidden=768 & p6=$!
   wait $p1 $p2 $p3 $p4 $p5 $p6
   ;;
-B2)  # the fast preset and fast with loss n = 10 side by side (fourteenth session)
-  lever fast fast & p1=$!
-  lever fast_n10 fast --set model.multi_step=10 & p2=$!
+B2)  # the fourteenth session's fast preset (no ensemble) and it with loss n = 10 side by side
+  lever fast fast --set model.ensemble=1 & p1=$!
+  lever fast_n10 fast --set model.ensemble=1 --set model.multi_step=10 & p2=$!
   wait $p1 $p2
   ;;
-S)  # the fast levers on the rough simulator (issue 30: "on paper_sim, report the same figures"), and its base
-  lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 & p1=$!
+S)  # the fast preset's levers on the rough simulator (issue 30: "on paper_sim, report the same figures"), and
+  # its base; the ensemble run needs about three calls of 560 s on one warm machine (each resumes)
+  lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3 & p1=$!
   lever paper_sim paper_sim & p2=$!
   wait $p1 $p2
   ;;

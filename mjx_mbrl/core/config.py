@@ -417,13 +417,14 @@ class Config:
 
     @classmethod
     def fast(cls) -> "Config":
-        """The paper preset with the levers that cut the data most so far (issue 30; docs/RESULTS.md,
-        "Walking from less data"): one exploration episode instead of 3, and retraining after every
-        MPC episode instead of every 3 (35 rounds of 1). Measured at paper sizes over 64 seeds (H200):
-        the median seed first walks at 23,750 control steps against the paper preset's 27,500, and 58
-        of 64 seeds walk from the 24th episode on against the paper's 28th; 13 of 64 by 22,500 steps,
-        short of the issue's 58."""
-        return cls(explore=ExploreConfig(episodes=1), loop=LoopConfig(episodes_per_round=1))
+        """The paper preset with the levers that cut the data (issue 30; docs/RESULTS.md, "Walking
+        from less data"): one exploration episode instead of 3, a retrain after every MPC episode
+        instead of every 3 (35 rounds of 1), and an ensemble of 3 models planned through their mean.
+        Measured at paper sizes over 64 seeds (H200): the median seed first walks at 15,000 control
+        steps against the paper preset's 27,500, 63 of 64 seeds walk at 22,500 steps (episode 18)
+        and at the end of the 36 episodes, no fall; one seed never walks."""
+        return cls(model=ModelConfig(ensemble=3), explore=ExploreConfig(episodes=1),
+                   loop=LoopConfig(episodes_per_round=1))
 
     @classmethod
     def smoke(cls) -> "Config":
