@@ -279,7 +279,8 @@ def test_finetuning_the_last_layer_reaches_the_least_squares_fit_of_the_kept_fea
 def test_an_ensembles_members_train_as_single_models_and_the_planner_sees_their_mean():
     """model.ensemble=3: member k after a training phase is exactly what one network trained from
     member k's initial weights with key split(key, 3)[k] becomes; the members differ; and the model
-    step the planner takes is the float64 mean of the members' networks (numpy)."""
+    step is the float64 mean of the members' networks (numpy), and so is the one network of their
+    summed width that the planner runs (Dynamics.merged)."""
     rng = np.random.default_rng(2)
     buf = linear_buffer(rng, 10, 100)
     spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
@@ -309,4 +310,9 @@ def test_an_ensembles_members_train_as_single_models_and_the_planner_sees_their_
     x = (np.concatenate([h[0], a]) - xm) / xs
     mean = np.mean([np_mlp(pick(mp.net, k), x) for k in range(3)], 0)
     got = model.step(mp, jnp.asarray(h, jnp.float32), jnp.asarray(a, jnp.float32))
+    np.testing.assert_allclose(np.asarray(got[-1]), h[0] + ym + ys * mean, atol=1e-5)
+    # what the planner runs (controllers.model_controller): the members as one network of 3 x 8 units
+    one, merged = model.merged(mp)
+    assert one.ensemble == 1 and one.hidden == (24,)
+    got = one.step(merged, jnp.asarray(h, jnp.float32), jnp.asarray(a, jnp.float32))
     np.testing.assert_allclose(np.asarray(got[-1]), h[0] + ym + ys * mean, atol=1e-5)

@@ -180,6 +180,22 @@ class Dynamics:
             return self.net.apply(net, x)
         return jnp.mean(jax.vmap(lambda w: self.net.apply(w, x))(net), 0)
 
+    def merged(self, mp: ModelParams) -> tuple["Dynamics", ModelParams]:
+        """The same predictions from one network where that is exact: the mean of K members with one
+        hidden layer of h units is one network of K*h units (their first layers side by side, their
+        output layers stacked and divided by K, their output biases averaged), whose products are
+        one matrix product a layer instead of K batched ones. Any other model comes back as it is."""
+        if self.ensemble == 1 or len(self.hidden) != 1:
+            return self, mp
+        K, (h,) = self.ensemble, self.hidden
+        p = mp.net["params"]
+        w1, b1 = p["Dense_0"]["kernel"], p["Dense_0"]["bias"]  # (K, in, h), (K, h)
+        w2, b2 = p["Dense_1"]["kernel"], p["Dense_1"]["bias"]  # (K, h, out), (K, out)
+        net = {"params": {"Dense_0": {"kernel": jnp.moveaxis(w1, 0, 1).reshape(w1.shape[1], K * h),
+                                      "bias": b1.reshape(K * h)},
+                          "Dense_1": {"kernel": w2.reshape(K * h, w2.shape[2]) / K, "bias": jnp.mean(b2, 0)}}}
+        return dataclasses.replace(self, hidden=(K * h,), ensemble=1), mp.replace(net=net)
+
     def delta_normalized(self, mp: ModelParams, history, action):
         x = (self.spec.features(history, action) - mp.norm.x_mean) / mp.norm.x_std
         return self.apply_net(mp.net, x)

@@ -32,7 +32,9 @@ def task_reward(cfg: Config) -> Callable:
 
 def model_controller(cfg: Config, model, params, low, high) -> Controller:
     """Plan through the learned dynamics model (the paper's controller); with cem.rollout=fused
-    the planner's rollouts run fused (a Pallas kernel on a GPU, see mjx_mbrl.fused)."""
+    the planner's rollouts run fused (a Pallas kernel on a GPU, see mjx_mbrl.fused). An ensemble of
+    one hidden layer plans through its members' mean as one network (Dynamics.merged)."""
+    model, params = model.merged(params)
     f = model.spec.history  # the model sees the newest f observations; the state may keep more
 
     def step(s, a):
