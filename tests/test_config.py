@@ -26,7 +26,6 @@ from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, Mo
     (dict(model=ModelConfig(finetune="first")), "model.finetune"),
     (dict(model=ModelConfig(prior_weight=0.0)), "model.prior_weight"),
     (dict(model=ModelConfig(ensemble=0)), "model.ensemble"),
-    (dict(model=ModelConfig(ensemble=3), cem=CEMConfig(rollout="fused")), "model.ensemble"),
     (dict(mpc=MPCConfig(replan_every=100)), "mpc.replan_every"),
     (dict(mpc=MPCConfig(latency=20)), "mpc.latency"),
     (dict(mpc=MPCConfig(mode="fast")), "mpc.mode"),

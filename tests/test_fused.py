@@ -55,6 +55,22 @@ def test_fused_rollout_equals_the_model_step(problem, kernel, block, unroll):
     assert np.asarray(ref.history[..., O.PHASES]).max() < 2 * np.pi
 
 
+@pytest.mark.parametrize("kernel", ["scan", "pallas"])
+def test_an_ensemble_rolls_out_as_its_members_mean(problem, cfg, kernel):
+    """model.ensemble=3 (the fast preset's): the fused rollout predicts what `Dynamics.step` of the
+    ensemble predicts, the mean of its three members' deltas (each member its own weights)."""
+    _, mp1, state, samples, _ = problem
+    model = D.build(cfg.override(["model.ensemble=3"]).validate())
+    mp = model.init(jax.random.PRNGKey(11)).replace(norm=mp1.norm)
+    w = np.asarray(mp.net["params"]["Dense_1"]["kernel"])
+    assert np.abs(w[0] - w[1]).max() > 1e-2  # the members differ
+    ref = _reference(model, mp, state, samples)
+    out = jax.jit(fused.model_rollout(model, mp, kernel))(state, samples)
+    np.testing.assert_allclose(out.history, ref.history, atol=1e-4, rtol=0)
+    one = _reference(model.member, mp.replace(net=jax.tree.map(lambda x: x[0], mp.net)), state, samples)
+    assert np.abs(np.asarray(out.history - one.history)).max() > 1e-2  # not member 0 alone
+
+
 def _wrapped(d):
     """Differences of the 14 physical components, yaw's taken across +-pi."""
     return d.at[..., O.YAW].set(jnp.mod(d[..., O.YAW] + jnp.pi, 2 * jnp.pi) - jnp.pi)

@@ -502,8 +502,6 @@ def _check_across(cfg: Config) -> None:
             f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
     if c.rollout == "fused" and len(cfg.model.hidden) != 1:
         raise ConfigError(f"cem.rollout=fused runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
-    if c.rollout == "fused" and cfg.model.ensemble != 1:
-        raise ConfigError(f"cem.rollout=fused runs one network; model.ensemble is {cfg.model.ensemble}")
     if cfg.buffer.capacity < lp.total_episodes:
         raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
                           f"({lp.total_episodes})")

@@ -239,10 +239,12 @@ def _triton_params(num_warps: int):
 def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: int = 16, unroll: int = 1):
     """A batched rollout for `cem.CEM(..., rollout=...)`: (ModelState, samples (P, H, A)) -> the
     model states after each step, leaves (P, H, ...), as `Dynamics.step` would give them (the
-    state: anything with .history (F, 18) and .t, such as controllers.ModelState). `unroll`: the
-    carried rollout's scan unrolling (kernel "scan")."""
+    state: anything with .history (F, 18) and .t, such as controllers.ModelState). An ensemble of
+    one hidden layer runs as its members' mean, one network of their summed width
+    (`Dynamics.merged`). `unroll`: the carried rollout's scan unrolling (kernel "scan")."""
     from mjx_mbrl.model.dynamics import _ACT
 
+    model, mp = model.merged(mp)  # an ensemble of one hidden layer: its members' mean as one network
     why = supports(model)
     if why:
         raise ValueError(f"the fused rollout cannot run this model: {why}")
