@@ -6,7 +6,8 @@ issue's 58 of 64), the falls, and the learning curves side by side.
 
     python experiments/data_efficiency.py paper=runs/paper fast=runs/fast --out runs/levers
 
-Each argument is NAME=PATH, PATH a run folder or its metrics.jsonl. Control steps are the run's
+Each argument is NAME=PATH, PATH a run folder or its metrics.jsonl, or several joined by commas
+(runs of one lever with other --seed values: their seeds are kept apart, not merged by label). Control steps are the run's
 own count of collected transitions (`env_steps`, so a fall's shortened episode counts as what it
 collected); a seed that never walks counts as infinitely many (the percentile is then "not reached").
 Writes levers.json, levers.md (the table) and levers.png.
@@ -88,15 +89,17 @@ def table(res: dict[str, dict]) -> str:
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("runs", nargs="+", metavar="NAME=PATH", help="a lever's name and its run folder or metrics.jsonl")
+    p.add_argument("runs", nargs="+", metavar="NAME=PATH[,PATH...]",
+                   help="a lever's name and its run folders or metrics.jsonl files")
     p.add_argument("--out", type=Path, default=Path("runs/levers"))
     a = p.parse_args(argv)
     runs = {}
     for arg in a.runs:
-        name, sep, path = arg.partition("=")
-        if not sep or not Path(path).exists():
-            p.error(f"{arg!r}: expected NAME=PATH with an existing run folder or metrics.jsonl")
-        runs[name] = read(Path(path))
+        name, sep, paths = arg.partition("=")
+        paths = [Path(x) for x in paths.split(",")]
+        if not sep or not all(x.exists() for x in paths):
+            p.error(f"{arg!r}: expected NAME=PATH[,PATH...] with existing run folders or metrics.jsonl files")
+        runs[name] = {(i, s): rs for i, x in enumerate(paths) for s, rs in read(x).items()}
     res = {name: summary(seeds) for name, seeds in runs.items()}
     a.out.mkdir(parents=True, exist_ok=True)
     results.write_json(a.out / "levers.json", res)

@@ -74,6 +74,11 @@ def test_data_efficiency_reads_first_walks_and_counts_off_known_rows(tmp_path):
     assert res["most_walking_from"] is None  # 90 % of 3 seeds is all 3, and seed 2 never walks
     assert "| lever | 3 | 13,000 | not reached | 2/3 | 2/3 | not reached | 0.533 | 1 |" in (tmp_path / "out" / "levers.md").read_text()
     assert (tmp_path / "out" / "levers.png").read_bytes()[:4] == b"\x89PNG"
+    # the same seeds from two runs (seed 2 as seed 0 of another --seed): three seeds, the same figures
+    _write(tmp_path / "a", [r for r in rows if r["seed"] < 2])
+    _write(tmp_path / "b", [dict(r, seed=0) for r in rows if r["seed"] == 2])
+    both = de.main([f"lever={tmp_path / 'a'},{tmp_path / 'b'}", "--out", str(tmp_path / "out_ab")])["lever"]
+    assert both == res
     # seed 2 walking at episode 10 once, then from 12 on: all three walk in every episode from
     # index 12, where seeds 0 and 2 have collected 13 x 1,250 = 16,250 steps and seed 1 (one fall of
     # 500) 15,500: median 16,250 (index 10, where all three walk too, is not held at 11)
