@@ -7,10 +7,10 @@ issue's 58 of 64), the falls, and the learning curves side by side.
     python experiments/data_efficiency.py paper=runs/paper fast=runs/fast --out runs/levers
 
 Each argument is NAME=PATH, PATH a run folder or its metrics.jsonl, or several joined by commas
-(runs of one lever with other --seed values: their seeds are kept apart, not merged by label). Control steps are the run's
-own count of collected transitions (`env_steps`, so a fall's shortened episode counts as what it
-collected); a seed that never walks counts as infinitely many (the percentile is then "not reached").
-Writes levers.json, levers.md (the table) and levers.png.
+(runs of one lever with other --seed values: their seeds are kept apart, not merged by label).
+Control steps are the run's own count of collected transitions (`env_steps`, so a fall's shortened
+episode counts as what it collected); a seed that never walks counts as infinitely many (the
+percentile is then "not reached"). Writes levers.json, levers.md (the table) and levers.png.
 """
 
 from __future__ import annotations
