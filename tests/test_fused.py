@@ -151,6 +151,28 @@ def test_fused_plan_has_the_same_elites_on_the_same_noise(problem, cfg):
     assert set(np.argsort(-np.asarray(ra))[:8]) == set(np.argsort(-np.asarray(r.sum(1)))[:8])
 
 
+@pytest.mark.parametrize("block, gamma", [(16, 0.5), (64, 0.8)])
+def test_the_sampling_kernel_plans_as_the_reference(problem, cfg, block, gamma):
+    """The second design (cem.rollout=fused_sample on a GPU; the kernel interpreted here): an
+    iteration's samples drawn inside the kernel from the raw draw, the noise's recurrence in its
+    time loop, then rolled out. A whole plan of 3 iterations from the same key, with the knob's
+    gamma (not the config's): the same elites, so the same plan as the XLA path to rounding."""
+    import dataclasses
+
+    model, mp, state, _, (low, high) = problem
+    c = dataclasses.replace(cfg.cem, horizon=H, population=P, elites=8, iterations=3)
+    reward = controllers.task_reward(cfg)
+    step = lambda s, a: controllers.ModelState(model.step(mp, s.history, a), s.t + 1)
+    ref = cem.CEM(c, step, reward, low, high)
+    fast = cem.CEM(c, step, reward, low, high, sample_rollout=fused.model_sampler(model, mp, block=block, interpret=True))
+    knobs = cem.knobs(c).replace(gamma=jnp.float32(gamma))
+    ps = ref.init(jnp.tile(tg.nominal_action(cfg.tg), (H, 1)), jax.random.PRNGKey(3))
+    (_, a), (_, b) = jax.jit(ref.plan)(ps, state, knobs), jax.jit(fast.plan)(ps, state, knobs)
+    np.testing.assert_allclose(b.elite_returns, a.elite_returns, rtol=1e-5)
+    for x, y in ((b.mean, a.mean), (b.std, a.std), (b.best, a.best)):
+        np.testing.assert_allclose(x, y, atol=1e-5)
+
+
 def test_fused_config_is_checked(cfg):
     with pytest.raises(ConfigError, match="one hidden layer"):
         cfg.override(["cem.rollout=fused", "model.hidden=32,32"]).validate()

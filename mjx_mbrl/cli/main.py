@@ -300,9 +300,12 @@ def _bench_args(sub) -> None:
     bp.add_argument("--repeats", type=int, default=30, help="timed runs (default: 30)")
     _bench_config_args(bp)
     bp.add_argument("--unroll", type=_int_list, default=[1], help="scan unroll values to try (default: 1)")
-    bp.add_argument("--rollout", type=_choice_list("xla", "fused", "fused-bf16"), default=["xla", "fused"],
-                    help="planner rollouts to time side by side: xla, fused, fused-bf16 "
-                         "(fused with bfloat16 products) (default: xla,fused)")
+    bp.add_argument("--rollout", type=_choice_list("xla", "fused", "fused-bf16", "fused_sample", "fused_sample-bf16"),
+                    default=["xla", "fused"],
+                    help="planner rollouts to time side by side: xla, fused, fused_sample (the sampling in the "
+                         "kernel too), -bf16 (with bfloat16 products) (default: xla,fused)")
+    bp.add_argument("--block", type=_int_list, default=None,
+                    help="samples per kernel program to try for the fused rollouts (default: cem.fused_block)")
     bp.add_argument("--json", action="store_true", help="print one JSON object per setting")
     bc = bsub.add_parser(
         "checkpoint", help="checkpoint save/restore time and what the checksums cost",
@@ -588,12 +591,16 @@ def _bench(args) -> int:
 
         import dataclasses
 
-        for n, u, r in [(n, u, r) for r in args.rollout for u in args.unroll for n in args.seeds]:
-            c = dataclasses.replace(cfg.cem, unroll=u, rollout=r.split("-")[0],
-                                    fused_dtype="bfloat16" if r == "fused-bf16" else cfg.cem.fused_dtype)
+        blocks = args.block or [cfg.cem.fused_block]
+        runs = [(n, u, r, b) for r in args.rollout for b in (blocks if r != "xla" else blocks[:1])
+                for u in args.unroll for n in args.seeds]
+        for n, u, r, b in runs:
+            c = dataclasses.replace(cfg.cem, unroll=u, rollout=r.split("-")[0], fused_block=b,
+                                    fused_dtype="bfloat16" if r.endswith("-bf16") else cfg.cem.fused_dtype)
             row = bench_plan(cfg.replace(cem=c).validate(), n, args.repeats)
             print(_dumps(row) if args.json else
-                  f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']} ({r}): median "
+                  f"{n} plan(s) of {row['iterations']}x{row['population']}x{row['horizon']} ({r}"
+                  f"{'' if r == 'xla' else f', block {b}'}): median "
                   f"{row['median_ms']} ms (min {row['min_ms']}), {row['plan_over_chain']}x its MLP chain alone "
                   f"({row['chain_ms']} ms) on {row['device']} -> latency "
                   f"{row['latency_steps']} control steps of {row['control_dt_ms']} ms")

@@ -241,7 +241,9 @@ class CEMConfig:
     min_std: float = 0.02  # std floor, same units
     unroll: int = 1  # scan unrolling of the planning rollouts (a speed knob; results unchanged)
     # "xla": the model's step scanned per sample; "fused": mjx_mbrl.fused, one Pallas kernel per
-    # block of samples on a GPU (the same packed step as an XLA scan elsewhere); equal up to rounding
+    # block of samples on a GPU (the same packed step as an XLA scan elsewhere); "fused_sample": on
+    # a GPU an iteration's sampling too in that kernel, the weights loaded once (issue 29's second
+    # design; elsewhere as "fused"); all equal up to rounding
     rollout: str = "xla"
     fused_dtype: str = "float32"  # matrix products of the fused rollout: float32 or bfloat16
     fused_block: int = 16  # samples per kernel program (a power of 2 >= 16; 16 measured fastest on an H100)
@@ -250,8 +252,8 @@ class CEMConfig:
         for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll",
                      "fused_block"):
             _positive(f"cem.{name}", getattr(self, name))
-        if self.rollout not in ("xla", "fused"):
-            raise ConfigError(f"cem.rollout must be xla or fused, got {self.rollout!r}")
+        if self.rollout not in ("xla", "fused", "fused_sample"):
+            raise ConfigError(f"cem.rollout must be xla, fused or fused_sample, got {self.rollout!r}")
         if self.fused_dtype not in ("float32", "bfloat16"):
             raise ConfigError(f"cem.fused_dtype must be float32 or bfloat16, got {self.fused_dtype!r}")
         if self.fused_block < 16 or self.fused_block & (self.fused_block - 1):
@@ -500,8 +502,8 @@ def _check_across(cfg: Config) -> None:
         raise ConfigError(
             f"loop.total_episodes ({lp.total_episodes}) minus explore.episodes ({ex.episodes}) must be "
             f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
-    if c.rollout == "fused" and len(cfg.model.hidden) != 1:
-        raise ConfigError(f"cem.rollout=fused runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
+    if c.rollout != "xla" and len(cfg.model.hidden) != 1:
+        raise ConfigError(f"cem.rollout={c.rollout} runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
     if cfg.buffer.capacity < lp.total_episodes:
         raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
                           f"({lp.total_episodes})")

@@ -65,8 +65,9 @@ def supports(model) -> str | None:
     return None
 
 
-def pack(model, mp, dtype=jnp.float32) -> Packed:
-    """Lay out `mp` (ModelParams of a one-hidden-layer Minitaur model) for the fused step."""
+def pack(model, mp, dtype=jnp.float32, act_width: int = ACT) -> Packed:
+    """Lay out `mp` (ModelParams of a one-hidden-layer Minitaur model) for the fused step, the
+    action in the first 12 of `act_width` lanes (the rest meet zero rows)."""
     spec, hist = model.spec, model.spec.history
     (d0, d1) = (mp.net["params"]["Dense_0"], mp.net["params"]["Dense_1"])
     w1 = d0["kernel"] / mp.norm.x_std[:, None]  # (in, n)
@@ -78,7 +79,7 @@ def pack(model, mp, dtype=jnp.float32) -> Packed:
     per_frame = w1[: hist * 22].reshape(hist, 22, n)
     frame_w = jnp.zeros((hist, WIDTH, n)).at[:, :22].set(per_frame).at[:, O.YAW].set(0.0)
     yaw_w = per_frame[:, O.YAW][:, None]
-    act_w = jnp.zeros((ACT, n)).at[: spec.act_dim].set(w1[hist * 22:])
+    act_w = jnp.zeros((act_width, n)).at[: spec.act_dim].set(w1[hist * 22:])
     w2 = jnp.zeros((n, WIDTH)).at[:, O.PHYSICAL].set(d1["kernel"] * mp.norm.y_std[None])
     b2 = jnp.zeros((1, WIDTH)).at[0, O.PHYSICAL].set(d1["bias"] * mp.norm.y_std + mp.norm.y_mean)
     lane = jnp.arange(WIDTH)
@@ -230,6 +231,76 @@ def rollout_pallas(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32, b
     return out[:, :p]
 
 
+# The second design (issue 29 item 1): a CEM iteration's sampling and rollout in one kernel. An
+# action tile is WIDTH lanes: the 12 actions at 0..11 and copies of the 4 phase rates at 14..17 and
+# 18..21, so the phase increment is the tile itself masked (no lane shuffle) and one elementwise
+# pass draws, clips and feeds a sample. The kernel takes the iteration's raw N(0, 1) draw u (time
+# first, as cem.correlated_noise draws it) and runs the noise's recurrence (Eq. 3) in its own time
+# loop; the model's weights are loaded once per program, before the loop, not once a step.
+_LANE_SRC = tuple(list(range(12)) + [-1, -1] + list(range(8, 12)) * 2 + [-1] * (WIDTH - 22))
+
+
+def action_lanes(x):
+    """(..., 12) -> (..., WIDTH) in the sampling kernel's action layout (empty lanes zero)."""
+    src = jnp.asarray(_LANE_SRC)
+    return jnp.where(src >= 0, jnp.take(x, jnp.maximum(src, 0), axis=-1), 0.0)
+
+
+def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref,
+                   m_ref, a_ref, o_ref, *, activation, dtype, n_frames, dt):
+    block, horizon = u_ref.shape[1], u_ref.shape[0]
+    pk = Packed(tuple(fw_ref[k] for k in range(n_frames)), tuple(yw_ref[k] for k in range(n_frames)), aw_ref[...],
+                b1_ref[...], w2_ref[...], b2_ref[...], tuple(m_ref[i] for i in range(4)))
+    gamma, scale = g_ref[0], g_ref[1]
+    low, high, m_low, m_high = (lim_ref[i] for i in range(4))
+    phase = (pk.masks[1] + pk.masks[2]) * dt
+    start = tuple(jnp.zeros((block, WIDTH), jnp.float32) + h_ref[k] for k in range(n_frames))
+
+    def body(t, carry):
+        fr, n = carry
+        u = u_ref[t]
+        n = jnp.where(t == 0, u, gamma * n + scale * u)
+        a = jnp.clip(mu_ref[t] + sig_ref[t] * n, low, high)
+        a_ref[t] = a
+        a_model = jnp.clip(a, m_low, m_high)
+        new = step(pk, fr, a_model, a_model * phase, activation, _dot(dtype))
+        o_ref[t] = new
+        return fr[1:] + (new,), n
+
+    jax.lax.fori_loop(0, horizon, body, (start, jnp.zeros((block, WIDTH), jnp.float32)))
+
+
+def sample_rollout_pallas(pk: Packed, frames0, mu, sigma, u, gamma, limits, dt, activation, dtype=jnp.float32,
+                          block: int = 64, interpret: bool | None = None, num_warps: int = 4):
+    """One CEM iteration's samples and their rollout in one kernel, `block` samples a program.
+    frames0 (F, WIDTH) frame tiles; mu, sigma (H, WIDTH) and limits (4, WIDTH: the planner's low
+    and high, the model's) in the action layout; u (H, P, WIDTH) the raw draw in it; gamma ().
+    Returns (the clipped samples (H, P, WIDTH), the predicted frames (H, P, WIDTH))."""
+    from jax.experimental import pallas as pl
+
+    horizon, p = u.shape[:2]
+    block = max(16, min(_pow2(block), _pow2(p)))
+    padded = -(-p // block) * block
+    u = jnp.pad(u, ((0, 0), (0, padded - p), (0, 0)))
+    if interpret is None:
+        interpret = jax.default_backend() != "gpu"
+    g = jnp.stack([gamma, jnp.sqrt(1.0 - gamma**2)]).astype(jnp.float32)
+    g = jnp.broadcast_to(g[:, None, None], (2, 1, WIDTH))
+    full = lambda x: pl.BlockSpec(x.shape, lambda i, n=x.ndim: (0,) * n)
+    seq = pl.BlockSpec((horizon, block, WIDTH), lambda i: (0, i, 0))
+    small = (frames0[:, None, :], mu[:, None, :], sigma[:, None, :])
+    weights = (g, limits[:, None, :], pk.frame_w, pk.yaw_w, pk.act_w, pk.b1, pk.w2, pk.b2, pk.masks)
+    kw = {} if interpret else {"compiler_params": _triton_params(num_warps)}
+    shape = jax.ShapeDtypeStruct((horizon, padded, WIDTH), jnp.float32)
+    a, out = pl.pallas_call(
+        functools.partial(_sample_kernel, activation=activation, dtype=dtype, n_frames=frames0.shape[0], dt=dt),
+        out_shape=(shape, shape), grid=(padded // block,),
+        in_specs=[full(x) for x in small] + [seq] + [full(w) for w in weights],
+        out_specs=(seq, seq), interpret=interpret, **kw,
+    )(*small, u, *weights)
+    return a[:, :p], out[:, :p]
+
+
 def _triton_params(num_warps: int):
     from jax.experimental.pallas import triton as plt
 
@@ -260,13 +331,42 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
             return rollout_pallas(pk, frame_tiles(h), a, inc, act, dtype=dtype, block=block)[..., : O.DIM]
 
     def batch(state, samples):
-        f_model = model.spec.history  # the state's history may keep more observations than the model sees
-        out = run(state.history[-f_model:], samples)
-        seq = jnp.concatenate([jnp.broadcast_to(state.history, (out.shape[1],) + state.history.shape),
-                               jnp.swapaxes(out, 0, 1)], 1)  # (P, F + H, 18)
-        f, horizon = state.history.shape[0], samples.shape[1]
-        windows = seq[:, jnp.arange(horizon)[:, None] + 1 + jnp.arange(f)[None]]  # (P, H, F, 18)
-        t = state.t + 1 + jnp.arange(horizon)
-        return state.replace(history=windows, t=jnp.broadcast_to(t, windows.shape[:2]))
+        return _states(state, run(state.history[-model.spec.history:], samples))
 
     return batch
+
+
+def _states(state, out):
+    """The model states after each predicted observation out (H, P, 18): leaves (P, H, ...), the
+    history shifted along (it may keep more observations than the model sees)."""
+    seq = jnp.concatenate([jnp.broadcast_to(state.history, (out.shape[1],) + state.history.shape),
+                           jnp.swapaxes(out, 0, 1)], 1)  # (P, F + H, 18)
+    f, horizon = state.history.shape[0], out.shape[0]
+    windows = seq[:, jnp.arange(horizon)[:, None] + 1 + jnp.arange(f)[None]]  # (P, H, F, 18)
+    t = state.t + 1 + jnp.arange(horizon)
+    return state.replace(history=windows, t=jnp.broadcast_to(t, windows.shape[:2]))
+
+
+def model_sampler(model, mp, dtype=jnp.float32, block: int = 64, interpret: bool | None = None):
+    """The second design's CEM hook (`cem.CEM(..., sample_rollout=...)`): (ModelState, mu, sigma
+    (H, A), u (H, P, A) the iteration's raw draw, gamma, low, high (A,)) -> (the clipped samples
+    (P, H, A), the model states after each step, leaves (P, H, ...)), drawn and rolled out in one
+    Pallas kernel (`sample_rollout_pallas`). Ensembles of one hidden layer as in `model_rollout`."""
+    from mjx_mbrl.model.dynamics import _ACT
+
+    model, mp = model.merged(mp)
+    why = supports(model)
+    if why:
+        raise ValueError(f"the fused sampler cannot run this model: {why}")
+    act, spec = _ACT[model.activation], model.spec
+    pk = pack(model, mp, dtype, act_width=WIDTH)
+    m_low, m_high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
+
+    def sample(state, mu, sigma, u, gamma, low, high):
+        limits = action_lanes(jnp.stack([low, high, m_low, m_high]).astype(jnp.float32))
+        a, out = sample_rollout_pallas(pk, frame_tiles(state.history[-spec.history:]), action_lanes(mu),
+                                       action_lanes(sigma), action_lanes(u), gamma, limits, spec.control_dt, act,
+                                       dtype, block, interpret)
+        return jnp.swapaxes(a[..., : spec.act_dim], 0, 1), _states(state, out[..., : O.DIM])
+
+    return sample

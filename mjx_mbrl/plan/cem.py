@@ -37,12 +37,17 @@ def knobs(ccfg: CEMConfig) -> Knobs:
     return Knobs(jnp.float32(ccfg.gamma), jnp.int32(ccfg.horizon), jnp.int32(ccfg.iterations))
 
 
+def raw_draw(key, shape):
+    """The N(0, 1) draw under `correlated_noise(key, shape, .)`, time first: (H, ..., A)."""
+    shape = tuple(shape)
+    return jax.random.normal(key, (shape[-2],) + shape[:-2] + shape[-1:])
+
+
 def correlated_noise(key, shape, gamma):
     """Samples (..., H, A) with n_1 = u_1, n_t = gamma n_{t-1} + sqrt(1 - gamma^2) u_t, u ~ N(0, 1):
     each marginal is N(0, 1) and the lag-1 autocorrelation is gamma (Eq. 3). The draw is made time
     first, so its first h steps do not depend on H."""
-    shape = tuple(shape)
-    u = jax.random.normal(key, (shape[-2],) + shape[:-2] + shape[-1:])  # time first for the scan
+    u = raw_draw(key, shape)
     scale = jnp.sqrt(1.0 - gamma**2)
 
     def body(prev, u_t):
@@ -87,7 +92,9 @@ class CEM:
     `init` / `plan`. `step(state, action) -> state` and `reward(state, action) -> ()` define the
     problem; actions are clipped to [low, high]. `batch_rollout(state, samples (P, H, A))`, if
     given, replaces the P scans of `step` by one call returning the states after each step (leaves
-    (P, H, ...)), e.g. the fused model rollout of `fused.model_rollout`."""
+    (P, H, ...)), e.g. the fused model rollout of `fused.model_rollout`. `sample_rollout(state, mu,
+    sigma, u, gamma, low, high)`, if given, also draws an iteration's samples from its raw draw u
+    (H, P, A) and returns (samples (P, H, A), states), e.g. `fused.model_sampler` (one kernel)."""
 
     config: CEMConfig = struct.field(pytree_node=False)
     step: Callable = struct.field(pytree_node=False)
@@ -95,6 +102,7 @@ class CEM:
     low: jax.Array = None  # (A,)
     high: jax.Array = None
     batch_rollout: Callable | None = struct.field(pytree_node=False, default=None)
+    sample_rollout: Callable | None = struct.field(pytree_node=False, default=None)
 
     @property
     def horizon(self) -> int:
@@ -123,18 +131,26 @@ class CEM:
         as its mean) and the result."""
         c, low, high = self.config, self.low, self.high
         floor = c.min_std * (0.5 * (high - low))
+        def total(states, samples):
+            r = jax.vmap(jax.vmap(self.reward))(states, samples)
+            return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < knobs.horizon, r, 0.0), axis=1)
+
         if self.batch_rollout is None:
             evaluate = jax.vmap(lambda a: sequence_return(self.step, self.reward, state, a, c.unroll, knobs.horizon))
         else:
-            def evaluate(samples):
-                r = jax.vmap(jax.vmap(self.reward))(self.batch_rollout(state, samples), samples)
-                return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < knobs.horizon, r, 0.0), axis=1)
+            evaluate = lambda samples: total(self.batch_rollout(state, samples), samples)
+
+        def draw(mu, sigma, noise):  # -> (samples, returns); noise: this iteration's (see below)
+            if self.sample_rollout is not None:
+                samples, states = self.sample_rollout(state, mu, sigma, noise, knobs.gamma, low, high)
+                return samples, total(states, samples)
+            samples = jnp.clip(mu + sigma * noise, low, high)
+            return samples, evaluate(samples)
 
         def iteration(carry, x):
             i, noise = x
             mu, sigma, best, best_r = carry
-            samples = jnp.clip(mu + sigma * noise, low, high)
-            returns = evaluate(samples)
+            samples, returns = draw(mu, sigma, noise)
             top, idx = jax.lax.top_k(returns, c.elites)
             elite = samples[idx]
             better = top[0] > best_r
@@ -145,9 +161,13 @@ class CEM:
             return carry, jnp.where(active, jnp.mean(top), jnp.nan)
 
         # every iteration's noise in one scan over time (elementwise, so each draw is what it would
-        # be alone): H dependent steps per plan, not per iteration
+        # be alone): H dependent steps per plan, not per iteration; a sample_rollout gets the raw
+        # draw of correlated_noise instead and runs the recurrence itself
         keys = jax.random.split(jax.random.fold_in(ps.key, ps.count), c.iterations)
-        noise = jax.vmap(lambda k: correlated_noise(k, (c.population,) + ps.mean.shape, knobs.gamma))(keys)
+        if self.sample_rollout is None:
+            noise = jax.vmap(lambda k: correlated_noise(k, (c.population,) + ps.mean.shape, knobs.gamma))(keys)
+        else:
+            noise = jax.vmap(lambda k: raw_draw(k, (c.population,) + ps.mean.shape))(keys)
         (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
             iteration, (ps.mean, ps.std, ps.mean, -jnp.inf), (jnp.arange(c.iterations), noise))
         return ps.replace(mean=mu, std=sigma, count=ps.count + 1), CEMResult(mu, sigma, best, best_r, elite_returns)

@@ -40,14 +40,16 @@ def model_controller(cfg: Config, model, params, low, high) -> Controller:
     def step(s, a):
         new = model.step(params, s.history[-f:], a)[-1]
         return ModelState(jnp.concatenate([s.history[1:], new[None]], 0), s.t + 1)
-    batch = None
-    if cfg.cem.rollout == "fused":
-        kernel = "pallas" if jax.default_backend() == "gpu" else "scan"
-        batch = fused.model_rollout(model, params, kernel, jnp.dtype(cfg.cem.fused_dtype), cfg.cem.fused_block,
-                                    cfg.cem.unroll)
+    batch = sampler = None
+    c, gpu = cfg.cem, jax.default_backend() == "gpu"
+    if c.rollout == "fused_sample" and gpu:
+        sampler = fused.model_sampler(model, params, jnp.dtype(c.fused_dtype), c.fused_block)
+    elif c.rollout != "xla":
+        batch = fused.model_rollout(model, params, "pallas" if gpu else "scan", jnp.dtype(c.fused_dtype),
+                                    c.fused_block, c.unroll)
     d = cfg.model.obs_delay  # the observation history shows step t - d: mpc.episode catches it up
     return Controller(observe=lambda rs: ModelState(rs.history, rs.t - d),
-                      planner=CEM(cfg.cem, step, task_reward(cfg), low, high, batch), delay=d)
+                      planner=CEM(cfg.cem, step, task_reward(cfg), low, high, batch, sampler), delay=d)
 
 
 def oracle_controller(cfg: Config, robot) -> Controller:

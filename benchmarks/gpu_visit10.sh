@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# GPU visit for issue 29 item 1 (2026-12-21, seventeenth session). Carry .whl. `bash benchmarks/gpu_visit10.sh`
+# One plan at paper sizes (5 x 400 x 75, MLP 256 tanh), alone and 192 vmapped (64 seeds x 3
+# episodes), side by side in one process: the XLA path, last round's kernel (fused, block 16) and
+# the second design (fused_sample: the sampling in the kernel, weights loaded once a program) at
+# 16-128 samples a program, float32 and bfloat16 products.
+source benchmarks/gpu_env.sh
+t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]"; }
+t timeout ${LIMIT:-300} $cli bench plan --preset paper --seeds 1,192 --repeats ${REPEATS:-20} \
+  --rollout xla,fused,fused_sample,fused_sample-bf16 --block ${BLOCKS:-16,32,64,128} --json \
+  2>$out/err_plan.txt | tee $out/plan_v2.jsonl
+tail -5 $out/err_plan.txt | cut -c1-400
+python3 - $out/plan_v2.jsonl <<'PY'
+import json, sys
+for l in open(sys.argv[1]):
+    r = json.loads(l)
+    print(f"{r['seeds']:>4} {r['rollout']:>13} {r['fused_dtype']:>8} block {r['fused_block']:>3}: {r['median_ms']:>8} ms")
+PY
