@@ -6,9 +6,13 @@
 # 16-128 samples a program, float32 and bfloat16 products.
 source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]"; }
-t timeout ${LIMIT:-300} $cli bench plan --preset paper --seeds 1,192 --repeats ${REPEATS:-20} \
-  --rollout xla,fused,fused_sample,fused_sample-bf16 --block ${BLOCKS:-16,32,64,128} --json \
-  2>$out/err_plan.txt | tee $out/plan_v2.jsonl
+end=$(( $(date +%s) + ${LIMIT:-300} ))
+for spec in "xla,fused 16" "fused_sample ${BLOCKS:-16,32,64,128}" "fused_sample-bf16 ${BLOCKS_BF16:-32,64}"; do
+  set -- $spec
+  left=$(( end - $(date +%s) )); [ $left -gt 10 ] || break
+  t timeout $left $cli bench plan --preset paper --seeds 1,192 --repeats ${REPEATS:-20} \
+    --rollout $1 --block $2 --json 2>>$out/err_plan.txt | tee -a $out/plan_v2.jsonl
+done
 tail -5 $out/err_plan.txt | cut -c1-400
 python3 - $out/plan_v2.jsonl <<'PY'
 import json, sys
