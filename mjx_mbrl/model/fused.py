@@ -247,10 +247,11 @@ def action_lanes(x):
 
 
 def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref,
-                   m_ref, a_ref, o_ref, *, activation, dtype, n_frames, dt):
+                   m_ref, a_ref, o_ref, *, activation, dtype, n_frames, dt, resident):
     block, horizon = u_ref.shape[1], u_ref.shape[0]
-    pk = Packed(tuple(fw_ref[k] for k in range(n_frames)), tuple(yw_ref[k] for k in range(n_frames)), aw_ref[...],
-                b1_ref[...], w2_ref[...], b2_ref[...], tuple(m_ref[i] for i in range(4)))
+    per_frame = (lambda r: tuple(r[k] for k in range(n_frames))) if resident else (lambda r: r)  # else loaded a step
+    pk = Packed(per_frame(fw_ref), per_frame(yw_ref), aw_ref[...], b1_ref[...], w2_ref[...], b2_ref[...],
+                tuple(m_ref[i] for i in range(4)))
     gamma, scale = g_ref[0], g_ref[1]
     low, high, m_low, m_high = (lim_ref[i] for i in range(4))
     phase = (pk.masks[1] + pk.masks[2]) * dt
@@ -271,11 +272,13 @@ def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref
 
 
 def sample_rollout_pallas(pk: Packed, frames0, mu, sigma, u, gamma, limits, dt, activation, dtype=jnp.float32,
-                          block: int = 64, interpret: bool | None = None, num_warps: int = 4):
+                          block: int = 64, interpret: bool | None = None, num_warps: int = 4,
+                          resident: bool = True):
     """One CEM iteration's samples and their rollout in one kernel, `block` samples a program.
     frames0 (F, WIDTH) frame tiles; mu, sigma (H, WIDTH) and limits (4, WIDTH: the planner's low
     and high, the model's) in the action layout; u (H, P, WIDTH) the raw draw in it; gamma ().
-    Returns (the clipped samples (H, P, WIDTH), the predicted frames (H, P, WIDTH))."""
+    Returns (the clipped samples (H, P, WIDTH), the predicted frames (H, P, WIDTH)). `resident`
+    False: the first layer's frame weights are loaded every step, as in `rollout_pallas`."""
     from jax.experimental import pallas as pl
 
     horizon, p = u.shape[:2]
@@ -293,7 +296,8 @@ def sample_rollout_pallas(pk: Packed, frames0, mu, sigma, u, gamma, limits, dt, 
     kw = {} if interpret else {"compiler_params": _triton_params(num_warps)}
     shape = jax.ShapeDtypeStruct((horizon, padded, WIDTH), jnp.float32)
     a, out = pl.pallas_call(
-        functools.partial(_sample_kernel, activation=activation, dtype=dtype, n_frames=frames0.shape[0], dt=dt),
+        functools.partial(_sample_kernel, activation=activation, dtype=dtype, n_frames=frames0.shape[0], dt=dt,
+                          resident=resident),
         out_shape=(shape, shape), grid=(padded // block,),
         in_specs=[full(x) for x in small] + [seq] + [full(w) for w in weights],
         out_specs=(seq, seq), interpret=interpret, **kw,
