@@ -151,12 +151,13 @@ def test_fused_plan_has_the_same_elites_on_the_same_noise(problem, cfg):
     assert set(np.argsort(-np.asarray(ra))[:8]) == set(np.argsort(-np.asarray(r.sum(1)))[:8])
 
 
-@pytest.mark.parametrize("block, gamma", [(16, 0.5), (64, 0.8)])
-def test_the_sampling_kernel_plans_as_the_reference(problem, cfg, block, gamma):
+@pytest.mark.parametrize("block, gamma, chunk", [(16, 0.5, None), (64, 0.8, 16)])
+def test_the_sampling_kernel_plans_as_the_reference(problem, cfg, block, gamma, chunk):
     """The second design (cem.rollout=fused_sample on a GPU; the kernel interpreted here): an
     iteration's samples drawn inside the kernel from the raw draw, the noise's recurrence in its
-    time loop, then rolled out. A whole plan of 3 iterations from the same key, with the knob's
-    gamma (not the config's): the same elites, so the same plan as the XLA path to rounding."""
+    time loop, then rolled out (the hidden layer whole, or in slices of 16 of its 32 units). A
+    whole plan of 3 iterations from the same key, with the knob's gamma (not the config's): the
+    same elites, so the same plan as the XLA path to rounding."""
     import dataclasses
 
     model, mp, state, _, (low, high) = problem
@@ -164,7 +165,8 @@ def test_the_sampling_kernel_plans_as_the_reference(problem, cfg, block, gamma):
     reward = controllers.task_reward(cfg)
     step = lambda s, a: controllers.ModelState(model.step(mp, s.history, a), s.t + 1)
     ref = cem.CEM(c, step, reward, low, high)
-    fast = cem.CEM(c, step, reward, low, high, sample_rollout=fused.model_sampler(model, mp, block=block, interpret=True))
+    fast = cem.CEM(c, step, reward, low, high, sample_rollout=fused.model_sampler(model, mp, block=block, interpret=True,
+                                                                                   chunk=chunk))
     knobs = cem.knobs(c).replace(gamma=jnp.float32(gamma))
     ps = ref.init(jnp.tile(tg.nominal_action(cfg.tg), (H, 1)), jax.random.PRNGKey(3))
     (_, a), (_, b) = jax.jit(ref.plan)(ps, state, knobs), jax.jit(fast.plan)(ps, state, knobs)

@@ -110,16 +110,28 @@ def _wrap(x):
     return jnp.mod(x + math.pi, TWO_PI) - math.pi
 
 
-def step(pk: Packed, frames, a, inc, activation, dot):
+def step(pk: Packed, frames, a, inc, activation, dot, chunk: int | None = None):
     """One model step on tiles: frames, a tuple of F (B, WIDTH) oldest first; a (B, ACT); inc
-    (B, WIDTH). Returns the new frame (B, WIDTH). `dot(x, w)`: the matrix product to use."""
+    (B, WIDTH). Returns the new frame (B, WIDTH). `dot(x, w)`: the matrix product to use. `chunk`:
+    the hidden layer in slices of that many units, each slice's weights loaded from pk's refs
+    when it is needed (a (B, chunk) pre-activation at a time instead of (B, N))."""
     yaw_m, sin_m, cos_m = (pk.masks[i] > 0.5 for i in range(3))
     yaw = [jnp.sum(f * pk.masks[0], axis=1, keepdims=True) for f in frames]
-    pre = pk.b1 + dot(a, pk.act_w)
-    for k, f in enumerate(frames):
-        tile = jnp.where(sin_m, jnp.sin(f), jnp.where(cos_m, jnp.cos(f), jnp.where(yaw_m, 0.0, f)))
-        pre = pre + dot(tile, pk.frame_w[k]) + _wrap(yaw[k] - yaw[-1]) * pk.yaw_w[k].astype(jnp.float32)
-    raw = frames[-1] + (pk.b2 + dot(activation(pre), pk.w2)) + inc
+    tiles = [jnp.where(sin_m, jnp.sin(f), jnp.where(cos_m, jnp.cos(f), jnp.where(yaw_m, 0.0, f))) for f in frames]
+    n = pk.b1.shape[-1]
+    y = None
+    for c0 in range(0, n, chunk or n):
+        def cut(x, k=None, rows=False):  # the slice's weights (all of them without a chunk)
+            if not chunk:
+                return x if k is None else x[k]
+            s = slice(c0, c0 + chunk)
+            return x[s, :] if rows else x[:, s] if k is None else x[k, :, s]
+        pre = cut(pk.b1) + dot(a, cut(pk.act_w))
+        for k, tile in enumerate(tiles):
+            pre = pre + dot(tile, cut(pk.frame_w, k)) + _wrap(yaw[k] - yaw[-1]) * cut(pk.yaw_w, k).astype(jnp.float32)
+        part = dot(activation(pre), cut(pk.w2, rows=True))
+        y = part if y is None else y + part
+    raw = frames[-1] + (pk.b2 + y) + inc
     return jnp.where(yaw_m, _wrap(raw), jnp.where(sin_m | cos_m, jnp.mod(raw, TWO_PI), raw))
 
 
@@ -247,11 +259,14 @@ def action_lanes(x):
 
 
 def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref,
-                   m_ref, a_ref, o_ref, *, activation, dtype, n_frames, dt, resident):
+                   m_ref, a_ref, o_ref, *, activation, dtype, n_frames, dt, resident, chunk):
     block, horizon = u_ref.shape[1], u_ref.shape[0]
-    per_frame = (lambda r: tuple(r[k] for k in range(n_frames))) if resident else (lambda r: r)  # else loaded a step
-    pk = Packed(per_frame(fw_ref), per_frame(yw_ref), aw_ref[...], b1_ref[...], w2_ref[...], b2_ref[...],
-                tuple(m_ref[i] for i in range(4)))
+    masks = tuple(m_ref[i] for i in range(4))
+    if chunk:  # every weight stays a ref, loaded a slice at a time inside the step
+        pk = Packed(fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref[...], masks)
+    else:  # resident: loaded here, once a program; else the frame weights are loaded every step
+        per_frame = (lambda r: tuple(r[k] for k in range(n_frames))) if resident else (lambda r: r)
+        pk = Packed(per_frame(fw_ref), per_frame(yw_ref), aw_ref[...], b1_ref[...], w2_ref[...], b2_ref[...], masks)
     gamma, scale = g_ref[0], g_ref[1]
     low, high, m_low, m_high = (lim_ref[i] for i in range(4))
     phase = (pk.masks[1] + pk.masks[2]) * dt
@@ -264,7 +279,7 @@ def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref
         a = jnp.clip(mu_ref[t] + sig_ref[t] * n, low, high)
         a_ref[t] = a
         a_model = jnp.clip(a, m_low, m_high)
-        new = step(pk, fr, a_model, a_model * phase, activation, _dot(dtype))
+        new = step(pk, fr, a_model, a_model * phase, activation, _dot(dtype), chunk)
         o_ref[t] = new
         return fr[1:] + (new,), n
 
@@ -273,12 +288,13 @@ def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref
 
 def sample_rollout_pallas(pk: Packed, frames0, mu, sigma, u, gamma, limits, dt, activation, dtype=jnp.float32,
                           block: int = 64, interpret: bool | None = None, num_warps: int = 4,
-                          resident: bool = True):
+                          resident: bool = True, chunk: int | None = None):
     """One CEM iteration's samples and their rollout in one kernel, `block` samples a program.
     frames0 (F, WIDTH) frame tiles; mu, sigma (H, WIDTH) and limits (4, WIDTH: the planner's low
     and high, the model's) in the action layout; u (H, P, WIDTH) the raw draw in it; gamma ().
     Returns (the clipped samples (H, P, WIDTH), the predicted frames (H, P, WIDTH)). `resident`
-    False: the first layer's frame weights are loaded every step, as in `rollout_pallas`."""
+    False: the first layer's frame weights are loaded every step, as in `rollout_pallas`; `chunk`
+    (a power of 2 dividing the padded hidden width): the hidden layer a slice at a time (`step`)."""
     from jax.experimental import pallas as pl
 
     horizon, p = u.shape[:2]
@@ -297,7 +313,7 @@ def sample_rollout_pallas(pk: Packed, frames0, mu, sigma, u, gamma, limits, dt, 
     shape = jax.ShapeDtypeStruct((horizon, padded, WIDTH), jnp.float32)
     a, out = pl.pallas_call(
         functools.partial(_sample_kernel, activation=activation, dtype=dtype, n_frames=frames0.shape[0], dt=dt,
-                          resident=resident),
+                          resident=resident, chunk=chunk),
         out_shape=(shape, shape), grid=(padded // block,),
         in_specs=[full(x) for x in small] + [seq] + [full(w) for w in weights],
         out_specs=(seq, seq), interpret=interpret, **kw,
@@ -351,7 +367,8 @@ def _states(state, out):
     return state.replace(history=windows, t=jnp.broadcast_to(t, windows.shape[:2]))
 
 
-def model_sampler(model, mp, dtype=jnp.float32, block: int = 64, interpret: bool | None = None):
+def model_sampler(model, mp, dtype=jnp.float32, block: int = 64, interpret: bool | None = None,
+                  chunk: int | None = None):
     """The second design's CEM hook (`cem.CEM(..., sample_rollout=...)`): (ModelState, mu, sigma
     (H, A), u (H, P, A) the iteration's raw draw, gamma, low, high (A,)) -> (the clipped samples
     (P, H, A), the model states after each step, leaves (P, H, ...)), drawn and rolled out in one
@@ -370,7 +387,7 @@ def model_sampler(model, mp, dtype=jnp.float32, block: int = 64, interpret: bool
         limits = action_lanes(jnp.stack([low, high, m_low, m_high]).astype(jnp.float32))
         a, out = sample_rollout_pallas(pk, frame_tiles(state.history[-spec.history:]), action_lanes(mu),
                                        action_lanes(sigma), action_lanes(u), gamma, limits, spec.control_dt, act,
-                                       dtype, block, interpret)
+                                       dtype, block, interpret, chunk=chunk)
         return jnp.swapaxes(a[..., : spec.act_dim], 0, 1), _states(state, out[..., : O.DIM])
 
     return sample
