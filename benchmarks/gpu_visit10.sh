@@ -8,7 +8,7 @@
 source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]"; }
 end=$(( $(date +%s) + ${LIMIT:-300} ))
-t timeout ${KLIMIT:-150} python3 benchmarks/kernels.py --preset paper --vmap 192 2>$out/err_kernels.txt | tee $out/kernels.jsonl
+t timeout ${KLIMIT:-170} python3 benchmarks/kernels.py --preset paper --vmap 192 2>$out/err_kernels.txt | tee $out/kernels.jsonl
 tail -3 $out/err_kernels.txt | cut -c1-400
 for spec in "xla,fused 16" "fused_sample ${BLOCKS:-16,32,64,128}" "fused_sample-bf16 ${BLOCKS_BF16:-32,64}"; do
   set -- $spec
