@@ -129,11 +129,12 @@ def test_huge_action_is_clipped(robot, vstep, state0):
 def test_nan_is_flagged_not_propagated(robot, vstep, state0, cfg):
     nominal = tg.nominal_action(cfg.tg)
     bad_state = state0.replace(data=state0.data.replace(qvel=state0.data.qvel.at[0].set(jnp.nan)))
-    states = jax.tree.map(lambda a, b: jnp.stack([a, b, a]), state0, bad_state)
-    actions = jnp.stack([nominal.at[3].set(jnp.nan), nominal, nominal])
+    # a batch of 4, as the other tests step: the same compiled step (a batch of 3 compiled another)
+    states = jax.tree.map(lambda a, b: jnp.stack([a, b, a, a]), state0, bad_state)
+    actions = jnp.stack([nominal.at[3].set(jnp.nan), nominal, nominal, nominal])
     out = vstep(states, actions)
-    np.testing.assert_array_equal(np.asarray(out.nan), [True, True, False])
-    np.testing.assert_array_equal(np.asarray(out.done), [True, True, False])
+    np.testing.assert_array_equal(np.asarray(out.nan), [True, True, False, False])
+    np.testing.assert_array_equal(np.asarray(out.done), [True, True, False, False])
     # the NaN action left the physics at its last finite state
     np.testing.assert_array_equal(np.asarray(out.data.qpos[0]), np.asarray(state0.data.qpos))
     assert np.isfinite(np.asarray(out.obs[0])).all()
