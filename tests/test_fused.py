@@ -118,13 +118,14 @@ def test_model_controller_with_the_fused_rollout_plans_as_the_xla_one(cfg):
     start = controllers.ModelState(jnp.zeros((cfg.state_frames, O.DIM)), jnp.int32(0))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
     plans = []
-    for rollout in ("xla", "fused"):
+    for rollout in ("xla", "fused", "fused_sample"):  # fused_sample runs as fused off a GPU
         c = cfg.override([f"cem.rollout={rollout}"]).validate()
         planner = controllers.model_controller(c, model, mp, low, high).planner
         assert (planner.batch_rollout is None) == (rollout == "xla")
         plans.append(jax.jit(lambda k: planner.plan(planner.init(mean, k), start, cem.knobs(c.cem))[1])(jax.random.PRNGKey(1)))
-    np.testing.assert_allclose(plans[1].elite_returns, plans[0].elite_returns, rtol=1e-5)
-    np.testing.assert_allclose(plans[1].mean, plans[0].mean, atol=1e-5)
+    for p in plans[1:]:
+        np.testing.assert_allclose(p.elite_returns, plans[0].elite_returns, rtol=1e-5)
+        np.testing.assert_allclose(p.mean, plans[0].mean, atol=1e-5)
 
 
 def test_fused_plan_has_the_same_elites_on_the_same_noise(problem, cfg):

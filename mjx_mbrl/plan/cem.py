@@ -131,6 +131,7 @@ class CEM:
         as its mean) and the result."""
         c, low, high = self.config, self.low, self.high
         floor = c.min_std * (0.5 * (high - low))
+
         def total(states, samples):
             r = jax.vmap(jax.vmap(self.reward))(states, samples)
             return jnp.sum(jnp.where(jnp.arange(r.shape[1]) < knobs.horizon, r, 0.0), axis=1)
