@@ -5,9 +5,11 @@ import os
 from pathlib import Path
 
 # The suite is mostly XLA compiling MJX graphs; LLVM's optimisation passes are a quarter of that and
-# buy little for test-sized runs. Subprocesses that the tests start inherit the flag, so results
-# compared across processes are computed alike.
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+# buy little for test-sized runs. XLA:CPU's MLIR fusion emitters compile the MJX graphs slower than
+# the older emitters (a cold smoke `train` 31-40 s -> 22 s on 2 cores). Subprocesses that the tests
+# start inherit the flags, so results compared across processes are computed alike.
+os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                           + " --xla_backend_optimization_level=0 --xla_cpu_use_fusion_emitters=false").strip()
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

@@ -58,12 +58,15 @@ def test_bench_step_counts_the_mjcfs_physics_steps(capsys):
 
     from mjx_mbrl.core.config import Config
 
-    assert cli.main(["bench", "step", "--envs", "2", "--steps", "3", "--json"]) == 0
+    # 30 steps (one compiled scan, whatever its length): a run of ~50 ms, so that run_s's rounding to
+    # 0.1 ms stays far inside the 1 % below (with 3 steps the run took ~5 ms and the rounding alone
+    # could reach 1 %)
+    assert cli.main(["bench", "step", "--envs", "2", "--steps", "30", "--json"]) == 0
     (row,) = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
     rc = Config.paper().robot
     substeps = round(rc.control_dt / mujoco.MjModel.from_xml_path(rc.xml_path).opt.timestep)
-    assert (row["envs"], row["control_steps"], row["substeps"]) == (2, 3, substeps) and substeps > 1
-    assert row["physics_steps_per_s"] == pytest.approx(2 * 3 * substeps / row["run_s"], rel=0.01)
+    assert (row["envs"], row["control_steps"], row["substeps"]) == (2, 30, substeps) and substeps > 1
+    assert row["physics_steps_per_s"] == pytest.approx(2 * 30 * substeps / row["run_s"], rel=0.01)
 
 
 def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_path, capsys):

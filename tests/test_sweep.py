@@ -98,8 +98,28 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     (unpadded) config and the same keys (the unpadded settings are the base config with a gamma
     knob, tests/test_cem.py's). The reference keeps the
     grid's batch width (8: each setting's 2 seeds repeated): kernels of other widths round
-    differently, and the closed loop (contacts, elite selection) amplifies last-bit differences."""
-    out_run, _ = smoke_run
+    differently, and the closed loop (contacts, elite selection) amplifies last-bit differences.
+
+    Checked in a fresh process compiled with XLA:CPU's default (MLIR) fusion emitters: the suite
+    turns them off to compile faster (tests/conftest.py), and the legacy emitters fuse the padded
+    and the unpadded graphs differently enough that their last bits differ, which the closed loop
+    amplifies past the tolerance. The checkpoint is the shared smoke run's either way."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    flags = os.environ.get("XLA_FLAGS", "").replace("--xla_cpu_use_fusion_emitters=false", "").split()
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(here), str(here.parent)]), XLA_FLAGS=" ".join(flags))
+    code = (f"import sys; from pathlib import Path; import test_sweep; "
+            f"test_sweep._planner_grid_check(Path({str(smoke_run[0])!r}), Path({str(tmp_path)!r})); print('ok')")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=here.parent,
+                       timeout=900)
+    assert r.returncode == 0 and r.stdout.split()[-1:] == ["ok"], r.stderr[-4000:]
+
+
+def _planner_grid_check(out_run, tmp_path):
     trained, rs, _ = runner.load_run(out_run)
     grid = sweep.parse_grid(trained, ["gamma=0.2,0.8", "iterations=1,2"], "planner")
     assert len(grid.settings) == 4
