@@ -112,7 +112,10 @@ def test_damaged_steps_are_reported_and_skipped(smoke_run, tmp_path, capfd):
     intact = C.restore(ref / "checkpoints", runner.Runner(cfg, 2).template(), 2)
     for x, y in zip(jax.tree.leaves(rs), jax.tree.leaves(intact)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    with pytest.raises(C.Damaged, match="does not match its checksum"):
+    # where the flipped bytes land in TensorStore's file (its layout varies from run to run) decides
+    # whether decoding fails or the values come back wrong and fail their checksum: both are Damaged
+    # (the checksum path alone, deterministically: the slice test below)
+    with pytest.raises(C.Damaged, match="step 3 is (damaged: .* does not match its checksum|incomplete or corrupt)"):
         C.restore(out / "checkpoints", runner.Runner(cfg, 2).template(), 3)
 
     assert cli.main(ARGS + ["--out", str(out), "--resume"]) == 0
