@@ -182,9 +182,16 @@ def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:
     """Episodes (seeds, E) of each seed's deterministic policy (stacked params, keys (seeds, E, 2)).
     One seed at a time through one compiled function, so that any number of seeds (a resumed run
     with one more) reuses the same compile."""
-    one = jax.jit(jax.vmap(lambda p, k: policy_episode(env, make_policy(cfg, algo, env, p), k), in_axes=(None, 0)))
+    one = _evaluator(cfg, algo, env)
     eps = [one(jax.tree.map(lambda x, s=s: x[s], stacked), keys[s]) for s in range(keys.shape[0])]
     return jax.tree.map(lambda *x: jnp.stack(x), *eps)
+
+
+@functools.lru_cache(maxsize=8)
+def _evaluator(cfg: Config, algo: str, env):
+    """One seed's deterministic episodes, jitted once per (config, algorithm, environment): a later
+    evaluation in the same process (a restored policy, zero-shot) reuses the trace and compile."""
+    return jax.jit(jax.vmap(lambda p, k: policy_episode(env, make_policy(cfg, algo, env, p), k), in_axes=(None, 0)))
 
 
 def fall_return(cfg: Config, ret, length, fell):
@@ -196,7 +203,9 @@ def fall_return(cfg: Config, ret, length, fell):
     return np.asarray(ret) + np.where(np.asarray(fell), penalty[np.asarray(length)], 0.0)
 
 
+@functools.lru_cache(maxsize=8)
 def make_env(cfg: Config):
+    """The Brax environment of `cfg` (one per config in a process: it holds no state between calls)."""
     from mjx_mbrl.baselines.brax_env import MinitaurEnv
 
     return MinitaurEnv(cfg)
