@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU visit for issue 30 (walk in half the data), 2026-12-17, ninth session. Carry .whl.
-# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|E|LT|S|S2 [SEEDS]`: learning runs of the paper preset with one lever
+# `bash benchmarks/gpu_visit7.sh A|A2|A3|B|B2|E|LT|S|S2|SS [SEEDS]`: learning runs of the paper preset with one lever
 # changed each, SEEDS seeds (0..SEEDS-1, default 16), run side by side as separate processes on the
 # one GPU (each run is latency-bound at 16 seeds). metrics.jsonl of each lever lands in
 # $OUT/<lever>.jsonl, copied every 20 s so a run cut by the time limit still returns its episodes.
@@ -61,6 +61,12 @@ S)  # the fast preset's levers on the rough simulator (issue 30: "on paper_sim, 
   # three calls of 560 s on one warm machine at 64 seeds (each resumes); its base is S2
   lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3 &
   wait $!
+  ;;
+SS)  # S and S2 side by side on one card (eighteenth session: the two are latency-bound, so the pair costs
+  # about one run's wall time); about three calls of 560 s on one warm machine at 64 seeds (each resumes)
+  lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3 & p1=$!
+  lever paper_sim paper_sim & p2=$!
+  wait $p1 $p2
   ;;
 S2)  # the paper_sim preset itself, the base of S (one call at 64 seeds, or two)
   lever paper_sim paper_sim &
