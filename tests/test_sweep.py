@@ -93,33 +93,15 @@ def _eval_keys(seed0, s, e):
 
 
 def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
-    """A 2 x 2 grid (gamma x iterations) x 2 seeds, padded to 2 iterations: its setting (0.2, 1),
-    the padded one with a gamma off the base's, equals its episodes run alone with its own
-    (unpadded) config and the same keys (the unpadded settings are the base config with a gamma
-    knob, tests/test_cem.py's). The reference keeps the
-    grid's batch width (8: each setting's 2 seeds repeated): kernels of other widths round
-    differently, and the closed loop (contacts, elite selection) amplifies last-bit differences.
-
-    Checked in a fresh process compiled with XLA:CPU's default (MLIR) fusion emitters: the suite
-    turns them off to compile faster (tests/conftest.py), and the legacy emitters fuse the padded
-    and the unpadded graphs differently enough that their last bits differ, which the closed loop
-    amplifies past the tolerance. The checkpoint is the shared smoke run's either way."""
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).resolve().parent
-    flags = os.environ.get("XLA_FLAGS", "").replace("--xla_cpu_use_fusion_emitters=false", "").split()
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(here), str(here.parent)]), XLA_FLAGS=" ".join(flags))
-    code = (f"import sys; from pathlib import Path; import test_sweep; "
-            f"test_sweep._planner_grid_check(Path({str(smoke_run[0])!r}), Path({str(tmp_path)!r})); print('ok')")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=here.parent,
-                       timeout=900)
-    assert r.returncode == 0 and r.stdout.split()[-1:] == ["ok"], r.stderr[-4000:]
-
-
-def _planner_grid_check(out_run, tmp_path):
+    """A 2 x 2 grid (gamma x iterations) x 2 seeds, one graph padded to 2 iterations: its setting
+    (0.2, 1), a gamma off the base's and an iteration count under the padding, equals its episodes
+    run alone, through loop.model_episodes with that setting's knobs and keys derived here from the
+    seeds. The reference keeps the grid's static config and batch width (8: each setting's 2 seeds
+    repeated): kernels of other widths or graphs of other shapes round differently, and the closed
+    loop (contacts, elite selection) amplifies last-bit differences past any tolerance that would
+    still catch a wrong setting or seed. That a padded plan equals the unpadded one is checked
+    where it is exact, on the toy problem above."""
+    out_run, _ = smoke_run
     trained, rs, _ = runner.load_run(out_run)
     grid = sweep.parse_grid(trained, ["gamma=0.2,0.8", "iterations=1,2"], "planner")
     assert len(grid.settings) == 4
@@ -132,8 +114,10 @@ def _planner_grid_check(out_run, tmp_path):
     keys = jax.vmap(lambda s: _eval_keys(0, s, 0))(seeds)
     (i,) = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) == (0.2, 1)]
     setting = grid.settings[i]
+    (static, idx), = sweep.groups(grid)
+    assert idx == [0, 1, 2, 3] and static.cem.iterations == 2
     knobs = loop.knobs(setting)
-    eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, setting, p, k[None], knobs)[0]))(params, keys)
+    eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, static, p, k[None], knobs)[0]))(params, keys)
     for s in range(2):
         m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
         row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
