@@ -14,6 +14,9 @@ lever() {  # lever NAME PRESET [--set ...]; resumes a run a cut call left on a s
     $resume "$@" >/tmp/l_$name.out 2>/tmp/l_$name.err
   echo "[$name rc $? wall $(( $(date +%s) - t0 )) s]"; tail -2 /tmp/l_$name.err | cut -c1-300
 }
+# issue 30 on the rough simulator: the fast preset's levers (S) and the paper_sim preset itself (S2)
+fast_sim() { lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3; }
+paper_sim() { lever paper_sim paper_sim; }
 sync_out() { while true; do for d in /tmp/l_*/; do n=${d#/tmp/l_}; n=${n%/}
   [ -f $d/metrics.jsonl ] && cp $d/metrics.jsonl $out/$n.jsonl; done; sleep 20; done; }
 t0=$(date +%s); sync_out & syncer=$!
@@ -59,17 +62,17 @@ B2)  # the fourteenth session's fast preset (no ensemble) and it with loss n = 1
   ;;
 S)  # the fast preset's levers on the rough simulator (issue 30: "on paper_sim, report the same figures"); about
   # three calls of 560 s on one warm machine at 64 seeds (each resumes); its base is S2
-  lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3 &
+  fast_sim &
   wait $!
   ;;
 SS)  # S and S2 side by side on one card (eighteenth session: the two are latency-bound, so the pair costs
   # about one run's wall time); about three calls of 560 s on one warm machine at 64 seeds (each resumes)
-  lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3 & p1=$!
-  lever paper_sim paper_sim & p2=$!
+  fast_sim & p1=$!
+  paper_sim & p2=$!
   wait $p1 $p2
   ;;
 S2)  # the paper_sim preset itself, the base of S (one call at 64 seeds, or two)
-  lever paper_sim paper_sim &
+  paper_sim &
   wait $!
   ;;
 B)
