@@ -52,7 +52,7 @@ def test_overrides_fail_naming_the_field(assignment, field):
 
 
 def test_unknown_preset_lists_known():
-    with pytest.raises(ConfigError, match="known: paper, paper_sim, laptop, fast, smoke"):
+    with pytest.raises(ConfigError, match="known: paper, paper_sim, laptop, laptop_fast, fast, smoke"):
         preset("nope")
 
 

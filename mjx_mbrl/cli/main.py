@@ -87,10 +87,11 @@ def _train_args(sub) -> None:
                     "episodes (async control) through the learned model, retraining on all data after "
                     "each round. K seeds run vmapped (in one process, or over several: below). Writes metrics.jsonl, checkpoints/, "
                     "learning_curve.png, speed_tracking.png, gait.png and last_episode.mp4 to --out.")
-    t.add_argument("--preset", choices=sorted(PRESETS), default="laptop",
-                   help="laptop (default: a small run for a CPU), paper (the paper's sizes), paper_sim (paper on "
-                        "a rougher simulator, delay-aware learner), fast (paper with issue 30's levers: walks "
-                        "from about half the data) or smoke (tests)")
+    t.add_argument("--preset", choices=sorted(PRESETS), default="laptop_fast",
+                   help="laptop_fast (default: a small run for a CPU, 18 episodes), laptop (the paper's 36 "
+                        "episodes at those sizes), paper (the paper's sizes), paper_sim (paper on a rougher "
+                        "simulator, delay-aware learner), fast (paper with issue 30's levers: walks from about "
+                        "half the data) or smoke (tests)")
     t.add_argument("--seeds", type=int, default=1, help="seeds run in parallel (default: 1)")
     t.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder (default: runs/train)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")

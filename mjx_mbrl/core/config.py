@@ -402,6 +402,20 @@ class Config:
                    cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50))
 
     @classmethod
+    def laptop_fast(cls) -> "Config":
+        """The laptop preset with issue 30's levers, `train`'s default: one exploration episode, a
+        retrain after every MPC episode, an ensemble of 3 members of 86 units (together about one
+        256-unit network's products), the carried planner rollout (cem.rollout=fused off a GPU), a
+        CEM of 5 x 120 x 50 (about the laptop's 3 x 200 x 50 in CPU time: more iterations, fewer
+        samples) and 18 episodes (22,500 control steps, half the paper's). Measured on 10 seeds
+        (docs/RESULTS.md, "Walking from less data"): every seed at >= 0.5 m/s without a fall from
+        its 13th episode on."""
+        base = cls.laptop()
+        return base.replace(model=dataclasses.replace(base.model, ensemble=3, hidden=(86,)),
+                            explore=ExploreConfig(episodes=1), loop=LoopConfig(total_episodes=18, episodes_per_round=1),
+                            cem=dataclasses.replace(base.cem, iterations=5, population=120, elites=12, rollout="fused"))
+
+    @classmethod
     def paper_sim(cls) -> "Config":
         """The paper preset on a simulator as rough as PyBullet's Minitaur envs of the paper's group
         (minitaur_reactive_env / minitaur_trotting_env defaults, and minitaur_env_randomizer):
@@ -538,8 +552,8 @@ def _positive(name: str, value) -> None:
         raise ConfigError(f"{name} must be positive, got {value}")
 
 
-PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop, "fast": Config.fast,
-           "smoke": Config.smoke}
+PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop,
+           "laptop_fast": Config.laptop_fast, "fast": Config.fast, "smoke": Config.smoke}
 
 
 def preset(name: str) -> Config:
