@@ -8,7 +8,7 @@
 # model's output layer (model.finetune=last); w025 = prior36 with the prior's episodes drawn at a
 # quarter of the weight of the robot's (model.prior_weight=0.25; w05 0.5, w01 0.1); w025_epr1 = w025
 # retraining after every PyBullet episode (loop.episodes_per_round=1: the prior plans only the first); prior12 = only the prior's newest
-# 12 episodes beside the robot's 9.
+# 12 episodes beside the robot's 9. PRESET (default laptop): the adaptation's preset, of the MJX run's model shape.
 set -uo pipefail
 mjx=$1; out=$2; seeds=${3:-5}; option=${4:-prior36}
 cli=${CLI:-.venv/bin/mjx-mbrl}
@@ -35,7 +35,7 @@ case "$option" in
 esac
 for k in $(seq 0 $((seeds - 1))); do
   s=$(date +%s)
-  $cli train --robot pybullet --init-from $mjx --init-run $k --prior-episodes $prior --seed $k \
+  $cli train --robot pybullet --preset ${PRESET:-laptop} --init-from $mjx --init-run $k --prior-episodes $prior --seed $k \
     --set buffer.capacity=$((prior + 9)) --set explore.episodes=0 --set loop.total_episodes=9 "${extra[@]}" \
     --out $out/${option}_$k --no-video --no-progress 2>>$out/err.txt | tail -1
   echo "[$option seed $k: $(( $(date +%s) - s )) s]"
