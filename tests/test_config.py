@@ -136,3 +136,21 @@ def test_fast_preset_is_the_paper_protocol_retrained_after_every_episode():
     steps = loop.phases(fast)
     assert steps == ["explore"] + ["train", "collect"] * 35 + ["train"]
     assert fast.explore.episodes + steps.count("collect") * fast.loop.episodes_per_round == 36
+
+
+def test_laptop_fast_is_the_laptop_preset_with_the_levers_and_half_the_episodes():
+    """`laptop_fast` (train's default) differs from `laptop` in the levers' fields and the CEM's
+    shape only; its model-step budget per plan is the laptop's (5 x 120 = 3 x 200 samples of 50
+    steps), its buffer the laptop's (so the same shapes as a longer run of it), and its protocol
+    collects 18 episodes: 1 exploration episode, then 17 rounds of one MPC episode."""
+    from mjx_mbrl.learn import loop
+
+    lf, lap = preset("laptop_fast"), preset("laptop")
+    assert sorted(lf.differences(lap)) == ["cem.elites", "cem.iterations", "cem.population", "cem.rollout",
+                                           "explore.episodes", "loop.episodes_per_round", "loop.total_episodes",
+                                           "model.ensemble", "model.hidden"]
+    assert lf.cem.iterations * lf.cem.population == lap.cem.iterations * lap.cem.population
+    assert lf.buffer == lap.buffer
+    steps = loop.phases(lf)
+    assert steps == ["explore"] + ["train", "collect"] * 17 + ["train"]
+    assert lf.explore.episodes + steps.count("collect") == 18 == lf.loop.total_episodes
