@@ -412,7 +412,8 @@ class Config:
         its 13th episode on."""
         base = cls.laptop()
         return base.replace(model=dataclasses.replace(base.model, ensemble=3, hidden=(86,)),
-                            explore=ExploreConfig(episodes=1), loop=LoopConfig(total_episodes=18, episodes_per_round=1),
+                            explore=dataclasses.replace(base.explore, episodes=1),
+                            loop=dataclasses.replace(base.loop, total_episodes=18, episodes_per_round=1),
                             cem=dataclasses.replace(base.cem, iterations=5, population=120, elites=12, rollout="fused"))
 
     @classmethod
