@@ -17,7 +17,10 @@ import pytest  # noqa: E402
 # One cache for this process, the CLI called in-process (it reads the variable) and subprocesses.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(Path(__file__).resolve().parent.parent / ".cache" / "jax"))
 jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+# Every compile, however short: spawned CLI processes repeat many small programs (the CLI keeps JAX's
+# 1 s default for users; it reads the same variable).
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+jax.config.update("jax_persistent_cache_min_compile_time_secs", float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 from mjx_mbrl.core.config import Config  # noqa: E402
 from mjx_mbrl.sim.robot import Robot  # noqa: E402

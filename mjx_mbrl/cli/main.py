@@ -360,14 +360,14 @@ def _dumps(obj, **kw) -> str:
 
 
 def enable_compilation_cache() -> None:
-    """Persist XLA compiles across runs (MJX compiles take many seconds)."""
+    """Persist XLA compiles across runs (MJX compiles take many seconds): those over JAX's
+    jax_persistent_cache_min_compile_time_secs (default 1 s; its environment variable sets it)."""
     import os
 
     import jax
 
     default = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "mjx_mbrl" / "jax"
     jax.config.update("jax_compilation_cache_dir", os.environ.get("JAX_COMPILATION_CACHE_DIR", str(default)))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def main(argv: list[str] | None = None, on_saved=None) -> int:
