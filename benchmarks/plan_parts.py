@@ -54,7 +54,7 @@ def main():
         return jax.vmap(lambda kk: cem.correlated_noise(kk, (c.population,) + mean.shape, knobs.gamma))(keys)
 
     step = controllers.model_controller(cfg, model, mp, low, high).planner.step
-    fd = fused.fold(mp)
+    fd = fused.fold(model.merged(mp)[1])  # an ensemble: its members as one network, as the planner runs it
 
     def iterations(roll):  # the plan's rollouts alone: one per iteration, each feeding the next
         def body(s, _):

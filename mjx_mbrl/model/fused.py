@@ -6,8 +6,9 @@ observation), so on a GPU one plan (5 x 75 dependent steps) costs launches, not 
 the model is re-laid out once per plan (`pack`) so that one step is six small matrix products on
 fixed-width tiles, and the whole H-step loop runs inside one Pallas kernel per block of samples
 (`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). Off a GPU,
-`rollout_carried` runs the same arithmetic in the package's one rollout primitive (XLA) with the
-model's input row as the loop's carry (issue 29 item 6).
+`rollout_carried` runs the same arithmetic in the package's one rollout primitive (XLA), the part
+of the first layer that does not depend on the model's predictions (phases, actions) computed for
+all steps before the loop (issue 29 item 6).
 
 The packed step computes exactly what `Dynamics.step` computes for `MinitaurSpec`, rearranged:
 - the normaliser is folded into the weights (x -> (x - m) / s, y -> m + s y);
@@ -162,42 +163,37 @@ def fold(mp, dtype=jnp.float32) -> Folded:
 
 def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32, unroll: int = 1):
     """The XLA rollout for CPUs (issue 29 item 6): history0 (F, 18), samples (P, H, A) -> the new
-    observations (H, P, 18). What `Dynamics.step` computes, with the model's input row itself as
-    the loop's carry: each step is one product per layer on that flat row and the passes that
-    write the next row (the frames shifted, the new frame's sin and cos, the yaws relative to the
-    newest, the next clipped action), instead of rebuilding every frame's features from the (P, F,
-    18) history; measured 9-18 % faster than the reference rollout on a 2-core CPU
-    (benchmarks/plan_parts.py)."""
-    f = history0.shape[0]
-    p = samples.shape[0]
+    observations (H, P, 18). What `Dynamics.step` computes, rearranged: the phases advance by the
+    clipped actions alone, so every step's phase features (sin and cos of F frames) and action are
+    known before the loop, and their part of the first layer is one product over all P x H steps;
+    the loop carries the frames' 14 physical components (F, 14), and a step is one product per
+    layer on (P, F * 14) plus the passes that write the next frames (the yaws relative to the
+    newest, the wrap). Predictions equal the reference's within float rounding
+    (tests/test_fused.py); benchmarks/plan_parts.py times it."""
+    f, (p, horizon, _) = history0.shape[0], samples.shape
+    n_phys = O.PHYSICAL.stop
     dot = _dot(dtype)
-    low, high = jnp.asarray(spec.action_low), jnp.asarray(spec.action_high)
+    a = spec._clip(jnp.swapaxes(samples, 0, 1))  # (H, P, A): time-major, as the loop reads it
+    # the phases of every frame a step sees: the history's, then those after steps 1..H-1
+    ph = jnp.mod(history0[-1, O.PHASES] + jnp.cumsum(a[..., 8:12] * spec.control_dt, 0), TWO_PI)  # (H, P, 4)
+    seen = jnp.concatenate([jnp.broadcast_to(history0[:, None, O.PHASES], (f, p, 4)), ph[:-1]], 0)  # (F + H - 1, P, 4)
+    trig = jnp.concatenate([jnp.sin(seen), jnp.cos(seen)], -1)
+    windows = jnp.concatenate([trig[k:k + horizon] for k in range(f)] + [a], -1)  # (H, P, F * 8 + A)
+    # the first layer's rows of a frame k: its 22 features at k * 22 (physical 0..13, sin, cos)
+    rows = lambda lo, hi: jnp.concatenate([fd.w1[k * 22 + lo:k * 22 + hi] for k in range(f)], 0)
+    known = dot(windows, jnp.concatenate([rows(n_phys, 22), fd.w1[f * 22:]], 0)) + fd.b1  # (H, P, N)
+    w_phys = rows(0, n_phys)  # (F * 14, N)
 
-    def frame(o):  # (..., 18) -> (..., 22): the frame's features, the yaw raw
-        return jnp.concatenate([o[..., : O.PHASES.start], jnp.sin(o[..., O.PHASES]), jnp.cos(o[..., O.PHASES])], -1)
+    def step(frames, known_t):  # frames (P, F, 14), their yaws absolute
+        rel = _wrap(frames[:, :, O.YAW] - frames[:, -1:, O.YAW])
+        x = frames.at[:, :, O.YAW].set(rel).reshape(p, f * n_phys)
+        new = frames[:, -1] + dot(activation(known_t + dot(x, w_phys)), fd.w2) + fd.b2
+        new = new.at[:, O.YAW].set(_wrap(new[:, O.YAW]))
+        return jnp.concatenate([frames[:, 1:], new[:, None]], 1)
 
-    def row(frames, yaws, a):  # frames (P, F, 22) raw yaws (P, F) -> the model's input (P, F * 22 + A)
-        rel = _wrap(yaws - yaws[:, -1:])
-        frames = frames.at[:, :, O.YAW].set(rel)
-        return jnp.concatenate([frames.reshape(p, -1), jnp.clip(a, low, high)], 1)
-
-    def step(carry, a_next):
-        x, obs = carry  # this step's input row, the newest observation (P, 18)
-        delta = dot(activation(fd.b1 + dot(x, fd.w1)), fd.w2) + fd.b2
-        a = x[:, f * 22:]
-        phys = obs[:, O.PHYSICAL] + delta
-        phys = phys.at[:, O.YAW].set(_wrap(phys[:, O.YAW]))
-        new = jnp.concatenate([phys, jnp.mod(obs[:, O.PHASES] + a[:, 8:12] * spec.control_dt, TWO_PI)], 1)
-        frames = x[:, : f * 22].reshape(p, f, 22)
-        # the frames' raw yaws: each relative yaw plus the newest's (equal up to the wrap, which
-        # row() applies again)
-        yaws = jnp.concatenate([frames[:, 1:, O.YAW] + obs[:, O.YAW:O.YAW + 1], phys[:, O.YAW:O.YAW + 1]], 1)
-        return row(jnp.concatenate([frames[:, 1:], frame(new)[:, None]], 1), yaws, a_next), new
-
-    h = jnp.broadcast_to(history0, (p,) + history0.shape)
-    x0 = jax.vmap(spec.features)(h, samples[:, 0])
-    nexts = jnp.swapaxes(jnp.concatenate([samples[:, 1:], samples[:, -1:]], 1), 0, 1)  # the last is unused
-    return rollout(step, (x0, h[:, -1]), nexts, lambda s, a: s[1], unroll)[1]
+    frames0 = jnp.broadcast_to(history0[:, O.PHYSICAL], (p, f, n_phys))
+    phys = rollout(step, frames0, known, lambda s, _: s[:, -1], unroll)[1]  # (H, P, 14)
+    return jnp.concatenate([phys, ph], -1)
 
 
 def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
