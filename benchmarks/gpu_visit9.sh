@@ -2,7 +2,8 @@
 # GPU visit for issue 29 items 2-3 (2026-12-19, thirteenth session). Carry .whl. `bash benchmarks/gpu_visit9.sh T|L`
 # T: a training round of 64 models profiled (one jax.profiler trace, summarised), then side by side
 #    in one process: float32 vs bfloat16 products, loss unroll 1 vs 4, batch 256 x 100 vs 1024 x 25
-#    updates an epoch (same windows, 4x fewer dependent steps); at 5 seeds the same; then the host
+#    updates an epoch (same windows, 4x fewer dependent steps); at 5 seeds the same; the loss's step
+#    vs carried rollout (model.loss_rollout, 64 and 5 seeds); then the host
 #    loop's checkpoint I/O at 64 seeds in line vs in the background (10 s steps).
 # P: bench protocol --preset paper --seeds 5 with an empty compilation cache, then again with it warm
 #    (issue 29 item 4: every compile counted per program, cold and warm figures apart).
@@ -17,6 +18,8 @@ T)
   python3 benchmarks/trace_summary.py /tmp/trace 40 | tee $out/trace_summary.txt | head -30
   tar -C /tmp -czf /tmp/trace.tgz trace && split -b 15M /tmp/trace.tgz $out/trace.tgz.
   t $cli bench train --preset paper --seeds 64 --epochs 2 --updates 25 --batch 1024 --dtype float32,bfloat16 \
+    --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl
+  t $cli bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --loss-rollout step,carried \
     --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl
   t $cli bench checkpoint --preset paper --seeds 64 --step-s 10 --dir /tmp/bc --json 2>>$out/err_ck.txt | tee $out/checkpoint64.jsonl
   tail -3 $out/err_train.txt $out/err_ck.txt | cut -c1-300

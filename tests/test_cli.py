@@ -71,7 +71,7 @@ def test_bench_step_counts_the_mjcfs_physics_steps(capsys):
 
 def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_path, capsys):
     """(Not timed.) Each bench verb reports the sizes it was asked for: the preset's and --set's
-    planner and model, the --multi-step, --batch, --seeds and --dtype asked, each --rollout in order;
+    planner and model, the --multi-step, --batch, --seeds, --dtype and --loss-rollout asked, each --rollout in order;
     `bench checkpoint` saves a state of the size a real 2-seed smoke checkpoint restores to, and
     removes its scratch folder."""
     import jax
@@ -91,9 +91,9 @@ def test_bench_train_plan_and_checkpoint_measure_what_was_asked(smoke_run, tmp_p
     assert {(r["iterations"], r["population"], r["horizon"]) for r in got} == {
         (smoke.cem.iterations, smoke.cem.population, 16)}
     got = rows(["train", "--multi-step", "2", "--batch", "8", "--updates", "2", "--epochs", "2", "--seeds", "2",
-                "--dtype", "float32,bfloat16", "--repeats", "1"])
-    assert [(r["seeds"], r["multi_step"], r["batch"], r["updates"], r["train_dtype"], tuple(r["hidden"])) for r in got] == [
-        (2, 2, 8, 4, d, smoke.model.hidden) for d in ("float32", "bfloat16")]
+                "--dtype", "float32,bfloat16", "--loss-rollout", "carried", "--repeats", "1"])
+    assert [(r["seeds"], r["multi_step"], r["batch"], r["updates"], r["train_dtype"], tuple(r["hidden"]),
+             r["loss_rollout"]) for r in got] == [(2, 2, 8, 4, d, smoke.model.hidden, "carried") for d in ("float32", "bfloat16")]
     scratch = tmp_path / "scratch"
     (row,) = rows(["checkpoint", "--seeds", "2", "--dir", str(scratch), "--step-s", "0.1"])
     _, rs, _ = runner.load_run(smoke_run[0])

@@ -26,6 +26,8 @@ from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, Mo
     (dict(model=ModelConfig(finetune="first")), "model.finetune"),
     (dict(model=ModelConfig(prior_weight=0.0)), "model.prior_weight"),
     (dict(model=ModelConfig(ensemble=0)), "model.ensemble"),
+    (dict(model=ModelConfig(loss_rollout="fused")), "model.loss_rollout"),
+    (dict(model=ModelConfig(hidden=(64, 64), loss_rollout="carried")), "model.loss_rollout"),
     (dict(mpc=MPCConfig(replan_every=100)), "mpc.replan_every"),
     (dict(mpc=MPCConfig(latency=20)), "mpc.latency"),
     (dict(mpc=MPCConfig(mode="fast")), "mpc.mode"),
@@ -148,7 +150,7 @@ def test_laptop_fast_is_the_laptop_preset_with_the_levers_and_half_the_episodes(
     lf, lap = preset("laptop_fast"), preset("laptop")
     assert sorted(lf.differences(lap)) == ["cem.elites", "cem.iterations", "cem.population", "cem.rollout",
                                            "explore.episodes", "loop.episodes_per_round", "loop.total_episodes",
-                                           "model.ensemble", "model.hidden"]
+                                           "model.ensemble", "model.hidden", "model.loss_rollout"]
     assert lf.cem.iterations * lf.cem.population == lap.cem.iterations * lap.cem.population
     assert lf.buffer == lap.buffer
     steps = loop.phases(lf)

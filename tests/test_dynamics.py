@@ -133,6 +133,53 @@ def test_unrolled_and_bfloat16_losses_against_float64(minitaur_model):
         assert ("bf16" in jaxpr) == (dtype == "bfloat16")
 
 
+def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
+    """model.loss_rollout=carried (a one-hidden-layer Minitaur model): the multi-step loss from
+    the planner's carried rollout is numpy's float64 value, padded steps left out as `steps`
+    says; its gradient is the step path's; and `train` rolls out through fused.carried exactly
+    when asked, ending where the step path ends."""
+    from mjx_mbrl.model import fused
+
+    cfg = Config.smoke()
+    model = D.Dynamics(D.MinitaurSpec.from_config(cfg), hidden=(16,))
+    rng = np.random.default_rng(3)
+    hist0, actions, traj = random_data(rng, 3, 6)
+    mp = model.init(jax.random.PRNGKey(3))
+    dx, dy = model.in_dim, model.spec.delta_dim
+    mp = mp.replace(norm=D.Normalizer(jnp.asarray(rng.normal(size=dx) * 0.1), jnp.asarray(rng.uniform(0.5, 2, dx)),
+                                      jnp.asarray(rng.normal(size=dy) * 0.01), jnp.asarray(rng.uniform(0.01, 0.1, dy))))
+    want = np_multi_step(mp.net, mp.norm, hist0, actions, traj, model.spec)
+    want4 = np_multi_step(mp.net, mp.norm, hist0, actions[:, :4], traj[:, :5], model.spec)
+    with jax.enable_x64(True):
+        mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
+        data = [jnp.asarray(x) for x in (hist0, actions, traj)]
+        loss = lambda net, carried, steps=None: D.multi_step_loss(model, mp64.replace(net=net), *data, steps=steps,
+                                                                  carried=carried)
+        np.testing.assert_allclose(float(loss(mp64.net, True)), want, rtol=1e-9)  # the folded normaliser rounds apart
+        np.testing.assert_allclose(float(loss(mp64.net, True, 4)), want4, rtol=1e-9)
+        for a, b in zip(jax.tree.leaves(jax.grad(loss)(mp64.net, True)), jax.tree.leaves(jax.grad(loss)(mp64.net, False))):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+    # train: windows of a Minitaur buffer, one phase each way
+    buf = B.empty(5, 30, 18, 12)
+    for e in range(5):
+        obs = random_data(rng, 1, 30)[2][0]
+        buf = B.add_episode(buf, jnp.asarray(obs, jnp.float32), jnp.asarray(rng.normal(size=(30, 12)) * 0.5, jnp.float32), 30)
+    calls = []
+    spy = lambda *a, **k: calls.append(1) or fused_carried(*a, **k)
+    fused_carried = fused.carried
+    monkeypatch.setattr(fused, "carried", spy)
+    ends = {}
+    for how in ("step", "carried"):
+        mcfg = ModelConfig(hidden=(16,), multi_step=4, batch_size=16, epochs=2, steps_per_epoch=5, val_windows=16,
+                           loss_rollout=how)
+        state = D.init_train_state(model, mcfg, jax.random.PRNGKey(0))
+        calls.clear()
+        ends[how] = D.train(model, mcfg, state, buf, jax.random.PRNGKey(1), 4)[0].params.net
+        assert bool(calls) == (how == "carried")
+    for a, b in zip(jax.tree.leaves(ends["step"]), jax.tree.leaves(ends["carried"])):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-3, atol=1e-5)
+
+
 def test_multi_step_gradient_flows_through_recursion(minitaur_model):
     """The gradient of the last term alone reaches the weights through the predicted history: it
     differs from the gradient with the recursion cut (stop_gradient on the fed-back states)."""

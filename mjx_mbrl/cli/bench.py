@@ -105,7 +105,8 @@ def bench_train(cfg: Config, variants: list[dict], seeds: int = 1, updates: int 
         n = epochs * updates
         rows.append({"bench": "train", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
                      "seeds": seeds, "multi_step": mcfg.multi_step, "batch": mcfg.batch_size, "hidden": list(mcfg.hidden),
-                     "train_dtype": mcfg.train_dtype, "loss_unroll": mcfg.loss_unroll, "epochs": epochs,
+                     "train_dtype": mcfg.train_dtype, "loss_unroll": mcfg.loss_unroll,
+                     "loss_rollout": mcfg.loss_rollout, "epochs": epochs,
                      "updates": n, "compile_s": round(compile_s, 2), "run_s": round(best, 4),
                      "windows_per_s": round(seeds * n * mcfg.batch_size / best),
                      "updates_per_s": round(n / best, 1)})

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from mjx_mbrl.io.checkpoint import CheckpointError
-from mjx_mbrl.core.config import PRESETS, TRAIN_DTYPES, ConfigError
+from mjx_mbrl.core.config import LOSS_ROLLOUTS, PRESETS, TRAIN_DTYPES, ConfigError
 from mjx_mbrl.run.fields import fields_help
 
 
@@ -286,6 +286,8 @@ def _bench_args(sub) -> None:
     bt.add_argument("--dtype", type=_choice_list(*TRAIN_DTYPES), default=["float32"],
                     help="model.train_dtype values: float32, bfloat16 (default: float32)")
     bt.add_argument("--unroll", type=_int_list, default=[1], help="model.loss_unroll values (default: 1)")
+    bt.add_argument("--loss-rollout", type=_choice_list(*LOSS_ROLLOUTS), default=None,
+                    help="model.loss_rollout values: step, carried (default: the preset's)")
     bt.add_argument("--repeats", type=int, default=3, help="timed runs of each setting, interleaved (default: 3)")
     bt.add_argument("--trace", type=Path, default=None, metavar="DIR",
                     help="write a jax.profiler trace of the first setting at the first --seeds to DIR")
@@ -633,8 +635,9 @@ def _bench(args) -> int:
             return 2
         import dataclasses
 
-        variants = [{"multi_step": n, "batch_size": b, "train_dtype": d, "loss_unroll": u}
-                    for n in args.multi_step for b in args.batch for d in args.dtype for u in args.unroll]
+        variants = [{"multi_step": n, "batch_size": b, "train_dtype": d, "loss_unroll": u, "loss_rollout": r}
+                    for n in args.multi_step for b in args.batch for d in args.dtype for u in args.unroll
+                    for r in (args.loss_rollout or [cfg.model.loss_rollout])]
         for v in variants:  # each variant's model section checked before anything compiles
             cfg.replace(model=dataclasses.replace(cfg.model, **v)).validate()
         for i, seeds in enumerate(args.seeds):
@@ -642,7 +645,7 @@ def _bench(args) -> int:
             for row in bench_train(cfg, variants, seeds, args.updates, args.epochs, args.repeats, trace):
                 print(_dumps(row) if args.json else
                       f"{seeds} model(s), n={row['multi_step']} batch={row['batch']} {row['train_dtype']} "
-                      f"unroll={row['loss_unroll']}: {row['run_s']} s for {row['updates']} updates "
+                      f"unroll={row['loss_unroll']} {row['loss_rollout']}: {row['run_s']} s for {row['updates']} updates "
                       f"({row['updates_per_s']} updates/s, {row['windows_per_s']:,} windows/s, compile "
                       f"{row['compile_s']} s) on {row['device']}", flush=True)
         return 0

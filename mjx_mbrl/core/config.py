@@ -151,10 +151,18 @@ class ModelConfig:
     train_dtype: str = "float32"
     # steps of the multi-step loss's recursion per loop iteration (scan unroll); the same sums
     loss_unroll: int = 1
+    # how the multi-step loss rolls the model out: "step" runs Dynamics.step each step (the
+    # reference); "carried" the planner's carried rollout (model/fused.py: the phases' and actions'
+    # share of the first layer for all steps at once; one hidden layer), the same sums within rounding
+    loss_rollout: str = "step"
 
     def check(self) -> None:
         if self.train_dtype not in TRAIN_DTYPES:
             raise ConfigError(f"model.train_dtype: unknown {self.train_dtype!r}; known: {', '.join(TRAIN_DTYPES)}")
+        if self.loss_rollout not in LOSS_ROLLOUTS:
+            raise ConfigError(f"model.loss_rollout: unknown {self.loss_rollout!r}; known: {', '.join(LOSS_ROLLOUTS)}")
+        if self.loss_rollout == "carried" and len(self.hidden) != 1:
+            raise ConfigError(f"model.loss_rollout=carried runs models of one hidden layer; model.hidden is {self.hidden}")
         if self.finetune not in FINETUNE:
             raise ConfigError(f"model.finetune: unknown {self.finetune!r}; known: {', '.join(FINETUNE)}")
         if not 0.0 < self.prior_weight <= 1.0:
@@ -405,13 +413,14 @@ class Config:
     def laptop_fast(cls) -> "Config":
         """The laptop preset with issue 30's levers, `train`'s default: one exploration episode, a
         retrain after every MPC episode, an ensemble of 3 members of 86 units (together about one
-        256-unit network's products), the carried planner rollout (cem.rollout=fused off a GPU), a
+        256-unit network's products), the carried rollout in the planner (cem.rollout=fused off a GPU)
+        and in the multi-step loss (model.loss_rollout=carried), a
         CEM of 5 x 120 x 50 (about the laptop's 3 x 200 x 50 in CPU time: more iterations, fewer
         samples) and 18 episodes (22,500 control steps, half the paper's). Measured on 10 seeds
         (docs/RESULTS.md, "Walking from less data"): every seed at >= 0.5 m/s without a fall from
         its 13th episode on."""
         base = cls.laptop()
-        return base.replace(model=dataclasses.replace(base.model, ensemble=3, hidden=(86,)),
+        return base.replace(model=dataclasses.replace(base.model, ensemble=3, hidden=(86,), loss_rollout="carried"),
                             explore=dataclasses.replace(base.explore, episodes=1),
                             loop=dataclasses.replace(base.loop, total_episodes=18, episodes_per_round=1),
                             cem=dataclasses.replace(base.cem, iterations=5, population=120, elites=12, rollout="fused"))
@@ -494,6 +503,7 @@ class Config:
 
 ACTIVATIONS = ("tanh", "relu", "swish")
 TRAIN_DTYPES = ("float32", "bfloat16")
+LOSS_ROLLOUTS = ("step", "carried")
 FINETUNE = ("all", "last")
 MPC_MODES = ("ideal", "sync", "async")
 

@@ -229,22 +229,45 @@ def single_step_loss(model: Dynamics, mp: ModelParams, history, action, next_obs
     return _masked_mean(jax.vmap(one)(history, action, next_obs), valid)
 
 
-def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None, unroll=1):
+def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None, unroll=1,
+                    carried=False):
     """Eq. 2. hist0 (B, H, D) true history at t, actions (B, n, A), obs (B, n + 1, D) true
     observations t .. t + n. Each term compares the true difference s_{t+tau} - s_{t+tau-1} with
     the model's prediction from its own recursively predicted history; gradients flow through the
     whole recursion. `steps` (traced, <= n; default n) averages over the first `steps` terms only:
-    the rest is padding. `unroll`: recursion steps per loop iteration (the same sums)."""
-    def one(h0, acts, ob):
-        def body(h, k):
-            pred = model.delta_normalized(mp, h, acts[k])
-            err = model.target_normalized(mp, ob[k], ob[k + 1]) - pred
-            return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
-        _, errs = jax.lax.scan(body, h0, jnp.arange(acts.shape[0]), unroll=unroll)
-        if steps is None:
-            return jnp.mean(errs)
-        return jnp.sum(jnp.where(jnp.arange(errs.shape[0]) < steps, errs, 0.0)) / steps
-    return _masked_mean(jax.vmap(one)(hist0, actions, obs), valid)
+    the rest is padding. `unroll`: recursion steps per loop iteration (the same sums). `carried`:
+    the recursion as the planner's carried rollout (fused.carried; Minitaur models of one hidden
+    layer), the same sums within rounding."""
+    if carried:
+        errs = _carried_errors(model, mp, hist0, actions, obs, unroll)
+    else:
+        def one(h0, acts, ob):
+            def body(h, k):
+                pred = model.delta_normalized(mp, h, acts[k])
+                err = model.target_normalized(mp, ob[k], ob[k + 1]) - pred
+                return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
+            return jax.lax.scan(body, h0, jnp.arange(acts.shape[0]), unroll=unroll)[1]
+        errs = jax.vmap(one)(hist0, actions, obs)  # (B, n)
+    if steps is None:
+        per_window = jnp.mean(errs, 1)
+    else:
+        per_window = jnp.sum(jnp.where(jnp.arange(errs.shape[1]) < steps, errs, 0.0), 1) / steps
+    return _masked_mean(per_window, valid)
+
+
+def _carried_errors(model: Dynamics, mp: ModelParams, hist0, actions, obs, unroll):
+    """The multi-step loss's squared errors (B, n) from fused.carried: its predicted differences
+    (normaliser folded into the weights) against the true ones, measured in the normaliser's units."""
+    from mjx_mbrl.model import fused
+
+    why = fused.supports(model)
+    if why:
+        raise ValueError(f"the carried loss cannot run this model: {why}")
+    # float32 models multiply in their weights' own type (float64 under jax_enable_x64)
+    dtype = jnp.dtype(model.dtype) if model.dtype != "float32" else mp.net["params"]["Dense_0"]["kernel"].dtype
+    pred = fused.carried(fused.fold(mp, dtype), model.spec, hist0, actions, _ACT[model.activation], dtype, unroll)[1]
+    true = jax.vmap(jax.vmap(model.spec.delta))(obs[:, :-1], obs[:, 1:])  # (B, n, 14)
+    return jnp.sum(((true - jnp.swapaxes(pred, 0, 1)) / mp.norm.y_std) ** 2, -1)
 
 
 def _masked_mean(x, valid):
@@ -314,7 +337,8 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     `own_episodes` (traced; default all): how many of the newest episodes the run collected itself;
     the older ones' windows are drawn with weight mcfg.prior_weight. mcfg.finetune "last" keeps the
     normaliser and every layer but the last. mcfg.train_dtype sets the number type of the training
-    loss's products (the validation loss stays float32); mcfg.loss_unroll the loss recursion's unroll.
+    loss's products (the validation loss stays float32); mcfg.loss_unroll the loss recursion's unroll;
+    mcfg.loss_rollout how it rolls out (multi_step_loss's `carried`).
     An ensemble's members train alike, member k from its own weights with key split(key, members)[k]
     (its own minibatches and validation draw), each keeping its own best epoch; the metrics are
     their means.
@@ -337,8 +361,10 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     k_val, k_train = jax.random.split(key)
     val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m, weights)
 
+    carried = mcfg.loss_rollout == "carried"
+
     def val_loss(mp):
-        return multi_step_loss(model, mp, *val_batch, steps=m, unroll=mcfg.loss_unroll)
+        return multi_step_loss(model, mp, *val_batch, steps=m, unroll=mcfg.loss_unroll, carried=carried)
 
     fit_model = dataclasses.replace(model, dtype=mcfg.train_dtype)
 
@@ -346,7 +372,7 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
         net, opt_state = carry
         batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m, weights)
         loss, grads = jax.value_and_grad(lambda w: multi_step_loss(
-            fit_model, ModelParams(w, norm), *batch, steps=m, unroll=mcfg.loss_unroll))(net)
+            fit_model, ModelParams(w, norm), *batch, steps=m, unroll=mcfg.loss_unroll, carried=carried))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
         if last_only:
             upd = _last_layer_only(upd)

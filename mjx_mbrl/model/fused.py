@@ -137,8 +137,10 @@ def step(pk: Packed, frames, a, inc, activation, dot, chunk: int | None = None):
 
 
 def _dot(dtype):
+    out = jnp.promote_types(dtype, jnp.float32)  # bfloat16 products accumulate in float32
+
     def dot(x, w):
-        return jnp.dot(x.astype(dtype), w.astype(dtype), preferred_element_type=jnp.float32)
+        return jnp.dot(x.astype(dtype), w.astype(dtype), preferred_element_type=out)
     return dot
 
 
@@ -170,13 +172,24 @@ def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.f
     layer on (P, F * 14) plus the passes that write the next frames (the yaws relative to the
     newest, the wrap). Predictions equal the reference's within float rounding
     (tests/test_fused.py); benchmarks/plan_parts.py times it."""
-    f, (p, horizon, _) = history0.shape[0], samples.shape
+    p = samples.shape[0]
+    phys, _, ph = carried(fd, spec, jnp.broadcast_to(history0, (p,) + history0.shape), samples, activation, dtype, unroll)
+    return jnp.concatenate([phys, ph], -1)
+
+
+def carried(fd: Folded, spec, history0, actions, activation, dtype=jnp.float32, unroll: int = 1):
+    """`rollout_carried` from one history per sequence: history0 (P, F, 18), actions (P, H, A) ->
+    (the predicted physical components (H, P, 14), the predicted differences that made them
+    (H, P, 14), before the yaw's wrap, and the phases (H, P, 4)). The multi-step loss's rollout
+    (dynamics.multi_step_loss) as well as the planner's."""
+    (p, f, _), horizon = history0.shape, actions.shape[1]
     n_phys = O.PHYSICAL.stop
     dot = _dot(dtype)
-    a = spec._clip(jnp.swapaxes(samples, 0, 1))  # (H, P, A): time-major, as the loop reads it
+    a = spec._clip(jnp.swapaxes(actions, 0, 1))  # (H, P, A): time-major, as the loop reads it
+    hist = jnp.swapaxes(history0, 0, 1)  # (F, P, 18)
     # the phases of every frame a step sees: the history's, then those after steps 1..H-1
-    ph = jnp.mod(history0[-1, O.PHASES] + jnp.cumsum(a[..., 8:12] * spec.control_dt, 0), TWO_PI)  # (H, P, 4)
-    seen = jnp.concatenate([jnp.broadcast_to(history0[:, None, O.PHASES], (f, p, 4)), ph[:-1]], 0)  # (F + H - 1, P, 4)
+    ph = jnp.mod(hist[-1, :, O.PHASES] + jnp.cumsum(a[..., 8:12] * spec.control_dt, 0), TWO_PI)  # (H, P, 4)
+    seen = jnp.concatenate([hist[..., O.PHASES], ph[:-1]], 0)  # (F + H - 1, P, 4)
     trig = jnp.concatenate([jnp.sin(seen), jnp.cos(seen)], -1)
     windows = jnp.concatenate([trig[k:k + horizon] for k in range(f)] + [a], -1)  # (H, P, F * 8 + A)
     # the first layer's rows of a frame k: its 22 features at k * 22 (physical 0..13, sin, cos)
@@ -184,16 +197,19 @@ def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.f
     known = dot(windows, jnp.concatenate([rows(n_phys, 22), fd.w1[f * 22:]], 0)) + fd.b1  # (H, P, N)
     w_phys = rows(0, n_phys)  # (F * 14, N)
 
-    def step(frames, known_t):  # frames (P, F, 14), their yaws absolute
+    def step(carry, known_t):  # frames (P, F, 14), their yaws absolute
+        frames, _ = carry
         rel = _wrap(frames[:, :, O.YAW] - frames[:, -1:, O.YAW])
         x = frames.at[:, :, O.YAW].set(rel).reshape(p, f * n_phys)
-        new = frames[:, -1] + dot(activation(known_t + dot(x, w_phys)), fd.w2) + fd.b2
+        d = dot(activation(known_t + dot(x, w_phys)), fd.w2) + fd.b2
+        new = frames[:, -1] + d
         new = new.at[:, O.YAW].set(_wrap(new[:, O.YAW]))
-        return jnp.concatenate([frames[:, 1:], new[:, None]], 1)
+        return jnp.concatenate([frames[:, 1:], new[:, None]], 1), d
 
-    frames0 = jnp.broadcast_to(history0[:, O.PHYSICAL], (p, f, n_phys))
-    phys = rollout(step, frames0, known, lambda s, _: s[:, -1], unroll)[1]  # (H, P, 14)
-    return jnp.concatenate([phys, ph], -1)
+    frames0 = history0[:, :, O.PHYSICAL]
+    phys, d = rollout(step, (frames0, jnp.zeros((p, n_phys), frames0.dtype)), known,
+                      lambda s, _: (s[0][:, -1], s[1]), unroll)[1]
+    return phys, d, ph
 
 
 def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
