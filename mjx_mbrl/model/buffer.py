@@ -111,11 +111,10 @@ def sample_windows(buf: Buffer, key, batch: int, n: int, history: int, mask, act
     t = jnp.clip(t, 0, jnp.maximum(counts[ep] - 1, 0))
     T = buf.max_steps
 
-    def one(e, t0):
-        ob = buf.obs[e]
-        hist = history_at(ob, t0, history)
-        acts = buf.actions[e][jnp.minimum(t0 + jnp.arange(n), T - 1)]
-        obs = ob[jnp.minimum(t0 + jnp.arange(n + 1), T)]
+    def one(e, t0):  # each array indexed at (episode, rows) at once: only the window's rows are read
+        hist = buf.obs[e, jnp.maximum(t0 - history + 1 + jnp.arange(history), 0)]
+        acts = buf.actions[e, jnp.minimum(t0 + jnp.arange(n), T - 1)]
+        obs = buf.obs[e, jnp.minimum(t0 + jnp.arange(n + 1), T)]
         return hist, acts, obs
 
     hist, acts, obs = jax.vmap(one)(ep, t)
