@@ -20,7 +20,7 @@ from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import preset
 from mjx_mbrl.core.rollout import rollout
 from mjx_mbrl.model import dynamics as D
-from mjx_mbrl.model import fused
+from mjx_mbrl.model import carried
 from mjx_mbrl.plan import cem, controllers
 from mjx_mbrl.sim import tg
 
@@ -54,7 +54,7 @@ def main():
         return jax.vmap(lambda kk: cem.correlated_noise(kk, (c.population,) + mean.shape, knobs.gamma))(keys)
 
     step = controllers.model_controller(cfg, model, mp, low, high).planner.step
-    fd = fused.fold(model.merged(mp)[1])  # an ensemble: its members as one network, as the planner runs it
+    fd = carried.fold(model.merged(mp)[1])  # an ensemble: its members as one network, as the planner runs it
 
     def iterations(roll):  # the plan's rollouts alone: one per iteration, each feeding the next
         def body(s, _):
@@ -68,9 +68,9 @@ def main():
         "plan, fused, unroll 5": plan(["cem.rollout=fused", "cem.unroll=5"]),
         "MLP chain alone": chain, "sampling noise": noise,
         "rollouts, xla": iterations(xla_roll),
-        "rollouts, carried": iterations(lambda s: fused.rollout_carried(fd, model.spec, start.history, s, jnp.tanh)[..., 0]),
+        "rollouts, carried": iterations(lambda s: carried.rollout_carried(fd, model.spec, start.history, s, jnp.tanh)[..., 0]),
         "rollouts, carried, unroll 5": iterations(
-            lambda s: fused.rollout_carried(fd, model.spec, start.history, s, jnp.tanh, unroll=5)[..., 0]),
+            lambda s: carried.rollout_carried(fd, model.spec, start.history, s, jnp.tanh, unroll=5)[..., 0]),
     }
     key = jax.random.PRNGKey(1)
     compiled = {n: jax.jit(f).lower(key).compile() for n, f in parts.items()}

@@ -136,9 +136,9 @@ def test_unrolled_and_bfloat16_losses_against_float64(minitaur_model):
 def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
     """model.loss_rollout=carried (a one-hidden-layer Minitaur model): the multi-step loss from
     the planner's carried rollout is numpy's float64 value, padded steps left out as `steps`
-    says; its gradient is the step path's; and `train` rolls out through fused.carried exactly
+    says; its gradient is the step path's; and `train` rolls out through carried.carried exactly
     when asked, ending where the step path ends."""
-    from mjx_mbrl.model import fused
+    from mjx_mbrl.model import carried as carry
 
     cfg = Config.smoke()
     model = D.Dynamics(D.MinitaurSpec.from_config(cfg), hidden=(16,))
@@ -165,9 +165,9 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
         obs = random_data(rng, 1, 30)[2][0]
         buf = B.add_episode(buf, jnp.asarray(obs, jnp.float32), jnp.asarray(rng.normal(size=(30, 12)) * 0.5, jnp.float32), 30)
     calls = []
-    spy = lambda *a, **k: calls.append(1) or fused_carried(*a, **k)
-    fused_carried = fused.carried
-    monkeypatch.setattr(fused, "carried", spy)
+    spy = lambda *a, **k: calls.append(1) or original(*a, **k)
+    original = carry.carried
+    monkeypatch.setattr(carry, "carried", spy)
     ends = {}
     for how in ("step", "carried"):
         mcfg = ModelConfig(hidden=(16,), multi_step=4, batch_size=16, epochs=2, steps_per_epoch=5, val_windows=16,

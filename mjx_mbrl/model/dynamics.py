@@ -30,6 +30,7 @@ import optax
 from flax import struct
 
 from mjx_mbrl.model import buffer as buf_lib
+from mjx_mbrl.model import carried as carry
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ModelConfig
 from mjx_mbrl.core.rollout import rollout
@@ -236,7 +237,7 @@ def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid
     the model's prediction from its own recursively predicted history; gradients flow through the
     whole recursion. `steps` (traced, <= n; default n) averages over the first `steps` terms only:
     the rest is padding. `unroll`: recursion steps per loop iteration (the same sums). `carried`:
-    the recursion as the planner's carried rollout (fused.carried; Minitaur models of one hidden
+    the recursion as the planner's carried rollout (carried.carried; Minitaur models of one hidden
     layer), the same sums within rounding."""
     if carried:
         errs = _carried_errors(model, mp, hist0, actions, obs, unroll)
@@ -256,16 +257,13 @@ def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid
 
 
 def _carried_errors(model: Dynamics, mp: ModelParams, hist0, actions, obs, unroll):
-    """The multi-step loss's squared errors (B, n) from fused.carried: its predicted differences
+    """The multi-step loss's squared errors (B, n) from carried.carried: its predicted differences
     (normaliser folded into the weights) against the true ones, measured in the normaliser's units."""
-    from mjx_mbrl.model import fused
-
-    why = fused.supports(model)
-    if why:
-        raise ValueError(f"the carried loss cannot run this model: {why}")
+    if not isinstance(model.spec, MinitaurSpec) or len(model.hidden) != 1:
+        raise ValueError("the carried loss runs Minitaur models of one hidden layer")
     # float32 models multiply in their weights' own type (float64 under jax_enable_x64)
     dtype = jnp.dtype(model.dtype) if model.dtype != "float32" else mp.net["params"]["Dense_0"]["kernel"].dtype
-    pred = fused.carried(fused.fold(mp, dtype), model.spec, hist0, actions, _ACT[model.activation], dtype, unroll)[1]
+    pred = carry.carried(carry.fold(mp, dtype), model.spec, hist0, actions, _ACT[model.activation], dtype, unroll)[1]
     true = jax.vmap(jax.vmap(model.spec.delta))(obs[:, :-1], obs[:, 1:])  # (B, n, 14)
     return jnp.sum(((true - jnp.swapaxes(pred, 0, 1)) / mp.norm.y_std) ** 2, -1)
 

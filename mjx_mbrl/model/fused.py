@@ -6,9 +6,7 @@ observation), so on a GPU one plan (5 x 75 dependent steps) costs launches, not 
 the model is re-laid out once per plan (`pack`) so that one step is six small matrix products on
 fixed-width tiles, and the whole H-step loop runs inside one Pallas kernel per block of samples
 (`rollout_pallas`; Triton on a GPU, Pallas' interpreter elsewhere). Off a GPU,
-`rollout_carried` runs the same arithmetic in the package's one rollout primitive (XLA), the part
-of the first layer that does not depend on the model's predictions (phases, actions) computed for
-all steps before the loop (issue 29 item 6).
+`carried.rollout_carried` runs the same arithmetic in the package's one rollout primitive (XLA).
 
 The packed step computes exactly what `Dynamics.step` computes for `MinitaurSpec`, rearranged:
 - the normaliser is folded into the weights (x -> (x - m) / s, y -> m + s y);
@@ -23,16 +21,14 @@ Pallas kernel (interpreted) and the carried rollout against it (same predictions
 from __future__ import annotations
 
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl.core import obs as O
-from mjx_mbrl.core.rollout import rollout
+from mjx_mbrl.model.carried import TWO_PI, fold, matmul, rollout_carried, wrap
 
-TWO_PI = 2.0 * math.pi
 WIDTH = 32  # lanes of a frame tile (18 observation components + 4 phase copies + padding)
 ACT = 16  # lanes of an action tile (12)
 COS = slice(18, 22)  # where the phase copy sits in a frame tile
@@ -107,10 +103,6 @@ def action_tiles(spec, actions):
             jnp.concatenate([zeros(14), inc, inc, zeros(WIDTH - 22)], -1))
 
 
-def _wrap(x):
-    return jnp.mod(x + math.pi, TWO_PI) - math.pi
-
-
 def step(pk: Packed, frames, a, inc, activation, dot, chunk: int | None = None):
     """One model step on tiles: frames, a tuple of F (B, WIDTH) oldest first; a (B, ACT); inc
     (B, WIDTH). Returns the new frame (B, WIDTH). `dot(x, w)`: the matrix product to use. `chunk`:
@@ -129,87 +121,11 @@ def step(pk: Packed, frames, a, inc, activation, dot, chunk: int | None = None):
             return x[s, :] if rows else x[:, s] if k is None else x[k, :, s]
         pre = cut(pk.b1) + dot(a, cut(pk.act_w))
         for k, tile in enumerate(tiles):
-            pre = pre + dot(tile, cut(pk.frame_w, k)) + _wrap(yaw[k] - yaw[-1]) * cut(pk.yaw_w, k).astype(jnp.float32)
+            pre = pre + dot(tile, cut(pk.frame_w, k)) + wrap(yaw[k] - yaw[-1]) * cut(pk.yaw_w, k).astype(jnp.float32)
         part = dot(activation(pre), cut(pk.w2, rows=True))
         y = part if y is None else y + part
     raw = frames[-1] + (pk.b2 + y) + inc
-    return jnp.where(yaw_m, _wrap(raw), jnp.where(sin_m | cos_m, jnp.mod(raw, TWO_PI), raw))
-
-
-def _dot(dtype):
-    out = jnp.promote_types(dtype, jnp.float32)  # bfloat16 products accumulate in float32
-
-    def dot(x, w):
-        return jnp.dot(x.astype(dtype), w.astype(dtype), preferred_element_type=out)
-    return dot
-
-
-@struct.dataclass
-class Folded:
-    """A one-hidden-layer model with its normaliser folded into the weights, inputs in the model's
-    own feature order (MinitaurSpec.features): the carried rollout's layout."""
-
-    w1: jax.Array  # (in, N)
-    b1: jax.Array  # (N,)
-    w2: jax.Array  # (N, 14) into the physical components (y_std folded)
-    b2: jax.Array  # (14,)
-
-
-def fold(mp, dtype=jnp.float32) -> Folded:
-    (d0, d1) = (mp.net["params"]["Dense_0"], mp.net["params"]["Dense_1"])
-    w1 = d0["kernel"] / mp.norm.x_std[:, None]
-    b1 = d0["bias"] - (mp.norm.x_mean / mp.norm.x_std) @ d0["kernel"]
-    return Folded(w1.astype(dtype), b1, (d1["kernel"] * mp.norm.y_std[None]).astype(dtype),
-                  d1["bias"] * mp.norm.y_std + mp.norm.y_mean)
-
-
-def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32, unroll: int = 1):
-    """The XLA rollout for CPUs (issue 29 item 6): history0 (F, 18), samples (P, H, A) -> the new
-    observations (H, P, 18). What `Dynamics.step` computes, rearranged: the phases advance by the
-    clipped actions alone, so every step's phase features (sin and cos of F frames) and action are
-    known before the loop, and their part of the first layer is one product over all P x H steps;
-    the loop carries the frames' 14 physical components (F, 14), and a step is one product per
-    layer on (P, F * 14) plus the passes that write the next frames (the yaws relative to the
-    newest, the wrap). Predictions equal the reference's within float rounding
-    (tests/test_fused.py); benchmarks/plan_parts.py times it."""
-    p = samples.shape[0]
-    phys, _, ph = carried(fd, spec, jnp.broadcast_to(history0, (p,) + history0.shape), samples, activation, dtype, unroll)
-    return jnp.concatenate([phys, ph], -1)
-
-
-def carried(fd: Folded, spec, history0, actions, activation, dtype=jnp.float32, unroll: int = 1):
-    """`rollout_carried` from one history per sequence: history0 (P, F, 18), actions (P, H, A) ->
-    (the predicted physical components (H, P, 14), the predicted differences that made them
-    (H, P, 14), before the yaw's wrap, and the phases (H, P, 4)). The multi-step loss's rollout
-    (dynamics.multi_step_loss) as well as the planner's."""
-    (p, f, _), horizon = history0.shape, actions.shape[1]
-    n_phys = O.PHYSICAL.stop
-    dot = _dot(dtype)
-    a = spec._clip(jnp.swapaxes(actions, 0, 1))  # (H, P, A): time-major, as the loop reads it
-    hist = jnp.swapaxes(history0, 0, 1)  # (F, P, 18)
-    # the phases of every frame a step sees: the history's, then those after steps 1..H-1
-    ph = jnp.mod(hist[-1, :, O.PHASES] + jnp.cumsum(a[..., 8:12] * spec.control_dt, 0), TWO_PI)  # (H, P, 4)
-    seen = jnp.concatenate([hist[..., O.PHASES], ph[:-1]], 0)  # (F + H - 1, P, 4)
-    trig = jnp.concatenate([jnp.sin(seen), jnp.cos(seen)], -1)
-    windows = jnp.concatenate([trig[k:k + horizon] for k in range(f)] + [a], -1)  # (H, P, F * 8 + A)
-    # the first layer's rows of a frame k: its 22 features at k * 22 (physical 0..13, sin, cos)
-    rows = lambda lo, hi: jnp.concatenate([fd.w1[k * 22 + lo:k * 22 + hi] for k in range(f)], 0)
-    known = dot(windows, jnp.concatenate([rows(n_phys, 22), fd.w1[f * 22:]], 0)) + fd.b1  # (H, P, N)
-    w_phys = rows(0, n_phys)  # (F * 14, N)
-
-    def step(carry, known_t):  # frames (P, F, 14), their yaws absolute
-        frames, _ = carry
-        rel = _wrap(frames[:, :, O.YAW] - frames[:, -1:, O.YAW])
-        x = frames.at[:, :, O.YAW].set(rel).reshape(p, f * n_phys)
-        d = dot(activation(known_t + dot(x, w_phys)), fd.w2) + fd.b2
-        new = frames[:, -1] + d
-        new = new.at[:, O.YAW].set(_wrap(new[:, O.YAW]))
-        return jnp.concatenate([frames[:, 1:], new[:, None]], 1), d
-
-    frames0 = history0[:, :, O.PHYSICAL]
-    phys, d = rollout(step, (frames0, jnp.zeros((p, n_phys), frames0.dtype)), known,
-                      lambda s, _: (s[0][:, -1], s[1]), unroll)[1]
-    return phys, d, ph
+    return jnp.where(yaw_m, wrap(raw), jnp.where(sin_m | cos_m, jnp.mod(raw, TWO_PI), raw))
 
 
 def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
@@ -220,7 +136,7 @@ def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_re
     start = tuple(jnp.zeros((block, WIDTH), jnp.float32) + h_ref[k] for k in range(n_frames))
 
     def body(t, fr):
-        new = step(pk, fr, a_ref[t], inc_ref[t], activation, _dot(dtype))
+        new = step(pk, fr, a_ref[t], inc_ref[t], activation, matmul(dtype))
         o_ref[t] = new
         return fr[1:] + (new,)
 
@@ -291,7 +207,7 @@ def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref
         a = jnp.clip(mu_ref[t] + sig_ref[t] * n, low, high)
         a_ref[t] = a
         a_model = jnp.clip(a, m_low, m_high)
-        new = step(pk, fr, a_model, a_model * phase, activation, _dot(dtype), chunk)
+        new = step(pk, fr, a_model, a_model * phase, activation, matmul(dtype), chunk)
         o_ref[t] = new
         return fr[1:] + (new,), n
 
