@@ -138,7 +138,7 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
     the planner's carried rollout is numpy's float64 value, padded steps left out as `steps`
     says; its gradient is the step path's; and `train` rolls out through carried.carried exactly
     when asked, ending where the step path ends."""
-    from mjx_mbrl.model import carried as carry
+    from mjx_mbrl.model import carried as carried_rollout
 
     cfg = Config.smoke()
     model = D.Dynamics(D.MinitaurSpec.from_config(cfg), hidden=(16,))
@@ -166,8 +166,8 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
         buf = B.add_episode(buf, jnp.asarray(obs, jnp.float32), jnp.asarray(rng.normal(size=(30, 12)) * 0.5, jnp.float32), 30)
     calls = []
     spy = lambda *a, **k: calls.append(1) or original(*a, **k)
-    original = carry.carried
-    monkeypatch.setattr(carry, "carried", spy)
+    original = carried_rollout.carried
+    monkeypatch.setattr(carried_rollout, "carried", spy)
     ends = {}
     for how in ("step", "carried"):
         mcfg = ModelConfig(hidden=(16,), multi_step=4, batch_size=16, epochs=2, steps_per_epoch=5, val_windows=16,

@@ -152,7 +152,7 @@ class ModelConfig:
     # steps of the multi-step loss's recursion per loop iteration (scan unroll); the same sums
     loss_unroll: int = 1
     # how the multi-step loss rolls the model out: "step" runs Dynamics.step each step (the
-    # reference); "carried" the planner's carried rollout (model/fused.py: the phases' and actions'
+    # reference); "carried" the planner's carried rollout (model/carried.py: the phases' and actions'
     # share of the first layer for all steps at once; one hidden layer), the same sums within rounding
     loss_rollout: str = "step"
 

@@ -30,7 +30,7 @@ import optax
 from flax import struct
 
 from mjx_mbrl.model import buffer as buf_lib
-from mjx_mbrl.model import carried as carry
+from mjx_mbrl.model import carried as carried_rollout
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ModelConfig
 from mjx_mbrl.core.rollout import rollout
@@ -263,7 +263,8 @@ def _carried_errors(model: Dynamics, mp: ModelParams, hist0, actions, obs, unrol
         raise ValueError("the carried loss runs Minitaur models of one hidden layer")
     # float32 models multiply in their weights' own type (float64 under jax_enable_x64)
     dtype = jnp.dtype(model.dtype) if model.dtype != "float32" else mp.net["params"]["Dense_0"]["kernel"].dtype
-    pred = carry.carried(carry.fold(mp, dtype), model.spec, hist0, actions, _ACT[model.activation], dtype, unroll)[1]
+    fd = carried_rollout.fold(mp, dtype)
+    pred = carried_rollout.carried(fd, model.spec, hist0, actions, _ACT[model.activation], dtype, unroll)[1]
     true = jax.vmap(jax.vmap(model.spec.delta))(obs[:, :-1], obs[:, 1:])  # (B, n, 14)
     return jnp.sum(((true - jnp.swapaxes(pred, 0, 1)) / mp.norm.y_std) ** 2, -1)
 
