@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,15 +30,10 @@ from flax import struct
 
 from mjx_mbrl.model import buffer as buf_lib
 from mjx_mbrl.model import carried as carried_rollout
+from mjx_mbrl.model.carried import TWO_PI, wrap as _wrap
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ModelConfig
 from mjx_mbrl.core.rollout import rollout
-
-TWO_PI = 2.0 * math.pi
-
-
-def _wrap(x):
-    return jnp.mod(x + math.pi, TWO_PI) - math.pi
 
 
 @dataclass(frozen=True)
