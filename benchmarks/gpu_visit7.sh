@@ -15,7 +15,7 @@ lever() {  # lever NAME PRESET [--set ...]; resumes a run a cut call left on a s
   echo "[$name rc $? wall $(( $(date +%s) - t0 )) s]"; tail -2 /tmp/l_$name.err | cut -c1-300
 }
 # issue 30 on the rough simulator: the fast preset's levers (S) and the paper_sim preset itself (S2)
-fast_sim() { lever fast_sim paper_sim --set explore.episodes=1 --set loop.episodes_per_round=1 --set model.ensemble=3; }
+fast_sim() { lever fast_sim fast_sim; }
 paper_sim() { lever paper_sim paper_sim; }
 sync_out() { while true; do for d in /tmp/l_*/; do n=${d#/tmp/l_}; n=${n%/}
   [ -f $d/metrics.jsonl ] && cp $d/metrics.jsonl $out/$n.jsonl; done; sleep 20; done; }

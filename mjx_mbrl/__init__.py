@@ -2,7 +2,7 @@
 
 The public API (imported on first use, so that `import mjx_mbrl` stays light):
 
-    Config, preset, PRESETS      frozen config with presets paper / paper_sim / laptop / fast / smoke
+    Config, preset, PRESETS      frozen config with presets paper / paper_sim / laptop / laptop_fast / fast / fast_sim / smoke
     Robot, nominal_action        the MJX Minitaur: pure reset / step / observe; the TG's nominal action
     build_model                  the learned dynamics model a config describes
     Options                      how a run is hosted: out, resume, progress, video, seed, on_saved, tensorboard

@@ -54,7 +54,7 @@ def test_overrides_fail_naming_the_field(assignment, field):
 
 
 def test_unknown_preset_lists_known():
-    with pytest.raises(ConfigError, match="known: paper, paper_sim, laptop, laptop_fast, fast, smoke"):
+    with pytest.raises(ConfigError, match="known: paper, paper_sim, laptop, laptop_fast, fast, fast_sim, smoke"):
         preset("nope")
 
 
@@ -138,6 +138,19 @@ def test_fast_preset_is_the_paper_protocol_retrained_after_every_episode():
     steps = loop.phases(fast)
     assert steps == ["explore"] + ["train", "collect"] * 35 + ["train"]
     assert fast.explore.episodes + steps.count("collect") * fast.loop.episodes_per_round == 36
+
+
+def test_fast_sim_is_the_fast_levers_on_the_rough_robot():
+    """`fast_sim` is paper_sim with fast's three levers: the rough robot and its delay-aware learner
+    (3 steps late, a DC motor model, randomized friction), one exploration episode, a retrain after
+    every episode and an ensemble of 3; the `--set` form the GPU scripts used before is the same
+    config."""
+    fs = preset("fast_sim")
+    assert sorted(fs.differences(Config.paper_sim())) == ["explore.episodes", "loop.episodes_per_round",
+                                                          "model.ensemble"]
+    assert (fs.explore.episodes, fs.loop.episodes_per_round, fs.model.ensemble) == (1, 1, 3)
+    assert fs.model.obs_delay == fs.sim.obs_delay == 3 and fs.sim.motor_model and fs.sim.friction == (0.8, 1.5)
+    assert fs == preset("paper_sim").override(["explore.episodes=1", "loop.episodes_per_round=1", "model.ensemble=3"])
 
 
 def test_laptop_fast_is_the_laptop_preset_with_the_levers_and_half_the_episodes():

@@ -453,6 +453,16 @@ class Config:
                    loop=LoopConfig(episodes_per_round=1))
 
     @classmethod
+    def fast_sim(cls) -> "Config":
+        """`fast`'s levers (every field where it differs from `paper`) on `paper_sim`'s rough robot
+        and delay-aware learner: issue 30's figures on the rough simulator."""
+        fast, rough, levers = cls.fast(), cls.paper_sim(), {}
+        for dotted in fast.differences(cls.paper()):
+            section, field = dotted.split(".")
+            levers.setdefault(section, {})[field] = getattr(getattr(fast, section), field)
+        return rough.replace(**{s: dataclasses.replace(getattr(rough, s), **f) for s, f in levers.items()})
+
+    @classmethod
     def smoke(cls) -> "Config":
         return cls(task=TaskConfig(episode_time=0.6),
                    model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
@@ -564,7 +574,7 @@ def _positive(name: str, value) -> None:
 
 
 PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop,
-           "laptop_fast": Config.laptop_fast, "fast": Config.fast, "smoke": Config.smoke}
+           "laptop_fast": Config.laptop_fast, "fast": Config.fast, "fast_sim": Config.fast_sim, "smoke": Config.smoke}
 
 
 def preset(name: str) -> Config:
