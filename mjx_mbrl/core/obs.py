@@ -7,6 +7,11 @@ dynamics model predicts it, plots and benchmarks read it, always by these names.
     [14:18] trajectory-generator phases (rad, in [0, 2 pi)), same leg order
 """
 
+import math
+
+import jax.numpy as jnp
+
+
 DIM = 18
 VEL = slice(0, 3)
 RPY = slice(3, 6)
@@ -14,3 +19,10 @@ YAW = 5
 MOTORS = slice(6, 14)
 PHASES = slice(14, 18)
 PHYSICAL = slice(0, 14)  # all but the phases: what the dynamics model predicts (as deltas)
+
+TWO_PI = 2.0 * math.pi  # the phases' range; angles wrap by it
+
+
+def wrap(x):
+    """Angles (rad) into [-pi, pi)."""
+    return jnp.mod(x + math.pi, TWO_PI) - math.pi

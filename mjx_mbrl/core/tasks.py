@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Callable, Optional
 import jax.numpy as jnp
 
 from mjx_mbrl.core.errors import ConfigError
-from mjx_mbrl.core.obs import RPY, VEL
+from mjx_mbrl.core.obs import RPY, VEL, wrap
 
 if TYPE_CHECKING:
     from mjx_mbrl.core.config import TaskConfig
@@ -86,7 +86,7 @@ def yaw_rate_deg(history, dt: float, window: int = 1):
     """Yaw rate (deg/s) by finite difference of the newest observation and the one `window`
     control steps before it (yaw wrapped; the history must hold window + 1 observations)."""
     d = history[..., -1, RPY][..., 2] - history[..., -1 - window, RPY][..., 2]
-    return jnp.degrees(jnp.mod(d + math.pi, 2 * math.pi) - math.pi) / (window * dt)
+    return jnp.degrees(wrap(d)) / (window * dt)
 
 
 def _tilt(obs):
@@ -109,7 +109,7 @@ def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float, window
 
 def heading_terms(history, v_des, yaw_des_deg, weight: float) -> dict:
     obs = history[..., -1, :]
-    err = jnp.mod(obs[..., RPY][..., 2] - jnp.radians(yaw_des_deg) + math.pi, 2 * math.pi) - math.pi
+    err = wrap(obs[..., RPY][..., 2] - jnp.radians(yaw_des_deg))
     return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des), "heading": -weight * jnp.abs(jnp.degrees(err)),
             "tilt": _tilt(obs)}
 

@@ -11,21 +11,12 @@ and tests/test_dynamics.py check both against the step-by-step reference.
 
 from __future__ import annotations
 
-import math
-
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.rollout import rollout
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap(x):
-    return jnp.mod(x + math.pi, TWO_PI) - math.pi
-
 
 def matmul(dtype):
     out = jnp.promote_types(dtype, jnp.float32)  # bfloat16 products accumulate in float32
@@ -73,7 +64,7 @@ def carried(fd: Folded, spec, history0, actions, activation, dtype=jnp.float32, 
     a = spec._clip(jnp.swapaxes(actions, 0, 1))  # (H, P, A): time-major, as the loop reads it
     hist = jnp.swapaxes(history0, 0, 1)  # (F, P, 18)
     # the phases of every frame a step sees: the history's, then those after steps 1..H-1
-    ph = jnp.mod(hist[-1, :, O.PHASES] + jnp.cumsum(a[..., 8:12] * spec.control_dt, 0), TWO_PI)  # (H, P, 4)
+    ph = jnp.mod(hist[-1, :, O.PHASES] + jnp.cumsum(a[..., 8:12] * spec.control_dt, 0), O.TWO_PI)  # (H, P, 4)
     seen = jnp.concatenate([hist[..., O.PHASES], ph[:-1]], 0)  # (F + H - 1, P, 4)
     trig = jnp.concatenate([jnp.sin(seen), jnp.cos(seen)], -1)
     windows = jnp.concatenate([trig[k:k + horizon] for k in range(f)] + [a], -1)  # (H, P, F * 8 + A)
@@ -84,11 +75,11 @@ def carried(fd: Folded, spec, history0, actions, activation, dtype=jnp.float32, 
 
     def step(carry, known_t):  # frames (P, F, 14), their yaws absolute
         frames, _ = carry
-        rel = wrap(frames[:, :, O.YAW] - frames[:, -1:, O.YAW])
+        rel = O.wrap(frames[:, :, O.YAW] - frames[:, -1:, O.YAW])
         x = frames.at[:, :, O.YAW].set(rel).reshape(p, f * n_phys)
         d = dot(activation(known_t + dot(x, w_phys)), fd.w2) + fd.b2
         new = frames[:, -1] + d
-        new = new.at[:, O.YAW].set(wrap(new[:, O.YAW]))
+        new = new.at[:, O.YAW].set(O.wrap(new[:, O.YAW]))
         return jnp.concatenate([frames[:, 1:], new[:, None]], 1), d
 
     frames0 = history0[:, :, O.PHYSICAL]

@@ -30,7 +30,6 @@ from flax import struct
 
 from mjx_mbrl.model import buffer as buf_lib
 from mjx_mbrl.model import carried as carried_rollout
-from mjx_mbrl.model.carried import TWO_PI, wrap as _wrap
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ModelConfig
 from mjx_mbrl.core.rollout import rollout
@@ -60,7 +59,7 @@ class MinitaurSpec:
         return jnp.clip(action, jnp.asarray(self.action_low), jnp.asarray(self.action_high))
 
     def features(self, history, action):
-        yaw_rel = _wrap(history[:, O.YAW] - history[-1, O.YAW])
+        yaw_rel = O.wrap(history[:, O.YAW] - history[-1, O.YAW])
         ph = history[:, O.PHASES]
         frames = jnp.concatenate(
             [history[:, : O.YAW], yaw_rel[:, None], history[:, O.MOTORS], jnp.sin(ph), jnp.cos(ph)], axis=1)
@@ -68,12 +67,12 @@ class MinitaurSpec:
 
     def delta(self, obs, next_obs):
         d = next_obs[O.PHYSICAL] - obs[O.PHYSICAL]
-        return d.at[O.YAW].set(_wrap(d[O.YAW]))
+        return d.at[O.YAW].set(O.wrap(d[O.YAW]))
 
     def next_obs(self, obs, action, delta):
         phys = obs[O.PHYSICAL] + delta
-        phys = phys.at[O.YAW].set(_wrap(phys[O.YAW]))
-        phase = jnp.mod(obs[O.PHASES] + self._clip(action)[8:12] * self.control_dt, TWO_PI)
+        phys = phys.at[O.YAW].set(O.wrap(phys[O.YAW]))
+        phase = jnp.mod(obs[O.PHASES] + self._clip(action)[8:12] * self.control_dt, O.TWO_PI)
         return jnp.concatenate([phys, phase])
 
 

@@ -27,7 +27,8 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl.core import obs as O
-from mjx_mbrl.model.carried import TWO_PI, fold, matmul, rollout_carried, wrap
+from mjx_mbrl.core.obs import TWO_PI, wrap
+from mjx_mbrl.model.carried import fold, matmul, rollout_carried
 
 WIDTH = 32  # lanes of a frame tile (18 observation components + 4 phase copies + padding)
 ACT = 16  # lanes of an action tile (12)

@@ -21,6 +21,8 @@ import math
 
 import jax.numpy as jnp
 
+from mjx_mbrl.core.obs import wrap
+
 UPPER = 0.112  # upper links (both)
 LOWER_SHORT = 0.199  # lower link from the front knee (a) to the ankle
 LOWER_LONG = 0.2315  # lower link from the back knee (b) through the ankle to the toe
@@ -70,10 +72,6 @@ def knee_angles(theta_a, theta_b):
     # Absolute link angles from the downward vertical: a's joints turn towards +x, b's towards -x.
     phi_a = jnp.arctan2(da[..., 0], -da[..., 1])
     psi_b = jnp.arctan2(-db[..., 0], -db[..., 1])
-    q_a = _wrap(phi_a - theta_a - _LOWER_NOMINAL + math.pi / 2)
-    q_b = _wrap(psi_b - theta_b - _LOWER_NOMINAL + math.pi / 2)
+    q_a = wrap(phi_a - theta_a - _LOWER_NOMINAL + math.pi / 2)
+    q_b = wrap(psi_b - theta_b - _LOWER_NOMINAL + math.pi / 2)
     return q_a, q_b
-
-
-def _wrap(x):
-    return jnp.mod(x + math.pi, 2.0 * math.pi) - math.pi

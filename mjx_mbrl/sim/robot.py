@@ -22,7 +22,7 @@ import mujoco
 from flax import struct
 
 from mjx_mbrl.sim import legs, realism, tg
-from mjx_mbrl.core.obs import PHASES, RPY
+from mjx_mbrl.core.obs import PHASES, RPY, TWO_PI
 from mjx_mbrl.core.config import RobotConfig, SimConfig, TGConfig
 
 with contextlib.redirect_stdout(io.StringIO()):  # mjx prints a notice when the optional warp is absent
@@ -147,7 +147,7 @@ class Robot:
         use_tg = jnp.asarray(use_tg, bool)
         k_yaw, k_mot, k_ph, k_drop = jax.random.split(key, 4)
         u = lambda k, n, w: jax.random.uniform(k, n, minval=-w, maxval=w)
-        phase = jnp.mod(tg.initial_phase(self.tg_cfg) + u(k_ph, (4,), c.init_phase), tg.TWO_PI)
+        phase = jnp.mod(tg.initial_phase(self.tg_cfg) + u(k_ph, (4,), c.init_phase), TWO_PI)
         swing, ext = tg.leg_command(phase, jnp.zeros(12), c, self.tg_cfg, use_tg)
         motors = legs.leg_to_motor(swing, ext) + u(k_mot, (8,), c.init_motor)
         qpos = self.pose_qpos(motors, (0.0, 0.0, u(k_yaw, (), c.init_yaw)))

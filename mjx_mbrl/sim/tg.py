@@ -21,8 +21,8 @@ import math
 import jax.numpy as jnp
 
 from mjx_mbrl.core.config import RobotConfig, TGConfig
+from mjx_mbrl.core.obs import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 ACTION_DIM = 12
 
 
