@@ -18,6 +18,7 @@ from flax import struct
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.rollout import rollout
 
+
 def matmul(dtype):
     out = jnp.promote_types(dtype, jnp.float32)  # bfloat16 products accumulate in float32
 

@@ -249,11 +249,22 @@ def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid
     return _masked_mean(per_window, valid)
 
 
+def carried_unsupported(model) -> str | None:
+    """Why the carried rollout (model/carried.py) and the fused kernels built on its layout cannot
+    run this model (None if they can)."""
+    if not isinstance(model.spec, MinitaurSpec):
+        return "it needs the Minitaur's observation layout"
+    if len(model.hidden) != 1:
+        return f"it runs models of one hidden layer, not {len(model.hidden)}"
+    return None
+
+
 def _carried_errors(model: Dynamics, mp: ModelParams, hist0, actions, obs, unroll):
     """The multi-step loss's squared errors (B, n) from carried.carried: its predicted differences
     (normaliser folded into the weights) against the true ones, measured in the normaliser's units."""
-    if not isinstance(model.spec, MinitaurSpec) or len(model.hidden) != 1:
-        raise ValueError("the carried loss runs Minitaur models of one hidden layer")
+    why = carried_unsupported(model)
+    if why:
+        raise ValueError(f"the carried loss cannot run this model: {why}")
     # float32 models multiply in their weights' own type (float64 under jax_enable_x64)
     dtype = jnp.dtype(model.dtype) if model.dtype != "float32" else mp.net["params"]["Dense_0"]["kernel"].dtype
     fd = carried_rollout.fold(mp, dtype)

@@ -52,17 +52,6 @@ def _pow2(n: int) -> int:
     return 1 << max(0, (n - 1).bit_length())
 
 
-def supports(model) -> str | None:
-    """Why the fused rollout cannot run this model (None if it can)."""
-    from mjx_mbrl.model.dynamics import MinitaurSpec
-
-    if not isinstance(model.spec, MinitaurSpec):
-        return "it needs the Minitaur's observation layout"
-    if len(model.hidden) != 1:
-        return f"it runs models of one hidden layer, not {len(model.hidden)}"
-    return None
-
-
 def pack(model, mp, dtype=jnp.float32, act_width: int = ACT) -> Packed:
     """Lay out `mp` (ModelParams of a one-hidden-layer Minitaur model) for the fused step, the
     action in the first 12 of `act_width` lanes (the rest meet zero rows)."""
@@ -262,10 +251,10 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
     state: anything with .history (F, 18) and .t, such as controllers.ModelState). An ensemble of
     one hidden layer runs as its members' mean, one network of their summed width
     (`Dynamics.merged`). `unroll`: the carried rollout's scan unrolling (kernel "scan")."""
-    from mjx_mbrl.model.dynamics import _ACT
+    from mjx_mbrl.model.dynamics import _ACT, carried_unsupported
 
     model, mp = model.merged(mp)  # an ensemble of one hidden layer: its members' mean as one network
-    why = supports(model)
+    why = carried_unsupported(model)
     if why:
         raise ValueError(f"the fused rollout cannot run this model: {why}")
     act = _ACT[model.activation]
@@ -302,10 +291,10 @@ def model_sampler(model, mp, dtype=jnp.float32, block: int = 64, interpret: bool
     (H, A), u (H, P, A) the iteration's raw draw, gamma, low, high (A,)) -> (the clipped samples
     (P, H, A), the model states after each step, leaves (P, H, ...)), drawn and rolled out in one
     Pallas kernel (`sample_rollout_pallas`). Ensembles of one hidden layer as in `model_rollout`."""
-    from mjx_mbrl.model.dynamics import _ACT
+    from mjx_mbrl.model.dynamics import _ACT, carried_unsupported
 
     model, mp = model.merged(mp)
-    why = supports(model)
+    why = carried_unsupported(model)
     if why:
         raise ValueError(f"the fused sampler cannot run this model: {why}")
     act, spec = _ACT[model.activation], model.spec
