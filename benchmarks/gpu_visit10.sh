@@ -6,17 +6,17 @@
 # 16-128 samples a program, float32 and bfloat16 products; before that the kernels alone
 # (benchmarks/kernels.py: each checked against the XLA rollout on the card, then timed).
 source benchmarks/gpu_env.sh
-t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]"; }
+t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]" >&2; }
 end=$(( $(date +%s) + ${LIMIT:-300} ))
 t timeout ${KLIMIT:-170} python3 benchmarks/kernels.py --preset paper --vmap 192 2>$out/err_kernels.txt | tee $out/kernels.jsonl
-tail -3 $out/err_kernels.txt | cut -c1-400
+tail -n 3 $out/err_kernels.txt | cut -c1-400
 for spec in "xla,fused 16" "fused_sample ${BLOCKS:-16,32,64,128}" "fused_sample-bf16 ${BLOCKS_BF16:-32,64}"; do
   set -- $spec
   left=$(( end - $(date +%s) )); [ $left -gt 10 ] || break
   t timeout $left $cli bench plan --preset paper --seeds 1,192 --repeats ${REPEATS:-20} \
     --rollout $1 --block $2 --json 2>>$out/err_plan.txt | tee -a $out/plan_v2.jsonl
 done
-tail -5 $out/err_plan.txt | cut -c1-400
+tail -n 5 $out/err_plan.txt | cut -c1-400
 python3 - $out/plan_v2.jsonl <<'PY'
 import json, sys
 for l in open(sys.argv[1]):

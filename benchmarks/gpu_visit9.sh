@@ -10,33 +10,34 @@
 # L: `train --preset paper --seeds 64` with model.train_dtype=$DTYPE (default bfloat16), rows to
 #    $OUT/paper64_$DTYPE.jsonl (copied every 20 s), wall time printed.
 source benchmarks/gpu_env.sh
-t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]"; }
+t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:10}]" >&2; }
 case "${1:-T}" in
 T)
   t $cli bench train --preset paper --seeds ${T_SEEDS:-64,5} --epochs 2 --updates 100 --dtype float32,bfloat16 --unroll 1,4 \
     --trace /tmp/trace --json 2>>$out/err_train.txt | tee $out/train_rounds.jsonl
   python3 benchmarks/trace_summary.py /tmp/trace 40 | tee $out/trace_summary.txt | head -30
-  tar -C /tmp -czf /tmp/trace.tgz trace && split -b 15M /tmp/trace.tgz $out/trace.tgz.
+  # the raw trace only when asked (TRACE_TAR=1): the device returns at most 8 files
+  [ -n "${TRACE_TAR:-}" ] && tar -C /tmp -czf /tmp/trace.tgz trace && split -b 15M /tmp/trace.tgz $out/trace.tgz.
   t $cli bench train --preset paper --seeds 64 --epochs 2 --updates 25 --batch 1024 --dtype float32,bfloat16 \
     --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl
   t $cli bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --loss-rollout step,carried \
     --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl
   t $cli bench checkpoint --preset paper --seeds 64 --step-s 10 --dir /tmp/bc --json 2>>$out/err_ck.txt | tee $out/checkpoint64.jsonl
-  tail -3 $out/err_train.txt $out/err_ck.txt | cut -c1-300
+  tail -n 3 $out/err_train.txt $out/err_ck.txt | cut -c1-300
   ;;
 P)
   rm -rf /tmp/jaxcache
   for c in cold warm; do
     t $cli bench protocol --preset paper --seeds 5 --dir /tmp/bp 2>>$out/err_bp.txt | tee -a $out/protocol5_$c.jsonl
   done
-  tail -3 $out/err_bp.txt | cut -c1-300
+  tail -n 3 $out/err_bp.txt | cut -c1-300
   ;;
 L)
   d=${DTYPE:-bfloat16}
   (while true; do [ -f /tmp/l/metrics.jsonl ] && cp /tmp/l/metrics.jsonl $out/paper64_$d.jsonl; sleep 20; done) & syncer=$!
   t timeout ${LIMIT:-560} $cli train --preset paper --seeds 64 --set model.train_dtype=$d --out /tmp/l --no-video \
     --no-progress >/tmp/l.out 2>$out/err_l.txt
-  kill $syncer; cp /tmp/l/metrics.jsonl $out/paper64_$d.jsonl; tail -3 $out/err_l.txt | cut -c1-300
+  kill $syncer; cp /tmp/l/metrics.jsonl $out/paper64_$d.jsonl; tail -n 3 $out/err_l.txt | cut -c1-300
   ;;
 esac
 ls -la $out; true

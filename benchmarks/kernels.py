@@ -91,7 +91,7 @@ def main():
     def measure(name, fn, x):
         """fn(x) -> frames (H, P, WIDTH); x: its per-call input, stacked --vmap times for the batch."""
         d = jnp.swapaxes(fn(x), 0, 1)[..., : O.PHASES.start] - ref[..., : O.PHASES.start]
-        err = float(jnp.max(jnp.abs(d.at[..., O.YAW].set(fused._wrap(d[..., O.YAW])))))
+        err = float(jnp.max(jnp.abs(d.at[..., O.YAW].set(O.wrap(d[..., O.YAW])))))
         t1 = timed(fn, (x,), a.repeats)
         xs = jax.tree.map(lambda v: jnp.broadcast_to(v, (a.vmap,) + v.shape) + 0.0, x)
         tv = timed(jax.vmap(fn), (xs,), a.repeats) if a.vmap > 1 else float("nan")
