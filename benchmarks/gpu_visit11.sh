@@ -7,10 +7,16 @@
 #    float32 and bfloat16 at 16 samples a program (whether paper's default on a GPU should move);
 # 3. the loss's recursion forms at 64 models (benchmarks/loss_forms.py: step, light, carried);
 # 4. the 5-seed protocol's compiles, cold then warm (6 episodes: the compiles are the figure).
+# A second call, `bash benchmarks/gpu_visit11.sh B`: the 64-seed time budget (bench protocol --preset
+# paper --seeds 64: every phase timed, the collect phases split into planning and simulation).
 source benchmarks/gpu_env.sh
 t() { local s=$(date +%s); "$@"; echo "[wall $(( $(date +%s) - s )) s: ${*:1:8}]" >&2; }
 end=$(( $(date +%s) + ${LIMIT:-540} ))
 left() { echo $(( end - $(date +%s) )); }
+if [ "${1:-}" = B ]; then
+  t timeout $(left) $cli bench protocol --preset paper --seeds 64 --dir /tmp/bp64 2>$out/err.txt | tee $out/protocol64.jsonl
+  tail -n 5 $out/err.txt | cut -c1-400; exit 0
+fi
 t timeout 150 python3 benchmarks/kernels.py --preset paper --vmap 192 2>$out/err.txt | tee $out/kernels.jsonl
 for r in "xla,fused_sample" "fused_sample-bf16"; do
   [ $(left) -gt 20 ] || break
