@@ -1,6 +1,7 @@
 """The package's structure: subpackages in layer order, every import pointing down (or within its
 own subpackage), and no import cycles between modules. Function-level imports count; imports under
-`if TYPE_CHECKING:` are for annotations only and are left out."""
+`if TYPE_CHECKING:` are for annotations only and are left out. And the scripts no test runs
+(benchmarks/, experiments/) use only names the package still has."""
 
 import ast
 from pathlib import Path
@@ -107,3 +108,50 @@ def test_every_module_is_in_a_layer_and_imports_point_down():
 
 def test_no_import_cycles():
     assert cycles(graph()) == []
+
+
+SCRIPTS = [p for d in ("benchmarks", "experiments") for p in sorted((PKG.parent / d).glob("*.py"))]
+
+
+def missing_names(source: str) -> list[str]:
+    """Package names a script uses that the package does not define: `from mjx_mbrl.x import y`
+    where x has no y, and `alias.attr` where alias is an imported mjx_mbrl module without attr
+    (what a rename inside the package leaves behind in scripts no test runs)."""
+    import importlib
+
+    def resolve(dotted):
+        try:
+            return importlib.import_module(dotted)
+        except ImportError:
+            parent, _, name = dotted.rpartition(".")
+            return getattr(importlib.import_module(parent), name, None)
+
+    aliases, missing = {}, []
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "mjx_mbrl":
+            for a in node.names:
+                obj = resolve(f"{node.module}.{a.name}")
+                if obj is None:
+                    missing.append(f"{node.module}.{a.name}")
+                elif isinstance(obj, type(ast)):
+                    aliases[a.asname or a.name] = obj
+        elif isinstance(node, ast.Import):
+            aliases.update({a.asname: resolve(a.name) for a in node.names
+                            if a.asname and a.name.split(".")[0] == "mjx_mbrl"})
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            if not hasattr(aliases[node.value.id], node.attr):
+                missing.append(f"{aliases[node.value.id].__name__}.{node.attr}")
+    return missing
+
+
+def test_name_check_finds_a_planted_stale_name():
+    src = "from mjx_mbrl.core import obs as O\nfrom mjx_mbrl.model import fused\nx = fused._wrap(O.YAW)\n"
+    assert missing_names(src) == ["mjx_mbrl.model.fused._wrap"]
+    assert missing_names("from mjx_mbrl.core.obs import wrap, nowhere\n") == ["mjx_mbrl.core.obs.nowhere"]
+
+
+def test_benchmark_and_experiment_scripts_use_only_names_the_package_has():
+    assert len(SCRIPTS) >= 10 and any(p.name == "kernels.py" for p in SCRIPTS)
+    assert {p.name: missing_names(p.read_text()) for p in SCRIPTS if missing_names(p.read_text())} == {}
