@@ -16,7 +16,7 @@ T)
   t $cli bench train --preset paper --seeds ${T_SEEDS:-64,5} --epochs 2 --updates 100 --dtype float32,bfloat16 --unroll 1,4 \
     --trace /tmp/trace --json 2>>$out/err_train.txt | tee $out/train_rounds.jsonl
   python3 benchmarks/trace_summary.py /tmp/trace 40 | tee $out/trace_summary.txt | head -30
-  # the raw trace only when asked (TRACE_TAR=1): the device returns at most 8 files
+  # the raw trace only when asked (TRACE_TAR=1): with its parts the call made 9 files and the 9th did not come back
   [ -n "${TRACE_TAR:-}" ] && tar -C /tmp -czf /tmp/trace.tgz trace && split -b 15M /tmp/trace.tgz $out/trace.tgz.
   t $cli bench train --preset paper --seeds 64 --epochs 2 --updates 25 --batch 1024 --dtype float32,bfloat16 \
     --json 2>>$out/err_train.txt | tee -a $out/train_rounds.jsonl

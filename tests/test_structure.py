@@ -4,6 +4,7 @@ own subpackage), and no import cycles between modules. Function-level imports co
 (benchmarks/, experiments/) use only names the package still has."""
 
 import ast
+import types
 from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "mjx_mbrl"
@@ -134,7 +135,7 @@ def missing_names(source: str) -> list[str]:
                 obj = resolve(f"{node.module}.{a.name}")
                 if obj is None:
                     missing.append(f"{node.module}.{a.name}")
-                elif isinstance(obj, type(ast)):
+                elif isinstance(obj, types.ModuleType):
                     aliases[a.asname or a.name] = obj
         elif isinstance(node, ast.Import):
             aliases.update({a.asname: resolve(a.name) for a in node.names

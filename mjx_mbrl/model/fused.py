@@ -27,7 +27,6 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl.core import obs as O
-from mjx_mbrl.core.obs import TWO_PI, wrap
 from mjx_mbrl.model.carried import fold, matmul, rollout_carried
 
 WIDTH = 32  # lanes of a frame tile (18 observation components + 4 phase copies + padding)
@@ -111,11 +110,11 @@ def step(pk: Packed, frames, a, inc, activation, dot, chunk: int | None = None):
             return x[s, :] if rows else x[:, s] if k is None else x[k, :, s]
         pre = cut(pk.b1) + dot(a, cut(pk.act_w))
         for k, tile in enumerate(tiles):
-            pre = pre + dot(tile, cut(pk.frame_w, k)) + wrap(yaw[k] - yaw[-1]) * cut(pk.yaw_w, k).astype(jnp.float32)
+            pre = pre + dot(tile, cut(pk.frame_w, k)) + O.wrap(yaw[k] - yaw[-1]) * cut(pk.yaw_w, k).astype(jnp.float32)
         part = dot(activation(pre), cut(pk.w2, rows=True))
         y = part if y is None else y + part
     raw = frames[-1] + (pk.b2 + y) + inc
-    return jnp.where(yaw_m, wrap(raw), jnp.where(sin_m | cos_m, jnp.mod(raw, TWO_PI), raw))
+    return jnp.where(yaw_m, O.wrap(raw), jnp.where(sin_m | cos_m, jnp.mod(raw, O.TWO_PI), raw))
 
 
 def _kernel(h_ref, a_ref, inc_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, o_ref, *,
