@@ -89,13 +89,15 @@ def test_bench_protocol_times_the_train_protocol_itself(smoke_run, tmp_path):
 
 
 class _Counting(host.Job):
-    """A toy job for the loop alone: state = a counter array, step i adds i + 1 and returns one row;
-    each step records which checkpoints were complete when it began, and step `fail` raises."""
+    """A toy job for the loop alone: state = a counter array, step i adds i + 1, returns one row and
+    hands the loop a file to write (file{i}, the total); each step records which checkpoints and
+    files were complete when it began, and step `fail` raises."""
 
     kind, labels, ident = "model", [{"seed": 0}], {}
 
     def __init__(self, cfg, n, ckpt, fail=None):
         self.cfg, self.steps, self.ckpt, self.fail, self.seen = cfg, [f"s{i}" for i in range(n)], ckpt, fail, []
+        self.files, self.files_seen = [], []  # step i's file: file{i} holding its total
 
     def init(self):
         return {"n": jnp.zeros(3)}
@@ -107,17 +109,24 @@ class _Counting(host.Job):
         from mjx_mbrl.io import checkpoint
 
         self.seen.append(checkpoint.latest_step(self.ckpt))
+        self.files_seen.append(sorted(p.name for p in self.ckpt.parent.glob("file*")))
         if i == self.fail:
             raise RuntimeError("step failed")
         n = state["n"] + (i + 1)
+        self.files = [lambda: (self.ckpt.parent / f"file{i}").write_text(str(float(n[0])))]
         return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
+
+    def take_files(self):
+        files, self.files = self.files, []
+        return files
 
 
 def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch):
-    """With each save slowed to 0.3 s, step i + 1 starts before checkpoint i is complete (it sees
-    checkpoint i - 1 as the newest), yet on_saved(k) comes only once step k is complete, in order,
-    and metrics.jsonl then holds the rows of steps 1..k; every checkpoint holds the counter's
-    analytic value sum(1..k). A step that fails leaves the step before it saved with its rows."""
+    """With each save slowed to 0.3 s, step i + 1 starts before checkpoint i and step i's file are
+    complete (it sees checkpoint i - 1 and files up to i - 2's), yet on_saved(k) comes only once
+    step k and its file are complete, in order, and metrics.jsonl then holds the rows of steps
+    1..k; every checkpoint and file holds the counter's analytic value sum(1..k). A step that fails
+    leaves the step before it saved with its rows."""
     import time
 
     import numpy as np
@@ -134,11 +143,13 @@ def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch)
 
     def on_saved(k):
         rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
-        calls.append((k, checkpoint.latest_step(job.ckpt), [r["episode"] for r in rows]))
+        calls.append((k, checkpoint.latest_step(job.ckpt), [r["episode"] for r in rows],
+                      (out / f"file{k - 1}").read_text()))
 
     res = host.run(job, host.Options(out, progress=False, video=False, on_saved=on_saved))
     assert job.seen == [None, None, 1, 2]  # step i + 1 began while checkpoint i was still being written
-    assert calls == [(k, k, list(range(k))) for k in (1, 2, 3, 4)]
+    assert job.files_seen == [[], [], ["file0"], ["file0", "file1"]]  # and step i's file
+    assert calls == [(k, k, list(range(k)), str(k * (k + 1) / 2)) for k in (1, 2, 3, 4)]
     for k in (1, 2, 3, 4):
         assert float(np.asarray(checkpoint.restore(job.ckpt, {"n": np.zeros(3)}, k)["n"])[0]) == k * (k + 1) / 2
     assert [r["total"] for r in res.rows] == [1.0, 3.0, 6.0, 10.0]

@@ -179,20 +179,23 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     the critical path: 1 + `repeats` steps of `step_s` seconds each (the host waiting, as on a
     device) over that state, each adding loop.episodes_per_round new episodes to the buffer and
     checkpointed as `train` does (the buffer slice by slice: only the new episodes are written),
+    the new episodes' rollout archive written after it as a collect phase's is (rollout_latest.npz),
     with saves in line and in the background; the median over the steps after the first of the time
     from a step's end to the next step's start, and the bytes a step wrote."""
     import shutil
     import statistics
+    import types
     from pathlib import Path
 
     import numpy as np
 
-    from mjx_mbrl.io import checkpoint
+    from mjx_mbrl.io import checkpoint, results
     from mjx_mbrl.learn import loop
     from mjx_mbrl.run import host
     from mjx_mbrl.run.runner import Runner
 
-    template = Runner(cfg, seeds).template()
+    runner = Runner(cfg, seeds)
+    template = runner.template()
     rng = np.random.default_rng(0)
     tree = jax.tree.map(lambda t: jnp.asarray(rng.normal(size=t.shape).astype(t.dtype)), template)
     directory = Path(directory)
@@ -213,9 +216,18 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     new = cfg.loop.episodes_per_round
     capacity = tree.buffer.obs.shape[1]
 
+    nq = runner.robot.mj_model.nq
+    archive_s = []
+
+    def archive(eps):
+        t0 = time.perf_counter()
+        results.save_rollout(directory, eps, 0, cfg.robot)
+        archive_s.append(time.perf_counter() - t0)
+
     class Hold(host.Job):  # the loop over this state, each step waiting and adding `new` episodes
         kind, labels, ident, sliced = "model", [{"seed": s} for s in range(seeds)], {}, loop.EPISODE_ARRAYS
         steps = [f"wait {i}" for i in range(1 + repeats)]
+        files: list = []
 
         def init(self):
             return tree
@@ -227,7 +239,16 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
             b = b.replace(obs=b.obs.at[:, slots].set(jnp.asarray(rng.normal(size=b.obs[:, slots].shape), b.obs.dtype)),
                           actions=b.actions.at[:, slots].set(
                               jnp.asarray(rng.normal(size=b.actions[:, slots].shape), b.actions.dtype)))
+            # the new episodes' rollout archive, as a collect phase hands it over (qpos: zeros)
+            eps = types.SimpleNamespace(obs=b.obs[:, slots], true_obs=b.obs[:, slots], actions=b.actions[:, slots],
+                                        qpos=np.zeros(b.obs[:, slots].shape[:-1] + (nq,), np.float32),
+                                        length=b.length[:, slots])
+            self.files = [lambda: archive(eps)]
             return state.replace(buffer=b), [], ""
+
+        def take_files(self):
+            files, self.files = self.files, []
+            return files
     Hold.cfg = cfg
     loop_io, sizes = {}, []
     size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())
@@ -244,7 +265,7 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
             "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
             "checksum_share_of_restore": round(d / rs, 3), "step_s": step_s,
             "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3),
-            "new_episodes_per_step": new, "mbytes_written_per_step": round(written / 2**20, 1)}
+            "rollout_archive_s": round(statistics.median(archive_s), 3), "new_episodes_per_step": new, "mbytes_written_per_step": round(written / 2**20, 1)}
 
 
 @contextlib.contextmanager

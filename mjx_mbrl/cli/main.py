@@ -627,7 +627,8 @@ def _bench(args) -> int:
                   f"checksums {row['checksum_s']} s each way ({100 * row['checksum_share_of_save']:.0f}% of a "
                   f"save, {100 * row['checksum_share_of_restore']:.0f}% of a restore); host loop I/O a step "
                   f"{row['loop_io_inline_s']} s saving in line, {row['loop_io_background_s']} s in the background "
-                  f"({row['mbytes_written_per_step']} MiB written a step) on {row['device']}")
+                  f"({row['mbytes_written_per_step']} MiB written a step; the step's rollout archive "
+                  f"{row['rollout_archive_s']} s of it) on {row['device']}")
         return 0
     if args.what == "train":
         if min(args.updates, args.epochs, args.repeats) < 1:

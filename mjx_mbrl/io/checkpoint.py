@@ -231,18 +231,25 @@ class Saver:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
 
-    def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=()) -> None:
+    def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=(),
+              files=()) -> None:
+        """Save `step`, then make the calls in `files` (the step's other files)."""
         self.wait()
-        if not self.background:
-            save(directory, step, tree, cfg, meta, sliced)
-            return
 
         def write():
+            save(directory, step, tree, cfg, meta, sliced)
+            for f in files:
+                f()
+        if not self.background:
+            write()
+            return
+
+        def run():
             try:
-                save(directory, step, tree, cfg, meta, sliced)
+                write()
             except BaseException as e:  # handed to the caller's thread by wait()
                 self._error = e
-        self._thread = threading.Thread(target=write, name=f"checkpoint-{step}")
+        self._thread = threading.Thread(target=run, name=f"checkpoint-{step}")
         self._thread.start()
 
     def wait(self) -> None:

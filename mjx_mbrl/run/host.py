@@ -1,7 +1,8 @@
 """The one host loop. Every long run (`train` on MJX or a host robot, both sweep kinds' evaluation
 and learning, `baseline`, `bench protocol`) is a `Job`: a list of named steps over a state. This
 loop alone holds the run folder's lock, checks and performs resume, drives the progress bar, saves
-a checkpoint after every step (in the background while the next step runs), writes metrics.jsonl
+a checkpoint and the step's files after every step (in the background while the next step runs),
+writes metrics.jsonl
 (and TensorBoard scalars) and calls `on_saved` once that checkpoint is complete.
 
 A step is a deterministic function of the checkpointed state, so a run killed at any point and
@@ -67,6 +68,12 @@ class Job:
         """Run step i: (new state, its metrics rows, a progress note). emit(rows, note) hands rows
         over before the step ends (a long step's evaluations); they are then not returned again."""
         raise NotImplementedError
+
+    def take_files(self) -> list[Callable[[], None]]:
+        """The files the step just run writes besides its rows (a rollout archive), as calls: the
+        loop makes them with that step's checkpoint (in the background while the next step runs)
+        and counts the step saved once they are done. The list is handed over once."""
+        return []
 
     def describe(self, i: int, state) -> str:
         return self.steps[i]
@@ -160,7 +167,7 @@ def _run(job: Job, opts: Options) -> Result:
             bar.set_postfix_str(note)
             bar.refresh()
 
-    # one process: a step's checkpoint is written while the next step runs; its rows go to
+    # one process: a step's checkpoint and files are written while the next step runs; its rows go to
     # metrics.jsonl (and on_saved is called) once it is complete, so the file runs ahead of the
     # newest checkpoint by no more than emit's rows. Several processes save in line (collective).
     saver = checkpoint.Saver(opts.background_saves and jax.process_count() == 1)
@@ -187,7 +194,7 @@ def _run(job: Job, opts: Options) -> Result:
             committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
             meta = _meta(job, i + 1, rows, state, job.batch_meta())
-            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced)
+            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced, job.take_files())
             pending = (i + 1, new)
             if not saver.background:
                 committed()
