@@ -58,7 +58,7 @@ def spawn_processes(commands: list[list[str]], processes: int = 2, devices: int 
 def inject(where: str, n: int, action):
     """Call action(path) at the n-th (1-based) `where` event, before the event happens:
     'commit' = orbax's final rename of a checkpoint step (every file of the step written, the step
-    not yet complete); 'rollout' = the rollout archive written in the middle of a phase;
+    not yet complete); 'rollout' = a phase's rollout archive (written just before its checkpoint);
     'write' = an atomic JSON/JSONL write (metrics.jsonl, summary.json)."""
     from mjx_mbrl.io import results
 

@@ -69,6 +69,8 @@ def test_kill_mid_phase_and_mid_save_then_resume_is_identical(smoke_run, tmp_pat
     assert cli.main(args + ["--resume"]) == 0
     assert f"resuming after phase {len(done)}/4" in capsys.readouterr().err
     _same_as(out, ref)
+    with np.load(out / "rollout_latest.npz") as got, np.load(ref / "rollout_latest.npz") as want:
+        assert all(np.array_equal(got[k], want[k]) for k in want.files)  # the last collect phase's
 
 
 def test_a_full_disk_fails_in_one_line_and_loses_nothing(smoke_run, tmp_path, capsys):

@@ -4,6 +4,7 @@ planner sweep over every sweepable field of the table (fields.FIELDS) writes its
 
 import json
 import struct
+import time
 
 import jax.numpy as jnp
 import pytest
@@ -97,7 +98,7 @@ class _Counting(host.Job):
 
     def __init__(self, cfg, n, ckpt, fail=None):
         self.cfg, self.steps, self.ckpt, self.fail, self.seen = cfg, [f"s{i}" for i in range(n)], ckpt, fail, []
-        self.files, self.files_seen = [], []  # step i's file: file{i} holding its total
+        self.files, self.files_seen, self.file_s = [], [], 0.0  # step i's file: file{i} holding its total
 
     def init(self):
         return {"n": jnp.zeros(3)}
@@ -113,7 +114,7 @@ class _Counting(host.Job):
         if i == self.fail:
             raise RuntimeError("step failed")
         n = state["n"] + (i + 1)
-        self.files = [lambda: (self.ckpt.parent / f"file{i}").write_text(str(float(n[0])))]
+        self.files = [lambda: (time.sleep(self.file_s), (self.ckpt.parent / f"file{i}").write_text(str(float(n[0]))))]
         return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
 
     def take_files(self):
@@ -122,13 +123,11 @@ class _Counting(host.Job):
 
 
 def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch):
-    """With each save slowed to 0.3 s, step i + 1 starts before checkpoint i and step i's file are
-    complete (it sees checkpoint i - 1 and files up to i - 2's), yet on_saved(k) comes only once
+    """With each save and file slowed to 0.3 s, step i + 1 starts before checkpoint i and step i's
+    file are complete (it sees checkpoint i - 1 and files up to i - 2's), yet on_saved(k) comes only once
     step k and its file are complete, in order, and metrics.jsonl then holds the rows of steps
     1..k; every checkpoint and file holds the counter's analytic value sum(1..k). A step that fails
     leaves the step before it saved with its rows."""
-    import time
-
     import numpy as np
 
     from mjx_mbrl.core.config import Config
@@ -139,6 +138,7 @@ def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch)
     cfg = Config.smoke()
     out = tmp_path / "run"
     job = _Counting(cfg, 4, out / "checkpoints")
+    job.file_s = 0.3
     calls = []
 
     def on_saved(k):

@@ -233,13 +233,14 @@ class Saver:
 
     def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=(),
               files=()) -> None:
-        """Save `step`, then make the calls in `files` (the step's other files)."""
+        """Make the calls in `files` (the step's other files), then save `step`: a kill between the
+        two leaves the step to be run again, and its files with it."""
         self.wait()
 
         def write():
-            save(directory, step, tree, cfg, meta, sliced)
             for f in files:
                 f()
+            save(directory, step, tree, cfg, meta, sliced)
         if not self.background:
             write()
             return

@@ -71,8 +71,8 @@ class Job:
 
     def take_files(self) -> list[Callable[[], None]]:
         """The files the step just run writes besides its rows (a rollout archive), as calls: the
-        loop makes them with that step's checkpoint (in the background while the next step runs)
-        and counts the step saved once they are done. The list is handed over once."""
+        loop makes them just before that step's checkpoint (both in the background while the next
+        step runs), so a step whose checkpoint is complete has its files. Handed over once."""
         return []
 
     def describe(self, i: int, state) -> str:
