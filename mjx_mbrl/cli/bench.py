@@ -179,7 +179,7 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     the critical path: 1 + `repeats` steps of `step_s` seconds each (the host waiting, as on a
     device) over that state, each adding loop.episodes_per_round new episodes to the buffer and
     checkpointed as `train` does (the buffer slice by slice: only the new episodes are written),
-    the new episodes' rollout archive written after it as a collect phase's is (rollout_latest.npz),
+    the new episodes' rollout archive written just before it as a collect phase's is (rollout_latest.npz),
     with saves in line and in the background; the median over the steps after the first of the time
     from a step's end to the next step's start, and the bytes a step wrote."""
     import shutil
@@ -265,7 +265,8 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
             "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
             "checksum_share_of_restore": round(d / rs, 3), "step_s": step_s,
             "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3),
-            "rollout_archive_s": round(statistics.median(archive_s), 3), "new_episodes_per_step": new, "mbytes_written_per_step": round(written / 2**20, 1)}
+            "rollout_archive_s": round(statistics.median(archive_s), 3), "new_episodes_per_step": new,
+            "mbytes_written_per_step": round(written / 2**20, 1)}
 
 
 @contextlib.contextmanager

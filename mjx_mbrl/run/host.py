@@ -2,8 +2,7 @@
 and learning, `baseline`, `bench protocol`) is a `Job`: a list of named steps over a state. This
 loop alone holds the run folder's lock, checks and performs resume, drives the progress bar, saves
 a checkpoint and the step's files after every step (in the background while the next step runs),
-writes metrics.jsonl
-(and TensorBoard scalars) and calls `on_saved` once that checkpoint is complete.
+writes metrics.jsonl (and TensorBoard scalars) and calls `on_saved` once that checkpoint is complete.
 
 A step is a deterministic function of the checkpointed state, so a run killed at any point and
 resumed from its newest intact checkpoint writes the same rows as one never killed.
