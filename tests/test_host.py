@@ -117,10 +117,6 @@ class _Counting(host.Job):
         self.files = [lambda: (time.sleep(self.file_s), (self.ckpt.parent / f"file{i}").write_text(str(float(n[0]))))]
         return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
 
-    def take_files(self):
-        files, self.files = self.files, []
-        return files
-
 
 def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch):
     """With each save and file slowed to 0.3 s, step i + 1 starts before checkpoint i and step i's

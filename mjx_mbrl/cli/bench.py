@@ -227,7 +227,6 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     class Hold(host.Job):  # the loop over this state, each step waiting and adding `new` episodes
         kind, labels, ident, sliced = "model", [{"seed": s} for s in range(seeds)], {}, loop.EPISODE_ARRAYS
         steps = [f"wait {i}" for i in range(1 + repeats)]
-        files: list = []
 
         def init(self):
             return tree
@@ -245,10 +244,6 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
                                         length=b.length[:, slots])
             self.files = [lambda: archive(eps)]
             return state.replace(buffer=b), [], ""
-
-        def take_files(self):
-            files, self.files = self.files, []
-            return files
     Hold.cfg = cfg
     loop_io, sizes = {}, []
     size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())

@@ -54,6 +54,10 @@ class Job:
     unit: str = "phase"
     x_axis: str = "env_steps"  # the row field TensorBoard steps along (rows without it: their index)
     sliced: tuple[str, ...] = ()  # stored arrays saved slice by slice along axis 1 (checkpoint.save)
+    # a step sets `files` to the calls that write its files besides its rows (a rollout archive): the
+    # loop takes them and makes them just before that step's checkpoint (both in the background while
+    # the next step runs), so a step whose checkpoint is complete has its files
+    files: list[Callable[[], None]] = []
 
     def init(self) -> Any:
         """The state before the first step."""
@@ -67,12 +71,6 @@ class Job:
         """Run step i: (new state, its metrics rows, a progress note). emit(rows, note) hands rows
         over before the step ends (a long step's evaluations); they are then not returned again."""
         raise NotImplementedError
-
-    def take_files(self) -> list[Callable[[], None]]:
-        """The files the step just run writes besides its rows (a rollout archive), as calls: the
-        loop makes them just before that step's checkpoint (both in the background while the next
-        step runs), so a step whose checkpoint is complete has its files. Handed over once."""
-        return []
 
     def describe(self, i: int, state) -> str:
         return self.steps[i]
@@ -193,7 +191,8 @@ def _run(job: Job, opts: Options) -> Result:
             committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
             meta = _meta(job, i + 1, rows, state, job.batch_meta())
-            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced, job.take_files())
+            files, job.files = job.files, []
+            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced, files)
             pending = (i + 1, new)
             if not saver.background:
                 committed()

@@ -101,7 +101,6 @@ class LearnJob(host.Job):
         self.ident = {"keys": np.asarray(keys).tolist()}  # the runs' keys: another --seed gives other keys
         self.runner = Runner.cached(cfg, len(labels))
         self.figures = False  # at the end: learning curve, Fig. 4b/4c plots and the video (train)
-        self._files: list = []  # the rollout archive of the phase just run (host.Job.take_files)
 
     def init(self):
         return self.runner.init(self.keys, self.knobs)
@@ -120,10 +119,6 @@ class LearnJob(host.Job):
         if self.compile_ahead:  # the train and collect phases compile while exploration runs
             self.runner.compile_ahead(rs)
 
-    def take_files(self):
-        files, self._files = self._files, []
-        return files
-
     def describe(self, i, rs) -> str:
         return f"{self.desc}{self.steps[i]:>7} (episodes {int(rs.episodes[0])}/{self.cfg.loop.total_episodes})"
 
@@ -137,7 +132,7 @@ class LearnJob(host.Job):
         before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
         new_rows = results.episode_rows(runner.metrics(eps), eps.length, first, before, kind, self.labels)
         newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
-        self._files = [functools.partial(results.save_rollout, self.out, eps, first, self.cfg.robot)]
+        self.files = [functools.partial(results.save_rollout, self.out, eps, first, self.cfg.robot)]
         note = (f"returns={[r['return'] for r in newest]} "
                 f"speed(m/s)={[round(r['mean_speed_const'], 2) for r in newest]}")
         return rs, new_rows, note

@@ -20,6 +20,7 @@ test_sweep.py shows how); seed-to-seed spread dwarfs the difference.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import time
 from dataclasses import dataclass
@@ -299,8 +300,8 @@ class PlannerJob(host.Job):
         rows = results.episode_rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner",
                                     labels)
         if e == 0:  # runs in order (setting, seed) of the group's settings
-            results.save_rollout(self.out, jax.tree.map(lambda x: x[:, None], eps), 0, self.groups[g][0].robot,
-                                 f"rollout_group{g}.npz")
+            self.files = [functools.partial(results.save_rollout, self.out, jax.tree.map(lambda x: x[:, None], eps), 0,
+                                            self.groups[g][0].robot, f"rollout_group{g}.npz")]
         return {"wall_s": np.float32(wall)}, rows, ""
 
     def finish(self, res: host.Result, opts: host.Options) -> dict:
