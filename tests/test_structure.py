@@ -155,4 +155,5 @@ def test_name_check_finds_a_planted_stale_name():
 
 def test_benchmark_and_experiment_scripts_use_only_names_the_package_has():
     assert len(SCRIPTS) >= 10 and any(p.name == "kernels.py" for p in SCRIPTS)
-    assert {p.name: missing_names(p.read_text()) for p in SCRIPTS if missing_names(p.read_text())} == {}
+    found = {p.name: missing_names(p.read_text()) for p in SCRIPTS}
+    assert {name: names for name, names in found.items() if names} == {}
