@@ -128,7 +128,7 @@ def test_a_checkpoint_config_from_a_moved_clone_finds_this_copys_mjcf(tmp_path):
 
 
 def test_fast_preset_is_the_paper_protocol_retrained_after_every_episode():
-    """`fast` (issue 30) differs from `paper` in three fields only (one exploration episode, a retrain
+    """`fast` differs from `paper` in three fields only (one exploration episode, a retrain
     after every episode, an ensemble of 3), and its protocol collects the same 36 episodes: 1
     exploration episode, then 35 rounds of one MPC episode, each after a retrain."""
     from mjx_mbrl.learn import loop

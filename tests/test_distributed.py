@@ -1,4 +1,4 @@
-"""Runs past one process (issue 18): a smoke training run and a smoke planner sweep started as 2
+"""Runs past one process: a smoke training run and a smoke planner sweep started as 2
 processes x 2 forced host devices under jax.distributed (CPU collectives through gloo) give the
 results of 1 process x 4 devices exactly, and those of 1 process x 1 device (the shared smoke run)
 where the batch layout cannot matter; a run resumed under both processes (from the first 2 phases of

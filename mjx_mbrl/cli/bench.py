@@ -139,7 +139,7 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -
     def mlp_chain(key):
         """The plan's MLP alone: iterations x horizon dependent steps of the model's network on a
         (population, inputs) batch, each output fed back into the inputs (the floor a plan's
-        rollout cannot go under; issue 29 asks the plan for <= 1.25x it)."""
+        rollout cannot go under; the goal is a plan within 1.25x of it)."""
         x = jax.random.normal(key, (c.population, model.in_dim))
         body = lambda x, _: (x.at[:, : model.spec.delta_dim].add(1e-3 * model.apply_net(mp.net, x)), None)
         return jax.lax.scan(body, x, None, length=c.iterations * c.horizon)[0]

@@ -90,7 +90,7 @@ def _train_args(sub) -> None:
     t.add_argument("--preset", choices=sorted(PRESETS), default="laptop_fast",
                    help="laptop_fast (default: a small run for a CPU, 18 episodes), laptop (the paper's 36 "
                         "episodes at those sizes), paper (the paper's sizes), paper_sim (paper on a rougher "
-                        "simulator, delay-aware learner), fast (paper with issue 30's levers: walks from about "
+                        "simulator, delay-aware learner), fast (paper with the data-saving levers: walks from about "
                         "half the data) or smoke (tests)")
     t.add_argument("--seeds", type=int, default=1, help="seeds run in parallel (default: 1)")
     t.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder (default: runs/train)")

@@ -145,7 +145,7 @@ class ModelConfig:
     # members of an ensemble (PETS-style), each trained from its own initialisation on its own
     # minibatch draws; the planner plans through their mean prediction. 1: one network (the paper)
     ensemble: int = 1
-    # number type of the network's matrix products in the training losses (issue 29): "bfloat16"
+    # number type of the network's matrix products in the training losses: "bfloat16"
     # multiplies bfloat16 inputs and weights with float32 accumulation (weights, optimiser, the
     # validation loss that picks the best epoch and the planner stay float32)
     train_dtype: str = "float32"
@@ -200,7 +200,7 @@ class ExploreConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """A rougher simulator than the ideal MJX robot (issue 16; mjx_mbrl/realism.py): all off by
+    """A rougher simulator than the ideal MJX robot (mjx_mbrl/sim/realism.py): all off by
     default. Ranges are (low, high) multipliers drawn uniformly per episode."""
 
     noise_vel: float = 0.0  # m/s: std of Gaussian noise on each base-velocity component
@@ -250,8 +250,8 @@ class CEMConfig:
     unroll: int = 1  # scan unrolling of the planning rollouts (a speed knob; results unchanged)
     # "xla": the model's step scanned per sample; "fused": mjx_mbrl.fused, one Pallas kernel per
     # block of samples on a GPU (the same packed step as an XLA scan elsewhere); "fused_sample": on
-    # a GPU an iteration's sampling too in that kernel, the weights loaded once (issue 29's second
-    # design; elsewhere as "fused"); all equal up to rounding
+    # a GPU an iteration's sampling too in that kernel, the weights loaded once (elsewhere
+    # as "fused"); all equal up to rounding
     rollout: str = "xla"
     fused_dtype: str = "float32"  # matrix products of the fused rollout: float32 or bfloat16
     fused_block: int = 16  # samples per kernel program (a power of 2 >= 16; 16 measured fastest on an H100)
@@ -411,7 +411,7 @@ class Config:
 
     @classmethod
     def laptop_fast(cls) -> "Config":
-        """The laptop preset with issue 30's levers, `train`'s default: one exploration episode, a
+        """The laptop preset with the data-saving levers, `train`'s default: one exploration episode, a
         retrain after every MPC episode, an ensemble of 3 members of 86 units (together about one
         256-unit network's products), the carried rollout in the planner (cem.rollout=fused off a GPU)
         and in the multi-step loss (model.loss_rollout=carried), a
@@ -443,8 +443,8 @@ class Config:
 
     @classmethod
     def fast(cls) -> "Config":
-        """The paper preset with the levers that cut the data (issue 30; docs/RESULTS.md, "Walking
-        from less data"): one exploration episode instead of 3, a retrain after every MPC episode
+        """The paper preset with the levers that cut the data (docs/RESULTS.md, "Walking from
+        less data"): one exploration episode instead of 3, a retrain after every MPC episode
         instead of every 3 (35 rounds of 1), and an ensemble of 3 models planned through their mean.
         Measured at paper sizes over 64 seeds (H200): the median seed first walks at 15,000 control
         steps against the paper preset's 27,500, 63 of 64 seeds walk at 22,500 steps (episode 18)
@@ -455,7 +455,7 @@ class Config:
     @classmethod
     def fast_sim(cls) -> "Config":
         """`fast`'s levers (every field where it differs from `paper`) on `paper_sim`'s rough robot
-        and delay-aware learner: issue 30's figures on the rough simulator."""
+        and delay-aware learner: the data-saving levers on the rough simulator."""
         fast, rough, levers = cls.fast(), cls.paper_sim(), {}
         for dotted in fast.differences(cls.paper()):
             section, field = dotted.split(".")
