@@ -1,4 +1,4 @@
-"""Open-loop error of the fused rollout's bfloat16 products (issue 15 item 2).
+"""Open-loop error of the fused rollout's bfloat16 products.
 
 `python benchmarks/fused_error.py CHECKPOINT [STEPS]`: for every training seed of a `train`
 checkpoint, the model predicts STEPS (default 75, one plan's horizon) steps open loop from each of

@@ -1,4 +1,4 @@
-"""The fused planner's kernels alone (issue 29 item 1), one CEM iteration's rollout at the preset's
+"""The fused planner's kernels alone, one CEM iteration's rollout at the preset's
 sizes (paper: 400 samples x 75 steps, MLP 256 tanh), side by side in one process, each checked
 against the XLA reference first (`Dynamics.step` scanned per sample, on the same samples):
 
@@ -33,7 +33,7 @@ from mjx_mbrl.sim import tg
 
 
 # kernel:dtype:block:mode:warps, mode (v2) resident | per_step | chunkN; in order of interest (a
-# visit's time limit may cut the list)
+# run's time limit may cut the list)
 VARIANTS = ",".join([
     "v1:float32:16:per_step:4", "v2:float32:16:resident:4", "v2:float32:16:per_step:4", "v2:float32:64:chunk64:4",
     "v2:float32:128:chunk64:8", "v2:float32:32:resident:4", "v2:float32:64:resident:4", "v2:float32:16:chunk64:4",

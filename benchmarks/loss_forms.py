@@ -1,4 +1,4 @@
-"""Forms of the multi-step loss's recursion (issue 29 item 2), one Adam update's loss and gradient
+"""Forms of the multi-step loss's recursion, one Adam update's loss and gradient
 for `--seeds` models vmapped, side by side in one process at the preset's sizes (paper: n = 20,
 256 windows, MLP 256 tanh), on random windows:
 

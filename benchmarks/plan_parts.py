@@ -1,4 +1,4 @@
-"""Where one CEM plan's time goes (issues 15 and 29), each part beside the plan's MLP chain in one
+"""Where one CEM plan's time goes, each part beside the plan's MLP chain in one
 process, the parts timed in turn within each repeat (so that a machine whose speed drifts, as this
 project's 2-core CPUs do, slows every part alike): the whole plan on the XLA path and on the
 fused path (off a GPU: the carried rollout), each at scan unroll 1 and 5; the chain alone

@@ -1,8 +1,8 @@
-"""Issue 30, walking from less data: for each learning run (a lever), the control steps each seed
+"""Walking from less data: for each learning run (a lever), the control steps each seed
 needs to first walk (an MPC episode at >= 0.55 m/s after the ramp without a fall), their median and
 90th percentile over seeds, the seeds walking at episode 18 (22,500 control steps, half the paper's
 data) and at the last episode, where 90 % of the seeds walk in every episode from then on (the
-issue's 58 of 64), the falls, and the learning curves side by side.
+goal's 58 of 64), the falls, and the learning curves side by side.
 
     python experiments/data_efficiency.py paper=runs/paper fast=runs/fast --out runs/levers
 
@@ -26,7 +26,7 @@ from mjx_mbrl.io import plots, results
 
 SPEED = 0.55
 HALF = 18  # episodes: 22,500 control steps of 1,250
-MOST = 0.9  # the share of seeds in the issue's goal (58 of 64)
+MOST = 0.9  # the share of seeds in the goal (58 of 64)
 
 
 def read(path: Path) -> dict[int, list[dict]]:

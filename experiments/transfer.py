@@ -1,6 +1,6 @@
-"""Issue 28, MJX -> PyBullet: the zero-shot drives and the adapted runs of experiments/transfer.sh
+"""MJX -> PyBullet: the zero-shot drives and the adapted runs of experiments/transfer.sh
 against PyBullet from scratch: PyBullet speed after the ramp per PyBullet episode (mean and spread
-over seeds), a table, and the issue's goal per seed (>= 0.55 m/s at the 6th PyBullet episode with no
+over seeds), a table, and the transfer criterion per seed (>= 0.55 m/s at the 6th PyBullet episode with no
 fall in any adapted episode, and a 9th-episode return at least the from-scratch run's 36th).
 
     python experiments/transfer.py --zeroshot runs/transfer/zeroshot.jsonl \

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 28's transfer measurements on the CPU: MJX-trained seeds driven zero-shot on PyBullet
+# Transfer measurements on the CPU: MJX-trained seeds driven zero-shot on PyBullet
 # (virtual and wall clock), then adapted there. `bash experiments/transfer.sh MJX_RUN OUT [SEEDS] [OPTION]`
 # MJX_RUN: a `train --seeds K` folder (K >= SEEDS); OUT gets zeroshot.jsonl (one JSON per drive) and a
 # folder per adapted seed. OPTION (default prior36): prior36 = the zero-shot drives, then the MJX run's

@@ -1,4 +1,4 @@
-"""Shared fixtures: one Robot and one compiled rollout for the whole session (MJX compiles are slow
+"""Shared fixtures: one Robot and one compiled rollout for the whole test run (MJX compiles are slow
 on CPU), and JAX's persistent compilation cache so reruns skip them."""
 
 import os

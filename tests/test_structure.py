@@ -72,17 +72,17 @@ def cycles(g: dict[str, set[str]]) -> list[list[str]]:
     """Every import cycle, each as the path that closes it (depth-first search)."""
     found, state = [], {}
 
-    def visit(m, path):
+    def walk(m, path):
         state[m] = "open"
         for n in sorted(g.get(m, ())):
             if state.get(n) == "open":
                 found.append(path[path.index(n):] + [n])
             elif n not in state:
-                visit(n, path + [n])
+                walk(n, path + [n])
         state[m] = "done"
     for m in sorted(g):
         if m not in state:
-            visit(m, [m])
+            walk(m, [m])
     return found
 
 

@@ -9,7 +9,7 @@ array's shape against what the config expects first, so a checkpoint of another 
 with one line naming the array, the shapes and the config fields that differ. A damaged step fails
 with one line (`Damaged`); `load` then falls back to the newest intact step and says which.
 
-Only what changed (issue 29): arrays named in `save(sliced=...)` (a run's buffer, whose axis 1 is
+Only what changed: arrays named in `save(sliced=...)` (a run's buffer, whose axis 1 is
 the episode slot) are stored slice by slice (one file per slot, over all runs) in `slices/`
 beside the steps, each file named by the SHA-256 of its bytes and written once: a step writes only
 the episodes that are new since any step before it. A slice file is complete before the step that
@@ -221,7 +221,7 @@ def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = No
 
 class Saver:
     """`save`, one step at a time; with `background` in a thread, so that the caller's next step
-    runs while this one is written (issue 29: host I/O off the critical path). The arrays are read
+    runs while this one is written (host I/O off the critical path). The arrays are read
     in that thread; jax arrays are immutable and nothing here donates them, so the caller may go
     on. `wait` blocks until the step is complete (committed: `latest_step` sees it) and raises what
     the write raised. In the background for one process only: a multi-process save is collective."""

@@ -235,7 +235,7 @@ def plot_sample_efficiency(path, curves: dict, target: float | None = None,
 
 
 def plot_data_efficiency(path, curves: dict, speed: float, half_steps: int,
-                         title="Walking from less data (issue 30)") -> None:
+                         title="Walking from less data") -> None:
     """Speed after the ramp against control steps collected, median and 10-90% over seeds per
     lever. curves: name -> (steps (E,), speed (seeds, E))."""
     plt = _plt()
@@ -250,7 +250,7 @@ def plot_data_efficiency(path, curves: dict, speed: float, half_steps: int,
 
 
 def plot_transfer(path, scratch, adapted: dict, zero_shot: dict, speed: float,
-                  title="MJX -> PyBullet's Minitaur (issue 28)") -> None:
+                  title="MJX -> PyBullet's Minitaur") -> None:
     """PyBullet speed after the ramp per PyBullet episode: from scratch (one run's speeds (E,)),
     adapted runs (name -> speeds (seeds, E), mean +- sd) and zero-shot drives ("[prior ]clock" ->
     speeds)."""

@@ -1,4 +1,4 @@
-"""The carried rollout (issue 29 items 2 and 6): a one-hidden-layer Minitaur model rolled out in
+"""The carried rollout: a one-hidden-layer Minitaur model rolled out in
 XLA with the part of its first layer that does not depend on its own predictions computed for all
 steps before the loop. The TG phases advance by the clipped actions alone, so every step's phase
 features (sin and cos of each frame's phases) and its action are known up front; their share of

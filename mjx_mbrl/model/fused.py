@@ -1,4 +1,4 @@
-"""The planner's model rollouts fused into one kernel (issue 15).
+"""The planner's model rollouts fused into one kernel.
 
 A CEM iteration rolls P action sequences of H steps through the learned model. Run as XLA ops,
 each of the H steps is a handful of small kernels (features, two matrix products, the next
@@ -160,7 +160,7 @@ def rollout_pallas(pk: Packed, frames0, a, inc, activation, dtype=jnp.float32, b
     return out[:, :p]
 
 
-# The second design (issue 29 item 1): a CEM iteration's sampling and rollout in one kernel. An
+# The second design: a CEM iteration's sampling and rollout in one kernel. An
 # action tile is WIDTH lanes: the 12 actions at 0..11 and copies of the 4 phase rates at 14..17 and
 # 18..21, so the phase increment is the tile itself masked (no lane shuffle) and one elementwise
 # pass draws, clips and feeds a sample. The kernel takes the iteration's raw N(0, 1) draw u (time

@@ -1,4 +1,4 @@
-"""Learning on an external robot (issue 17): the paper's protocol with the robot outside the JAX
+"""Learning on an external robot: the paper's protocol with the robot outside the JAX
 graph, stepped from Python through gymnasium's interface (hostenv.py): PyBullet's Minitaur, or a
 real one. The pure pieces are the in-graph learner's own: loop.exploration_actions, loop's buffer
 update and train_phase, loop.episode_metrics; MPC episodes run through realtime.run_virtual (exact

@@ -1,4 +1,4 @@
-"""Host-side environments in gymnasium's conventions (issue 17): one robot, stepped from Python,
+"""Host-side environments in gymnasium's conventions: one robot, stepped from Python,
 for the real-time controller (realtime.py) and for anything else that drives a robot step by step.
 
 `MjxMinitaur`: the project's MJX robot (jitted reset and step). Observation (18,) as in obs.py (as

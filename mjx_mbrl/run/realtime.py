@@ -1,4 +1,4 @@
-"""Off the graph (issue 17): the paper's asynchronous controller (Sec. 3.3, Fig. 2b) driving an
+"""Off the graph: the paper's asynchronous controller (Sec. 3.3, Fig. 2b) driving an
 external, stateful robot or simulator through gymnasium's interface, on a real or a virtual clock.
 
 Every K control steps (at step t) the planner takes the newest observation history, predicts the

@@ -1,4 +1,4 @@
-"""A simulator as rough as the paper's (issue 16): sensor noise, observation delay, a DC motor
+"""A simulator as rough as the paper's: sensor noise, observation delay, a DC motor
 model and randomized physics, on top of the ideal MJX Minitaur.
 
 Everything here is off in the `paper` preset, and with it off the robot takes exactly today's path
