@@ -178,3 +178,52 @@ def test_a_second_writer_to_a_run_folder_is_refused(tmp_path, capsys):
         assert cli.main(ARGS + ["--out", str(out)]) == 2
         assert "being written by another run" in _one_line(capsys.readouterr().err)
     assert [p.name for p in out.iterdir()] == [".lock"]
+
+
+def _files(folder):
+    """Every file's bytes but the lock's (whose text names the last process that held the folder)."""
+    return {str(f.relative_to(folder)): f.read_bytes() for f in sorted(folder.rglob("*"))
+            if f.is_file() and f.name != ".lock"}
+
+
+def test_zero_shot_into_another_run_is_refused_before_computing(smoke_run, tmp_path, capsys):
+    """zero-shot --out a train run's folder, a finished zero-shot's, or one that another run holds:
+    refused in one line before anything is computed (a source that would compute fails the test),
+    the train run left byte for byte as it was."""
+    from mjx_mbrl.run import zeroshot
+
+    def source(*args):
+        raise AssertionError("computed before the folder was claimed")
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run[0], run)
+    before = _files(run)
+    assert cli.main(["zero-shot", "--checkpoint", str(run), "--task", "backward", "--out", str(run), "--no-video"]) == 2
+    assert "holds a model checkpoint" in _one_line(capsys.readouterr().err)
+    with pytest.raises(C.CheckpointError, match="holds a model checkpoint"):
+        zeroshot.zero_shot(run, "backward", 1, 1, run, video=False, source=source)
+    assert _files(run) == before
+    done = tmp_path / "done"  # what a finished zero-shot leaves
+    done.mkdir()
+    (done / "metrics.jsonl").write_text('{"seed": 0, "task": "backward"}\n')
+    (done / "summary.json").write_text('{"task": "backward"}')
+    with pytest.raises(C.CheckpointError, match="already holds a zero-shot run"):
+        zeroshot.zero_shot(run, "forward", 1, 1, done, video=False, source=source)
+    with results.exclusive(tmp_path / "busy"):
+        with pytest.raises(C.CheckpointError, match="being written by another run"):
+            zeroshot.zero_shot(run, "forward", 1, 1, tmp_path / "busy", video=False, source=source)
+
+
+def test_a_learning_sweep_into_a_train_run_is_refused_before_training(smoke_run, tmp_path, capsys, monkeypatch):
+    """sweep --kind learning --out a train run's folder (whose metrics.jsonl it would replace):
+    refused in one line before any group trains."""
+    from mjx_mbrl.run import runner as R
+
+    monkeypatch.setattr(R, "learn", lambda *a: (_ for _ in ()).throw(AssertionError("trained into a train run")))
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run[0], run)
+    before = _files(run)
+    assert cli.main(["sweep", "--kind", "learning", "--preset", "smoke", "--grid", "gamma=0.1,0.2", "--seeds", "1",
+                     "--no-progress", "--out", str(run)]) == 2
+    assert "holds a model checkpoint" in _one_line(capsys.readouterr().err)
+    assert _files(run) == before

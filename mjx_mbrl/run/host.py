@@ -10,7 +10,9 @@ resumed from its newest intact checkpoint writes the same rows as one never kill
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import json
 import sys
 import time
 from dataclasses import dataclass, field
@@ -113,9 +115,63 @@ class Result:
     output: Any = None  # what job.finish returned
 
 
+# what each kind of run folder holds, as the refusals name it
+WHAT = {"model": "model checkpoint (mjx-mbrl train)", "policy": "policy checkpoint (mjx-mbrl baseline)",
+        "planner-sweep": "planner sweep's checkpoint (mjx-mbrl sweep --kind planner)",
+        "checkpoint": "checkpointed run", "learning-sweep": "learning sweep (mjx-mbrl sweep --kind learning)",
+        "zero-shot": "zero-shot run (mjx-mbrl zero-shot)", "files": "run's files"}
+
+
+def held(out, detail: bool = True) -> str | None:
+    """The kind of run the folder `out` holds (a key of WHAT), None if it holds none: a checkpoint's
+    kind (detail=False: "checkpoint", without reading its metadata), a learning sweep's groups, a
+    zero-shot's summary, or other runs' rows."""
+    out = Path(out)
+    if not out.is_dir():
+        return None
+    if checkpoint.latest_step(out / "checkpoints") is not None:
+        if not detail:
+            return "checkpoint"
+        try:
+            return checkpoint.load_meta(out / "checkpoints")[2].kind
+        except (CheckpointError, AttributeError):
+            return "checkpoint"  # no intact metadata: the host loop's resume says what is wrong
+    if (out / "runs").is_dir() and any((out / "runs").glob("group*")):
+        return "learning-sweep"
+    try:
+        if "task" in json.loads((out / "summary.json").read_text()):
+            return "zero-shot"
+    except (OSError, ValueError, TypeError):
+        pass
+    for name in ("metrics.jsonl", "results.csv", "summary.json"):
+        f = out / name
+        if f.is_file() and f.stat().st_size > 0:
+            return "files"
+    return None
+
+
+@contextlib.contextmanager
+def claim(out, kind: str, resume: bool = False, resumable: bool = True):
+    """Hold the run folder `out` (its lock) for a run of `kind` before any work: refused in one line
+    (CheckpointError) if it holds another kind of run, or a run of this kind without --resume; a
+    --resume of a folder that holds no run says in one line that it starts afresh."""
+    out = Path(out)
+    with results.exclusive(out):
+        have = held(out, detail=kind not in checkpoint.KINDS)  # a checkpoint's own kind: checked on resume
+        same = have == kind or (have == "checkpoint" and kind in checkpoint.KINDS)
+        if have is not None and not same:
+            raise CheckpointError(f"{out} holds a {WHAT[have]}, not a {WHAT[kind]}: choose another --out")
+        if have is not None and not resume:
+            raise CheckpointError(f"{out} already holds a run: pass --resume to continue it, or choose another --out"
+                                  if resumable else f"{out} already holds a {WHAT[kind]}: choose another --out")
+        if have is None and resume and results.is_primary():
+            print(f"mjx-mbrl: {out} holds no run to resume: starting afresh", file=sys.stderr)
+        yield out
+
+
 def run(job: Job, opts: Options) -> Result:
     """Every step of `job` not done yet, with a checkpoint in opts.out/checkpoints after each."""
-    with results.exclusive(opts.out):
+    with claim(opts.out, job.kind, opts.resume):
         res = _run(job, opts)
         res.output = job.finish(res, opts)
         return res
@@ -133,9 +189,7 @@ def _run(job: Job, opts: Options) -> Result:
     ckpt = out / "checkpoints"
     rows: list[dict] = []
     start, meta = 0, None
-    if checkpoint.latest_step(ckpt) is not None:
-        if not opts.resume:
-            raise CheckpointError(f"{ckpt} already holds a run: pass --resume to continue it, or choose another --out")
+    if checkpoint.latest_step(ckpt) is not None:  # claim refused it without --resume
         step, _, meta, tree = checkpoint.load(ckpt, lambda s, c, m: _template_for(job, ckpt, c, m), job.cfg)
         checkpoint.set_aside(ckpt, step)
         state, rows, start = job.restored(tree, meta), list(meta.rows), meta.done
@@ -220,10 +274,8 @@ def _template_for(job: Job, ckpt: Path, saved_cfg: Config, meta: RunMeta):
     if changed:
         raise CheckpointError(f"{ckpt} was written with another config ({', '.join(changed)} differ); rerun "
                               f"without --resume or with the same arguments")
-    what = {"model": "model checkpoint (mjx-mbrl train)", "policy": "policy checkpoint (mjx-mbrl baseline)",
-            "planner-sweep": "planner sweep's checkpoint (mjx-mbrl sweep --kind planner)"}
     if meta is not None and meta.kind != job.kind:
-        raise CheckpointError(f"{ckpt} is a {what[meta.kind]}, not a {what[job.kind]}")
+        raise CheckpointError(f"{ckpt} is a {WHAT[meta.kind]}, not a {WHAT[job.kind]}")
     if meta is None or meta.ident != _json(job.ident) or not job.resumes(meta) \
             or meta.robot != job.robot:
         raise CheckpointError(f"{ckpt} was written for other runs or other arguments (grid, seed count, --seed, "

@@ -20,6 +20,7 @@ test_sweep.py shows how); seed-to-seed spread dwarfs the difference.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import itertools
 import time
@@ -148,13 +149,15 @@ def learning(grid: Grid, seeds: int, opts: host.Options, pad: bool = True) -> di
     """The whole learning run for every setting x seed, one host-loop job per compiled group
     (out/runs/group<g>: checkpoints every phase, resumable), then the sweep's tables and figures."""
     out = Path(opts.out)
-    with results.exclusive(out):
+    with host.claim(out, "learning-sweep", opts.resume):
         t0 = time.perf_counter()
         rows, finals = [], {}
         for g, (static, idx) in enumerate(groups(grid, pad)):
             knobs, keys, labels = _batch(grid, idx, seeds, opts.seed)
             job = runner.LearnJob(static, keys, knobs, labels, desc=f"group {g}: ")
-            res = runner.learn(job, opts.at(out / "runs" / f"group{g}"))
+            at = out / "runs" / f"group{g}"  # a resumed sweep starts its groups not begun yet
+            gopts = dataclasses.replace(opts.at(at), resume=opts.resume and host.held(at, detail=False) is not None)
+            res = runner.learn(job, gopts)
             rows += res.rows
             best = devices.host(res.state.train.best)  # the figures below run in each process on its own copy
             for b, lab in enumerate(labels):
@@ -282,7 +285,8 @@ class PlannerJob(host.Job):
             knobs, _, labels = _batch(self.grid, idx, self.seeds, self.seed0)
             seed_of = jnp.array([lab["seed"] for lab in labels])
             params = jax.tree.map(lambda x: x[seed_of % self.n_train], self.rs.train.best)
-            robot, model = Robot(static.robot, static.tg, static.sim, static.state_frames), dynamics.build(static)
+            robot = Robot(static.robot, static.tg, static.sim, static.state_frames, len(labels))
+            model = dynamics.build(static)
             episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
             self.prepared[g] = (knobs, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))

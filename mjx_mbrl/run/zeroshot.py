@@ -14,7 +14,7 @@ import numpy as np
 from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots, results
-from mjx_mbrl.run import runner
+from mjx_mbrl.run import host, runner
 from mjx_mbrl.core import streams, tasks
 from mjx_mbrl.io.render import render_or_warn
 from mjx_mbrl.sim.robot import Robot
@@ -26,7 +26,7 @@ def model_source(path, task: str, seeds: int, keys, overrides=()):
     _, rs, meta = runner.load_run(path)
     cfg = runner.trained_config(path, list(overrides) + [f"task.name={task}"])
     n_train = meta.runs
-    robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames), dynamics.build(cfg)
+    robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames, keys.shape[0] * keys.shape[1]), dynamics.build(cfg)
     params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
     knobs = loop.knobs(cfg)
     episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k, knobs)[0]))(
@@ -42,18 +42,18 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
     mj_model, what, training seeds) says what acts: the trained models (`model_source`), or a
     `baseline` policy (`baselines.brax_train.policy_source`: a policy cannot be re-targeted, it
     shows what a model-free learner carries over)."""
-    base = streams.stream(seed0, streams.ZERO_SHOT)
-    keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
-        jnp.arange(episodes)))(jnp.arange(seeds))
-    cfg, episodes_fn, mj_model, what, n_train = source(path, task, seeds, keys, overrides)
-    spec = tasks.get(task)
-    print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "
-          f"(compiling first)...", file=sys.stderr)
-    t0 = time.perf_counter()
-    eps = jax.block_until_ready(episodes_fn())
-    wall = time.perf_counter() - t0
+    spec = tasks.get(task)  # an unknown task: refused before the folder is touched
     out = Path(out)
-    with results.exclusive(out):
+    with host.claim(out, "zero-shot", resumable=False):  # before any work: the folder is this run's
+        base = streams.stream(seed0, streams.ZERO_SHOT)
+        keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
+            jnp.arange(episodes)))(jnp.arange(seeds))
+        cfg, episodes_fn, mj_model, what, n_train = source(path, task, seeds, keys, overrides)
+        print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "
+              f"(compiling first)...", file=sys.stderr)
+        t0 = time.perf_counter()
+        eps = jax.block_until_ready(episodes_fn())
+        wall = time.perf_counter() - t0
         rows = results.episode_rows(results.episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
         for r in rows:
             r["task"] = task
