@@ -169,3 +169,31 @@ def test_laptop_fast_is_the_laptop_preset_with_the_levers_and_half_the_episodes(
     steps = loop.phases(lf)
     assert steps == ["explore"] + ["train", "collect"] * 17 + ["train"]
     assert lf.explore.episodes + steps.count("collect") == 18 == lf.loop.total_episodes
+
+
+def test_sizes_that_cannot_fit_are_refused_before_any_compile(tmp_path, monkeypatch, capsys):
+    """Sizes whose arrays cannot fit the device's memory (here: the machine's) are refused in one
+    line naming the figure and what to shrink, before anything compiles or the folder exists, from
+    the command line and from the host loop alike; the 64-seed paper-preset runs of docs/RESULTS.md
+    are estimated below an H100's 80 GB, so they are not refused."""
+    import mjx_mbrl.run.runner  # noqa: F401  (imported first: optax jits at import time)
+    from mjx_mbrl.core import devices
+    from mjx_mbrl.run import host
+
+    monkeypatch.setattr(jax, "jit", lambda *a, **k: (_ for _ in ()).throw(AssertionError("jitted")))
+    out = tmp_path / "o"
+    for argv, shrink in ((["--set", "cem.population=100000000", "--set", "cem.elites=4"], "cem.population"),
+                         (["--set", "cem.iterations=1000000"], "cem.iterations"),
+                         (["--seeds", "100000000"], "--seeds")):
+        assert cli.main(["train", "--preset", "smoke", *argv, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "device memory" in err[0] and shrink in err[0], err
+        assert not out.exists()
+
+    class Huge(host.Job):
+        cfg, kind, steps, labels = Config.smoke().override(["cem.iterations=1000000"]).validate(), "model", ["x"], [{}]
+
+    with pytest.raises(ConfigError, match="device memory"):
+        host.run(Huge(), host.Options(out))
+    assert not out.exists()
+    assert sum(devices.run_bytes(preset("paper"), 64).values()) < 80e9

@@ -437,6 +437,15 @@ def _options(args, on_saved=None, out=None):
                    seed=args.seed, on_saved=on_saved, tensorboard=getattr(args, "tensorboard", False))
 
 
+def _check_fits(cfgs, runs: int, episodes: int | None = None) -> None:
+    """Refuse sizes whose arrays cannot fit the devices' memory (ConfigError), before any compile:
+    `runs` runs of the largest of `cfgs` (one config, or a grid's settings)."""
+    from mjx_mbrl.core import devices
+
+    needs = [devices.run_bytes(c, runs, episodes) for c in ([cfgs] if hasattr(cfgs, "cem") else cfgs)]
+    devices.check_fits(max(needs, key=lambda n: sum(n.values())))
+
+
 def _zero_shot(args) -> int:
     from mjx_mbrl.baselines import brax_train
     from mjx_mbrl.run import zeroshot
@@ -464,6 +473,7 @@ def _sweep(args, on_saved=None) -> int:
             print("mjx-mbrl: --kind planner needs --checkpoint (a train --out folder)", file=sys.stderr)
             return 2
         grid = sweep.parse_grid(trained_config(args.checkpoint, args.set), args.grid, "planner", args.each)
+        _check_fits(grid.settings, args.seeds * len(grid.settings), episodes=1)
         result = sweep.planner(grid, args.checkpoint, args.seeds, args.episodes, _options(args, on_saved),
                                pad=not args.no_pad)
     else:
@@ -473,6 +483,7 @@ def _sweep(args, on_saved=None) -> int:
             print("mjx-mbrl: --kind learning trains from scratch; --checkpoint is for --kind planner", file=sys.stderr)
             return 2
         grid = sweep.parse_grid(preset(args.preset).override(args.set).validate(), args.grid, "learning", args.each)
+        _check_fits(grid.settings, args.seeds * len(grid.settings))
         result = sweep.learning(grid, args.seeds, _options(args, on_saved), pad=not args.no_pad)
     from mjx_mbrl.core.devices import is_primary
 
@@ -519,6 +530,7 @@ def _train(args, on_saved=None) -> int:
         print("mjx-mbrl: --seeds must be positive", file=sys.stderr)
         return 2
     cfg = preset(args.preset).override(args.set).validate()
+    _check_fits(cfg, args.seeds)
     if args.robot != "pybullet" and args.init_from is not None:
         print("mjx-mbrl: --init-from starts a --robot pybullet run from an MJX model", file=sys.stderr)
         return 2
@@ -567,6 +579,7 @@ def _drive(args) -> int:
     from mjx_mbrl.run.runner import load_run, trained_config
 
     cfg = trained_config(args.checkpoint, args.set)
+    _check_fits(cfg, 1, episodes=1)
     _, rs, meta = load_run(args.checkpoint)
     if not 0 <= args.run < meta.runs:
         print(f"mjx-mbrl: --run {args.run}: the checkpoint holds runs 0..{meta.runs - 1}", file=sys.stderr)

@@ -61,6 +61,64 @@ def is_primary() -> bool:
     return jax.process_index() == 0
 
 
+def run_bytes(cfg, runs: int, episodes: int | None = None) -> dict[str, int]:
+    """An estimate of the device bytes a batch of `runs` learning runs (seeds, or settings x seeds)
+    holds at once, float32, by part: the episode buffers, a phase's episodes (`episodes` per run
+    vmapped; default the config's explore / collect batch) and the planner batch of those episodes
+    (the noise of every CEM iteration, drawn up front, and one iteration's rollout states). XLA's
+    temporaries come on top."""
+    obs, act, qpos, f = 18, 12, 15, 4  # observation, action; qpos: at least the base's 7 and 8 motors
+    steps = cfg.episode_steps
+    e = episodes or max(cfg.explore.episodes, cfg.loop.episodes_per_round, 1)
+    c = cfg.cem
+    noise = 2 * c.iterations * c.population * c.horizon * act  # the raw draw and the correlated one
+    states = c.population * c.horizon * (cfg.state_frames * obs + act)
+    return {"buffer": runs * cfg.buffer.capacity * ((steps + 1) * obs + steps * act) * f,
+            "episodes": runs * e * (steps + 1) * (2 * obs + act + qpos) * f,
+            "planner": runs * e * (noise + states) * f}
+
+
+SHRINK = {"buffer": "buffer.capacity or task.episode_time", "episodes": "task.episode_time or loop.episodes_per_round",
+          "planner": "cem.population, cem.horizon or cem.iterations"}
+
+
+def memory() -> tuple[int, str]:
+    """(bytes, what): the memory this process's devices have: on an accelerator the sum of their
+    allocators' limits (memory_stats), on the CPU the machine's (or its cgroup's limit, if lower)."""
+    stats = [d.memory_stats() for d in jax.local_devices()]
+    if all(s and s.get("bytes_limit") for s in stats):
+        return sum(s["bytes_limit"] for s in stats), f"the {jax.local_device_count()} {jax.devices()[0].platform.upper()}(s)' memory"
+    total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    try:
+        limit = open("/sys/fs/cgroup/memory.max").read().strip()
+        if limit.isdigit():
+            total = min(total, int(limit))
+    except OSError:
+        pass
+    return total, "this machine's memory"
+
+
+def _size(n: float) -> str:
+    for unit in ("B", "KB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{int(n)} B"
+        n /= 1000
+    return ""
+
+
+def check_fits(need: dict[str, int], runs: str = "the seed count (--seeds)") -> None:
+    """Refuse (ConfigError, one line) a batch whose `run_bytes` cannot fit this process's share
+    (the batch is split over every process's devices) of its devices' memory, before any compile."""
+    from mjx_mbrl.core.errors import ConfigError
+
+    have, what = memory()
+    share = sum(need.values()) * jax.local_device_count() // max(jax.device_count(), 1)
+    if share > have:
+        part = max(need, key=need.get)
+        raise ConfigError(f"a run of these sizes needs about {_size(share)} of device memory ({part} "
+                          f"{_size(need[part])}), more than the {_size(have)} of {what}: shrink {SHRINK[part]}, or {runs}")
+
+
 _BARRIERS = itertools.count()  # every process passes the same barriers in the same order
 
 

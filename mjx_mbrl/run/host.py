@@ -21,6 +21,7 @@ from typing import Any, Callable
 
 import jax
 
+from mjx_mbrl.core import devices
 from mjx_mbrl.core.config import Config
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.io.checkpoint import CheckpointError, RunMeta
@@ -88,6 +89,11 @@ class Job:
     def prepare(self, state, opts: Options) -> None:
         """Before the first step to run (fresh or resumed): compiles started ahead, the folder its
         steps write their own files into (opts.out)."""
+
+    def need(self) -> dict[str, int] | None:
+        """The device bytes its batch needs by part (devices.run_bytes), checked before anything
+        compiles; None: not estimated."""
+        return devices.run_bytes(self.cfg, len(self.labels)) if self.kind == "model" else None
 
     def batch_meta(self) -> dict | None:
         """How the batch is stored over processes (devices.Batch.meta), for restore."""
@@ -171,6 +177,9 @@ def claim(out, kind: str, resume: bool = False, resumable: bool = True):
 
 def run(job: Job, opts: Options) -> Result:
     """Every step of `job` not done yet, with a checkpoint in opts.out/checkpoints after each."""
+    need = job.need()
+    if need is not None:
+        devices.check_fits(need)
     with claim(opts.out, job.kind, opts.resume):
         res = _run(job, opts)
         res.output = job.finish(res, opts)

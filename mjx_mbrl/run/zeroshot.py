@@ -15,7 +15,7 @@ from mjx_mbrl.model import dynamics
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots, results
 from mjx_mbrl.run import host, runner
-from mjx_mbrl.core import streams, tasks
+from mjx_mbrl.core import devices, streams, tasks
 from mjx_mbrl.io.render import render_or_warn
 from mjx_mbrl.sim.robot import Robot
 
@@ -49,6 +49,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
         keys = jax.vmap(lambda s: jax.vmap(lambda e: jax.random.fold_in(jax.random.fold_in(base, s), e))(
             jnp.arange(episodes)))(jnp.arange(seeds))
         cfg, episodes_fn, mj_model, what, n_train = source(path, task, seeds, keys, overrides)
+        devices.check_fits(devices.run_bytes(cfg, seeds, episodes))  # before the episodes compile
         print(f"zero-shot {task!r}: {seeds} seed(s) x {episodes} episode(s) through {what} "
               f"(compiling first)...", file=sys.stderr)
         t0 = time.perf_counter()
