@@ -108,11 +108,18 @@ def test_unusable_out_is_refused_before_any_work(tmp_path, capsys):
                         (["train", "--preset", "smoke", "--out", str(afile / "run")], "is a file"),
                         (["zero-shot", "--checkpoint", str(tmp_path), "--task", "backward", "--out", str(afile)],
                          "not a folder"),
-                        (["render", str(tmp_path / "r.npz"), "--out", str(tmp_path)], "give a file name")):
+                        (["render", str(tmp_path / "r.npz"), "--out", str(tmp_path)], "give a file name"),
+                        # a system folder that permissions call writable (to root), where nothing can be made
+                        (["train", "--preset", "smoke", "--out", "/proc"], "not writable"),
+                        (["train", "--preset", "smoke", "--out", "/proc/run"], "cannot write in /proc"),
+                        (["render", str(tmp_path / "r.npz"), "--out", "/proc/x.mp4"], "cannot write in /proc")):
         assert cli.main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and match in err[0], err
     assert afile.read_text() == "x"
+    with pytest.raises(SystemExit) as e:  # an empty --out would be the current folder
+        cli.main(["train", "--preset", "smoke", "--out", ""])
+    assert e.value.code == 2 and "--out: an empty path" in capsys.readouterr().err
 
 
 def test_a_checkpoint_config_from_a_moved_clone_finds_this_copys_mjcf(tmp_path):

@@ -31,3 +31,19 @@ def test_render_refuses_what_is_not_a_rollout(smoke_run, tmp_path, capsys):
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "is not a saved rollout" in err[0], err
     assert not (tmp_path / "x.mp4").exists()
+
+
+def test_a_damaged_rollout_is_refused_in_one_line_naming_it(smoke_run, tmp_path, capsys):
+    """A rollout file cut short, or with one flipped byte inside an array (same size): one line
+    naming the file, exit 2, no video."""
+    from mjx_mbrl.cli import main as cli
+
+    data = (smoke_run[0] / "rollout_latest.npz").read_bytes()
+    flipped = bytearray(data)
+    flipped[len(data) // 3] ^= 0xFF
+    for name, content in (("cut.npz", data[: len(data) // 2]), ("flipped.npz", bytes(flipped))):
+        (tmp_path / name).write_bytes(content)
+        assert cli.main(["render", str(tmp_path / name), "--out", str(tmp_path / "x.mp4")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(tmp_path / name) in err[0] and "damaged" in err[0], err
+    assert not (tmp_path / "x.mp4").exists()

@@ -73,7 +73,7 @@ def _demo_args(sub) -> None:
         description="Run the open-loop trajectory generators (zero residuals, nominal phase rate) "
                     "in MJX, render the gait offscreen to an MP4 and plot leg extension against "
                     "time over two TG periods.")
-    d.add_argument("--out", type=Path, default=Path("runs/demo"), help="output folder (default: runs/demo)")
+    d.add_argument("--out", type=_out_path, default=Path("runs/demo"), help="output folder (default: runs/demo)")
     d.add_argument("--seconds", type=_positive_float, default=3.0, help="rollout length (default: 3)")
     d.add_argument("--seed", type=int, default=0, help="PRNG seed of the initial state (default: 0)")
     _preset_arg(d)
@@ -93,7 +93,7 @@ def _train_args(sub) -> None:
                         "simulator, delay-aware learner), fast (paper with the data-saving levers: walks from about "
                         "half the data) or smoke (tests)")
     t.add_argument("--seeds", type=int, default=1, help="seeds run in parallel (default: 1)")
-    t.add_argument("--out", type=Path, default=Path("runs/train"), help="output folder (default: runs/train)")
+    t.add_argument("--out", type=_out_path, default=Path("runs/train"), help="output folder (default: runs/train)")
     t.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     t.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     t.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
@@ -167,7 +167,7 @@ def _zero_shot_args(sub) -> None:
     z.add_argument("--episodes", type=int, default=1, help="episodes per seed (default: 1)")
     z.add_argument("--seeds", type=int, default=1,
                    help="evaluation seeds; seed k plans through training seed k mod N's model (default: 1)")
-    z.add_argument("--out", type=Path, default=Path("runs/zero_shot"), help="output folder (default: runs/zero_shot)")
+    z.add_argument("--out", type=_out_path, default=Path("runs/zero_shot"), help="output folder (default: runs/zero_shot)")
     z.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     z.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
     z.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE",
@@ -193,7 +193,7 @@ def _baseline_args(sub) -> None:
     bl.add_argument("--preset", choices=sorted(PRESETS), default="paper",
                     help="config preset: robot, task and ppo/sac sizes (default: paper)")
     bl.add_argument("--task", default=None, help="task to learn (default: the preset's, forward)")
-    bl.add_argument("--out", type=Path, default=None, help="output folder (default: runs/baseline_ALGO)")
+    bl.add_argument("--out", type=_out_path, default=None, help="output folder (default: runs/baseline_ALGO)")
     bl.add_argument("--resume", action="store_true", help="continue in --out after its last finished seed")
     bl.add_argument("--seed", type=int, default=0, help="base PRNG seed (default: 0)")
     bl.add_argument("--no-video", action="store_true", help="skip the MP4 (no OpenGL needed)")
@@ -231,7 +231,7 @@ def _sweep_args(sub) -> None:
                    help="override a base-config field (repeatable); planner: fields that leave the model's shape alone")
     w.add_argument("--seeds", type=int, default=5, help="seeds per setting (default: 5)")
     w.add_argument("--episodes", type=int, default=5, help="planner: evaluation episodes per setting and seed (default: 5)")
-    w.add_argument("--out", type=Path, default=Path("runs/sweep"), help="output folder (default: runs/sweep)")
+    w.add_argument("--out", type=_out_path, default=Path("runs/sweep"), help="output folder (default: runs/sweep)")
     w.add_argument("--resume", action="store_true", help="continue the sweep in --out from its last saved phase")
     w.add_argument("--no-pad", action="store_true",
                    help="compile one graph per distinct (horizon, iterations, n) instead of padding to the largest")
@@ -257,7 +257,7 @@ def _render_args(sub) -> None:
                    help="run index in --compare (default: --seed); a sweep's rollout files hold its runs in "
                         "order (setting, seed), e.g. --compare the same file --compare-seed 1")
     r.add_argument("--episode", type=int, default=-1, help="episode index within the file (default: last)")
-    r.add_argument("--out", type=Path, default=Path("rollout.mp4"), help="MP4 path (default: rollout.mp4)")
+    r.add_argument("--out", type=_out_path, default=Path("rollout.mp4"), help="MP4 path (default: rollout.mp4)")
 
 
 def _bench_args(sub) -> None:
@@ -340,19 +340,36 @@ def _bench_args(sub) -> None:
 
 
 def _out_problem(path: Path, folder: bool) -> str | None:
-    """Why `path` cannot be written as an output folder (or, folder=False, file), before any work."""
-    import os
-
+    """Why `path` cannot be written as an output folder (or, folder=False, file), before any work:
+    a file is made and removed in the folder (or the nearest one that exists), as permissions alone
+    do not tell (root, or a system folder such as /proc)."""
     if path.exists():
         if folder != path.is_dir():
             return "exists and is not a folder" if folder else "is a folder; give a file name"
-        return None if os.access(path if folder else path.parent, os.W_OK) else "is not writable"
+        return None if _writable(path if folder else path.parent) else "is not writable"
     parent = path.parent
     while not parent.exists():
         parent = parent.parent
     if not parent.is_dir():
         return f"{parent} is a file, not a folder"
-    return None if os.access(parent, os.W_OK) else f"cannot write in {parent}"
+    return None if _writable(parent) else f"cannot write in {parent}"
+
+
+def _writable(folder: Path) -> bool:
+    import tempfile
+
+    try:
+        with tempfile.TemporaryFile(dir=folder, prefix=".mjx-mbrl-probe-"):
+            return True
+    except OSError:
+        return False
+
+
+def _out_path(text: str) -> Path:
+    """An argparse type: an output path, not empty (an empty one would mean the current folder)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path names no folder; give one (e.g. runs/train)")
+    return Path(text)
 
 
 def _dumps(obj, **kw) -> str:

@@ -70,16 +70,27 @@ def render_or_warn(path, mj_model, qpos, control_dt: float) -> bool:
         return False
 
 
-def open_rollout(path):
-    """A saved rollout file (`results.save_rollout`'s npz); ValueError in one line for anything else."""
+def open_rollout(path) -> dict:
+    """A saved rollout file (`results.save_rollout`'s npz) as its arrays, every one read (so a
+    truncated or altered file is found here); ValueError in one line naming the file for anything
+    else."""
+    import zipfile
+    import zlib
+
     try:
         data = np.load(path, allow_pickle=False)
+    except zipfile.BadZipFile as e:
+        raise ValueError(f"{path} is damaged (truncated or not a whole npz file: {e})") from None
     except (ValueError, OSError, EOFError):
         data = None
     if not isinstance(data, np.lib.npyio.NpzFile) or not {"qpos", "length"} <= set(data.files):
         raise ValueError(f"{path} is not a saved rollout (the rollout_latest.npz of train, zero-shot or "
                          f"baseline, or a sweep's rollout file)")
-    return data
+    try:
+        with data:
+            return {k: data[k] for k in data.files}
+    except (zipfile.BadZipFile, zlib.error, ValueError, OSError, EOFError) as e:
+        raise ValueError(f"{path} is damaged ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})") from None
 
 
 def saved_episode(path, seed: int = 0, episode: int = -1):
