@@ -1,7 +1,7 @@
-"""experiments/*.py on small inputs whose answers are known: Fig. 7's thresholds and ratios on
+"""The registry's analysis modules (mjx_mbrl/experiments) on small inputs whose answers are known: Fig. 7's thresholds and ratios on
 made-up run folders (no compile)."""
 
-import importlib.util
+import importlib
 import json
 from pathlib import Path
 
@@ -11,10 +11,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _load(name):
-    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module(f"mjx_mbrl.experiments.{name}")
 
 
 def _write(folder: Path, rows):
@@ -27,7 +24,7 @@ def test_fig7_reads_thresholds_and_ratios_off_known_curves(tmp_path, capsys):
     falls): final return -0.8, first reached (mean over seeds) at 300 steps; 0.55 m/s first at 200.
     PPO seed 0 evaluates -5, -1, -0.7 at 0, 1,000, 4,000 steps (reaches -0.8 at 4,000: ratio 13.3)
     and 0.2, 0.6, 0.6 m/s (0.55 at 1,000: ratio 5); seed 1 never reaches either."""
-    fig7 = _load("fig7_sample_efficiency")
+    fig7 = _load("fig7")
     mb = [{"seed": s, "episode": e, "env_steps": 100 * (e + 1), "return": r, "length": 100, "fell": False,
            "mean_speed_const": v}
           for s, (rets, speeds) in enumerate((([-3, -2, -1], [0.1, 0.5, 0.6]), ([-3, -1, -0.6], [0.2, 0.7, 0.6])))
@@ -57,7 +54,7 @@ def test_data_efficiency_reads_first_walks_and_counts_off_known_rows(tmp_path):
     but falls there (an episode of 500 steps), so walks first at episode 10 (9 x 1,250 + 500 + 1,250
     = 13,000 collected steps); seed 2 never walks. Median first walk: 13,000; 90th percentile: not
     reached. At episode 18 (index 17): seeds 0 and 1 walk; at the last: the same; MPC falls: 1."""
-    de = _load("data_efficiency")
+    de = _load("less_data")
     rows, steps = [], {0: 0, 1: 0, 2: 0}
     for s in range(3):
         for e in range(20):

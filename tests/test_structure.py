@@ -1,7 +1,7 @@
 """The package's structure: subpackages in layer order, every import pointing down (or within its
 own subpackage), and no import cycles between modules. Function-level imports count; imports under
 `if TYPE_CHECKING:` are for annotations only and are left out. And the scripts no test runs
-(benchmarks/, experiments/) use only names the package still has."""
+(benchmarks/) use only names the package still has."""
 
 import ast
 import types
@@ -9,7 +9,7 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "mjx_mbrl"
 # lowest first: a module may import from its own layer and those before it
-LAYERS = ("core", "sim", "model", "plan", "learn", "io", "run", "baselines", "cli")
+LAYERS = ("core", "sim", "model", "plan", "learn", "io", "run", "baselines", "experiments", "cli")
 
 
 def _imports(tree: ast.AST) -> set[str]:
@@ -111,7 +111,7 @@ def test_no_import_cycles():
     assert cycles(graph()) == []
 
 
-SCRIPTS = [p for d in ("benchmarks", "experiments") for p in sorted((PKG.parent / d).glob("*.py"))]
+SCRIPTS = [p for d in ("benchmarks",) for p in sorted((PKG.parent / d).glob("*.py"))]
 
 
 def missing_names(source: str) -> list[str]:
@@ -154,6 +154,6 @@ def test_name_check_finds_a_planted_stale_name():
 
 
 def test_benchmark_and_experiment_scripts_use_only_names_the_package_has():
-    assert len(SCRIPTS) >= 10 and any(p.name == "kernels.py" for p in SCRIPTS)
+    assert len(SCRIPTS) >= 5 and any(p.name == "kernels.py" for p in SCRIPTS)
     found = {p.name: missing_names(p.read_text()) for p in SCRIPTS}
     assert {name: names for name, names in found.items() if names} == {}

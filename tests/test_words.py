@@ -13,7 +13,7 @@ ALLOWED = [re.compile(r"""scope=["']""" + "sess" + r"""ion["']""")]
 FORBIDDEN = re.compile(r"(?<![a-z])(" + "|".join(["iss" + r"ues?\b", "sess" + r"ions?\b", "vis" + r"it\w*"]) + ")",
                        re.IGNORECASE)
 # Documents and GPU scripts still in the old diary form, until they are generated or replaced.
-PENDING = {"docs/RESULTS.md", "docs/BENCHMARKS.md"} | {
+PENDING = {"docs/BENCHMARKS.md"} | {
     f"benchmarks/{p.name}" for p in (ROOT / "benchmarks").glob("gpu_*.sh")}
 
 

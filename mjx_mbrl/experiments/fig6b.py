@@ -4,7 +4,7 @@ Collects exploration episodes (smooth random residuals and phase rates around th
 trains one model per n on the same data and key, and predicts unseen episodes open loop from 4
 true observations and the recorded actions.
 
-    python experiments/fig6b_multistep.py --out runs/fig6b [--episodes 12] [--horizon 150]
+    python -m mjx_mbrl.experiments.fig6b --out runs/fig6b [--episodes 12] [--horizon 150]
 
 Writes fig6b.png (forward velocity on one unseen stretch), errors.csv (per-step mean absolute
 error of every physical state component for each n, averaged over --starts stretches of
@@ -28,7 +28,6 @@ from mjx_mbrl.model import buffer as B
 from mjx_mbrl.model import dynamics as D
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots
-from mjx_mbrl.cli.main import enable_compilation_cache
 from mjx_mbrl.core.config import Config, ModelConfig
 from mjx_mbrl.sim.robot import Robot
 
@@ -46,7 +45,6 @@ def main(argv=None) -> int:
     p.add_argument("--starts", type=int, default=8, help="prediction start points per test episode")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
-    enable_compilation_cache()
     cfg = Config.paper()
     robot = Robot(cfg.robot, cfg.tg)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -95,3 +93,38 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+# --- the claim: open-loop error of a learning sweep's models (the sweep writes it per n) ----------
+from mjx_mbrl.experiments.spec import HOLDS, IN_KIND, NOT_REPRODUCED, Claim, Run, load  # noqa: E402
+
+SHARE = 0.1  # the largest n's error at least this much below n = 1's for "holds in kind"
+
+
+def claim_summarize(folder: Path) -> dict:
+    f = load(Path(folder) / "sweep" / "summary.json")["fig6b"]
+    return {"mae": {n: f[n]["mae_mean"] for n in f}, "std": {n: f[n]["mae_std"] for n in f}}
+
+
+def claim_status(v: dict) -> str:
+    big = max(v["mae"], key=int)
+    one, many = v["mae"]["1"], v["mae"][big]
+    if one - many > v["std"][big]:
+        return HOLDS
+    return IN_KIND if one - many > SHARE * one else NOT_REPRODUCED
+
+
+def _runs(preset: str, n: str):
+    return (Run("sweep", "sweep", ("--kind", "learning", "--preset", preset, "--grid", f"n={n}")),)
+
+
+CLAIM = Claim(
+    name="fig6b", title="Multi-step loss, open-loop prediction (Fig. 6b)",
+    paper="Fig. 6b: over long open-loop predictions the multi-step loss (n = 20) drifts much less than the single-step loss",
+    criterion="150-step open-loop forward-velocity error of the largest n below n = 1's by more than its std over "
+              f"seeds (holds), by more than {SHARE:.0%} (holds in kind)",
+    runs={"smoke": _runs("smoke", "1,2"), "laptop": _runs("laptop", "1,5,10"), "paper": _runs("paper", "1,5,20")},
+    seeds={"smoke": 2, "laptop": 2, "paper": 5},
+    status=claim_status,
+    ours=lambda v: " / ".join(f"n = {n}: {v['mae'][n]:.3f}" for n in sorted(v["mae"], key=int)) + " m/s",
+    summarize=claim_summarize, figure=lambda f: Path(f) / "sweep" / "fig6b_open_loop.png")

@@ -2,7 +2,7 @@
 the model-free baselines (`baseline` runs), and the steps each needs to first reach the model-based
 learner's final return and a mean speed of 0.55 m/s after the ramp.
 
-    python experiments/fig7_sample_efficiency.py --mb runs/paper --ppo runs/ppo_s0 runs/ppo_s1 \
+    python -m mjx_mbrl.experiments.fig7 --mb runs/paper --ppo runs/ppo_s0 runs/ppo_s1 \
         --sac runs/sac_s0 --out runs/fig7
 
 Returns are compared as the Brax environment sums them: a fall scores as standing still for the
@@ -134,3 +134,42 @@ def main(argv=None) -> dict:
 
 if __name__ == "__main__":
     main()
+
+
+# --- the claim ------------------------------------------------------------------------------------
+from mjx_mbrl.experiments.spec import HOLDS, IN_KIND, NOT_REPRODUCED, Claim, Run  # noqa: E402
+
+
+def claim_summarize(folder: Path) -> dict:
+    folder = Path(folder)
+    res = main(["--mb", str(folder / "train"), "--ppo", str(folder / "ppo"), "--sac", str(folder / "sac"),
+                "--preset", (folder / "preset.txt").read_text().strip() if (folder / "preset.txt").exists() else "paper",
+                "--out", str(folder / "fig7")])
+    m = res["methods"]
+    return {"ppo_ratio_speed": m["PPO (Brax)"]["ratio_speed"], "sac_ratio_speed": m["SAC (Brax)"]["ratio_speed"]}
+
+
+def claim_status(v: dict) -> str:
+    p, s = v.get("ppo_ratio_speed"), v.get("sac_ratio_speed")
+    if p is None or s is None:
+        return NOT_REPRODUCED
+    return HOLDS if p >= 100 and s >= 5 else IN_KIND if p > 1 and s > 1 else NOT_REPRODUCED
+
+
+def _runs(preset: str, ppo: int, sac: int):
+    return (Run("train", "train", ("--preset", preset)),
+            Run("ppo", "baseline", ("--algo", "ppo", "--steps", str(ppo), "--preset", preset)),
+            Run("sac", "baseline", ("--algo", "sac", "--steps", str(sac), "--preset", preset)))
+
+
+CLAIM = Claim(
+    name="fig7", title="Model-free baselines (Fig. 7)",
+    paper="Fig. 7: PPO needs nearly 1000x and SAC an order of magnitude more samples than the model-based learner; both less stable",
+    criterion="steps to 0.55 m/s after the ramp (median over the seeds that reach it) against the model-based "
+              "learner's: PPO >= 100x and SAC >= 5x (holds); both > 1x (holds in kind)",
+    runs={"smoke": _runs("smoke", 20000, 2000), "laptop": _runs("laptop", 2000000, 200000),
+          "paper": _runs("paper", 40000000, 1000000)},
+    seeds={"smoke": 1, "laptop": 1, "paper": 3},
+    status=claim_status,
+    ours=lambda v: f"PPO {v['ppo_ratio_speed']:,.0f}x, SAC {v['sac_ratio_speed']:,.0f}x the steps to 0.55 m/s",
+    summarize=claim_summarize, figure=lambda f: Path(f) / "fig7" / "fig7.png")

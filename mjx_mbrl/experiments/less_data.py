@@ -4,7 +4,7 @@ needs to first walk (an MPC episode at >= 0.55 m/s after the ramp without a fall
 data) and at the last episode, where 90 % of the seeds walk in every episode from then on (the
 goal's 58 of 64), the falls, and the learning curves side by side.
 
-    python experiments/data_efficiency.py paper=runs/paper fast=runs/fast --out runs/levers
+    python -m mjx_mbrl.experiments.less_data paper=runs/paper fast=runs/fast --out runs/levers
 
 Each argument is NAME=PATH, PATH a run folder or its metrics.jsonl, or several joined by commas
 (runs of one lever with other --seed values: their seeds are kept apart, not merged by label).
@@ -111,3 +111,34 @@ def main(argv=None) -> dict:
 
 if __name__ == "__main__":
     main()
+
+
+# --- the claim ------------------------------------------------------------------------------------
+from mjx_mbrl.experiments.spec import HOLDS, IN_KIND, NOT_REPRODUCED, Claim, Run  # noqa: E402
+
+
+def claim_summarize(folder: Path) -> dict:
+    s = summary(read(Path(folder) / "train" / "metrics.jsonl"))
+    return {"walking_at_half": s["walking_at_18"], "walking_at_last": s["walking_at_last"], "seeds": s["seeds"],
+            "falls": s["mpc_falls"]}
+
+
+def claim_status(v: dict) -> str:
+    need = MOST * v["seeds"]
+    if v["walking_at_half"] >= need and v["walking_at_last"] >= need and v["falls"] == 0:
+        return HOLDS
+    return IN_KIND if v["walking_at_half"] > 0 else NOT_REPRODUCED
+
+
+CLAIM = Claim(
+    name="less_data", title="Walking from half the data", in_paper=False,
+    paper="not a figure of the paper (36 episodes, 45,000 control steps); the project's goal: walk from half of them",
+    criterion=f"at least {MOST:.0%} of the seeds walk (>= {SPEED} m/s after the ramp, no fall) by 22,500 control steps "
+              "(episode 18) and at the last episode, no MPC fall (holds); some seed by 22,500 (holds in kind)",
+    runs={"smoke": (Run("train", "train", ("--preset", "smoke")),),
+          "laptop": (Run("train", "train", ("--preset", "laptop_fast")),),
+          "paper": (Run("train", "train", ("--preset", "fast")),)},
+    seeds={"smoke": 2, "laptop": 10, "paper": 64},
+    status=claim_status,
+    ours=lambda v: f"{v['walking_at_half']}/{v['seeds']} walking at 22,500 steps, {v['walking_at_last']}/{v['seeds']} at the end",
+    summarize=claim_summarize)

@@ -2,7 +2,7 @@
 task. If the oracle cannot track the speed profile, the robot, TG or reward is the limit; if it
 can and the learned model cannot, the model is.
 
-    python experiments/oracle.py [--seeds 2] [--population 100] [--iterations 3] [--horizon 40]
+    python -m mjx_mbrl.experiments.oracle [--seeds 2] [--population 100] [--iterations 3] [--horizon 40]
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import numpy as np
 
 from mjx_mbrl.plan import controllers
 from mjx_mbrl.learn import loop
-from mjx_mbrl.cli.main import enable_compilation_cache
 from mjx_mbrl.core.config import CEMConfig, Config, MPCConfig
 from mjx_mbrl.sim.robot import Robot
 
@@ -31,7 +30,6 @@ def main(argv=None) -> int:
     p.add_argument("--mode", default="async")
     p.add_argument("--out", default=None, help="optional .npz for the episodes")
     args = p.parse_args(argv)
-    enable_compilation_cache()
     cfg = Config.paper().replace(
         cem=CEMConfig(iterations=args.iterations, population=args.population, elites=max(4, args.population // 10),
                       horizon=args.horizon),

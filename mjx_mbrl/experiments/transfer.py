@@ -1,9 +1,9 @@
-"""MJX -> PyBullet: the zero-shot drives and the adapted runs of experiments/transfer.sh
+"""MJX -> PyBullet: the zero-shot drives and the adapted runs of the transfer claim's runs
 against PyBullet from scratch: PyBullet speed after the ramp per PyBullet episode (mean and spread
 over seeds), a table, and the transfer criterion per seed (>= 0.55 m/s at the 6th PyBullet episode with no
 fall in any adapted episode, and a 9th-episode return at least the from-scratch run's 36th).
 
-    python experiments/transfer.py --zeroshot runs/transfer/zeroshot.jsonl \
+    python -m mjx_mbrl.experiments.transfer --zeroshot runs/transfer/zeroshot.jsonl \
         --adapt prior36='runs/transfer/prior36_*' --scratch docs/results/pybullet_laptop_cpu --out runs/transfer
 
 Writes transfer.png, transfer.md and transfer.json to --out.
@@ -98,3 +98,33 @@ def main(argv=None) -> dict:
 
 if __name__ == "__main__":
     main()
+
+
+# --- the claim ------------------------------------------------------------------------------------
+from mjx_mbrl.experiments.spec import HOLDS, IN_KIND, NOT_REPRODUCED, Claim, Run  # noqa: E402
+
+NEED = 4  # of 5 seeds
+
+
+def claim_status(v: dict) -> str:
+    met = v["goal_met"]
+    return HOLDS if met >= NEED else IN_KIND if met >= NEED - 1 else NOT_REPRODUCED
+
+
+def _runs(preset: str):
+    adapt = ("--robot", "pybullet", "--preset", preset, "--prior-episodes", "36", "--set", "buffer.capacity=45",
+             "--set", "explore.episodes=0", "--set", "loop.total_episodes=9")
+    return (Run("mjx", "train", ("--preset", preset)),
+            Run("zeroshot", "drive", ("--robot", "pybullet", "--virtual"), seeds=False, after="mjx"),
+            *(Run(f"adapt_{k}", "train", (*adapt, "--init-from", "{out}/mjx", "--init-run", str(k), "--seed", str(k)),
+                  seeds=False) for k in range(5)))
+
+
+CLAIM = Claim(
+    name="transfer", title="From MJX to PyBullet's Minitaur", in_paper=False,
+    paper="not a figure of the paper (it went from PyBullet to the robot); the project's test of a simulator gap",
+    criterion=f"adapted on 9 PyBullet episodes: >= 0.55 m/s at the 6th, no fall in any, the 9th return at least the "
+              f"from-scratch run's 36th, for {NEED} of 5 seeds (holds); for {NEED - 1} (holds in kind)",
+    runs={"laptop": _runs("laptop"), "paper": _runs("paper")},
+    seeds={"laptop": 5, "paper": 5},
+    status=claim_status, ours=lambda v: f"{v['goal_met']}/5 seeds meet the goal")
