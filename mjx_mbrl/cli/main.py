@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from mjx_mbrl.cli import reproduce
 from mjx_mbrl.io.checkpoint import CheckpointError
 from mjx_mbrl.core.config import LOSS_ROLLOUTS, PRESETS, TRAIN_DTYPES, ConfigError
 from mjx_mbrl.run.fields import fields_help
@@ -64,6 +65,7 @@ def build_parser() -> argparse.ArgumentParser:
     _sweep_args(sub)
     _render_args(sub)
     _bench_args(sub)
+    reproduce.add_args(sub)
     return p
 
 
@@ -431,6 +433,8 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
             return _baseline(args, on_saved)
         if args.verb == "bench":
             return _bench(args)
+        if args.verb == "reproduce":
+            return reproduce.run(args)
         if args.verb == "drive":
             return _drive(args)
     except ConfigError as e:

@@ -1,0 +1,94 @@
+"""`mjx-mbrl reproduce NAME|all`: a claim's runs through the existing verbs (each its own host
+loop: progress, one writer per folder, resumable), then DIR/NAME/summary.json, its figure and its
+section of the report; `--report` rebuilds docs/RESULTS.md from the committed summaries."""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import shlex
+import shutil
+import sys
+from pathlib import Path
+
+from mjx_mbrl import experiments
+from mjx_mbrl.experiments import report, spec
+
+
+def add_args(sub) -> None:
+    r = sub.add_parser(
+        "reproduce", help="rerun a claim of the paper and summarise it",
+        description="Run a claim's runs (train / sweep / baseline / zero-shot / drive) at a scale, then write "
+                    "DIR/NAME/summary.json, its figure and its report section. Claims: "
+                    + ", ".join(experiments.MODULES) + ". --report rebuilds docs/RESULTS.md from docs/results/*/summary.json.")
+    r.add_argument("name", nargs="?", help="a claim's name, or all")
+    r.add_argument("--scale", choices=spec.SCALES, default="laptop",
+                   help="smoke (seconds, tests), laptop (a 2-core CPU) or paper (a GPU); default: laptop")
+    r.add_argument("--seeds", type=int, default=None, help="seeds per run (default: the claim's for the scale)")
+    r.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder (default: runs/reproduce)")
+    r.add_argument("--resume", action="store_true", help="continue killed runs; finished ones are kept")
+    r.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    r.add_argument("--report", action="store_true", help="rebuild DOCS/RESULTS.md from the committed summaries")
+    r.add_argument("--docs", type=Path, default=Path("docs"), help="the docs folder for --report (default: docs)")
+
+
+def hardware() -> str:
+    import jax
+
+    d = jax.devices()[0]
+    return d.device_kind if d.platform != "cpu" else f"{os.cpu_count()}-core CPU"
+
+
+def _done(folder: Path) -> bool:
+    """A finished run: its summary (zero-shot, sweep, baseline) or the drive's record exists."""
+    return (folder / "summary.json").exists() or (folder / "drive.json").exists()
+
+
+def commands(claim: spec.Claim, scale: str, out: Path, seeds: int | None, resume: bool) -> list[tuple[spec.Run, list[str]]]:
+    k = seeds if seeds is not None else claim.seeds[scale]
+    return [(r, r.argv(out, k, resume and (out / r.folder).exists())) for r in claim.runs[scale]]
+
+
+def run(args) -> int:
+    from mjx_mbrl.cli import main as cli
+
+    if args.report:
+        print(report.write(args.docs))
+        return 0
+    cs = experiments.claims()
+    if args.name is None or (args.name != "all" and args.name not in cs):
+        print(f"mjx-mbrl: reproduce: name a claim ({', '.join(cs)}) or all", file=sys.stderr)
+        return 2
+    names = list(cs) if args.name == "all" else [args.name]
+    for name in names:
+        claim, out = cs[name], args.out / name
+        if args.scale not in claim.runs:
+            print(f"{name}: no runs at scale {args.scale} (scales: {', '.join(claim.runs)})")
+            continue
+        cmds = commands(claim, args.scale, out, args.seeds, args.resume)
+        for r, argv in cmds:
+            line = "mjx-mbrl " + shlex.join(argv)
+            if args.dry_run:
+                print(line)
+                continue
+            if args.resume and r.verb in ("zero-shot", "drive") and _done(out / r.folder):
+                continue
+            print(f"{name}: {line}", file=sys.stderr)
+            rc = cli.main(argv)
+            if rc:
+                return rc
+        if args.dry_run or claim.summarize is None:
+            continue
+        seeds = args.seeds if args.seeds is not None else claim.seeds[args.scale]
+        m = claim.measure(out, args.scale, hardware(), datetime.date.today().isoformat(), seeds,
+                          "; ".join("mjx-mbrl " + shlex.join(a) for _, a in cmds))
+        m["result"] = claim.ours(m["values"])
+        summary = {"claim": name, "measurements": [m], "notes": [], "files": []}
+        if m["files"]:
+            shutil.copyfile(m["files"][0], out / "figure.png")
+            summary["figure"] = f"{name}/figure.png"
+        (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+        (out / "report.md").write_text("\n".join(report.section(claim, summary, results_link="..")) + "\n")
+        print(f"{name}: {m['status']} ({m['result']}); {out / 'summary.json'}")
+    return 0
