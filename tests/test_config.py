@@ -6,7 +6,7 @@ import pytest
 
 from mjx_mbrl.cli import main as cli
 from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig, PPOConfig,
-                             RobotConfig, SACConfig, TaskConfig, TGConfig, preset)
+                             RobotConfig, SACConfig, SimConfig, TaskConfig, TGConfig, preset)
 
 
 @pytest.mark.parametrize("change, field", [
@@ -37,6 +37,14 @@ from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, Mo
     (dict(ppo=PPOConfig(policy_hidden=())), "ppo.policy_hidden"),
     (dict(sac=SACConfig(min_replay_size=10**7)), "sac.min_replay_size"),
     (dict(sac=SACConfig(learning_rate=float("nan"))), "sac.learning_rate"),
+    # upper bounds: against the episode's 1250 steps, half a turn, what the legs can carry
+    (dict(sim=SimConfig(obs_delay=1250)), "sim.obs_delay"),
+    (dict(model=ModelConfig(obs_delay=1250)), "model.obs_delay"),
+    (dict(cem=CEMConfig(horizon=1251)), "cem.horizon"),
+    (dict(sim=SimConfig(noise_motor=1e30)), "sim.noise_motor"),
+    (dict(sim=SimConfig(noise_vel=100.0)), "sim.noise_vel"),
+    (dict(task=TaskConfig(name="speed:1e9")), "task.name"),
+    (dict(task=TaskConfig(top_speed=5.0)), "task.top_speed"),
 ])
 def test_config_errors_name_the_field(change, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")) as e:
@@ -204,3 +212,35 @@ def test_sizes_that_cannot_fit_are_refused_before_any_compile(tmp_path, monkeypa
         host.run(Huge(), host.Options(out))
     assert not out.exists()
     assert sum(devices.run_bytes(preset("paper"), 64).values()) < 80e9
+
+
+def test_values_past_what_the_robot_can_do_are_refused_and_what_it_did_is_not(capsys):
+    """The bounds refuse the values that cannot make sense on a smoke run (100-step episodes) and
+    let through what the robot was measured doing: the paper's 0.66 m/s target, the 0.71 m/s
+    PyBullet runs of docs/RESULTS.md, paper_sim's 3-step delay and noise."""
+    for assignment, field in (("sim.obs_delay=1000", "sim.obs_delay"), ("cem.horizon=1000", "cem.horizon"),
+                              ("task.name=speed:1e9", "task.name"), ("sim.noise_motor=1e30", "sim.noise_motor")):
+        assert cli.main(["train", "--preset", "smoke", "--set", assignment, "--out", "/tmp/never"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and field in err[0], err
+    preset("paper_sim").override(["task.name=speed:0.71"]).validate()
+    # a list's bad element is named
+    with pytest.raises(ConfigError, match="cannot read 'abc'"):
+        Config().override(["model.hidden=32,abc"])
+
+
+def test_arguable_inputs_get_a_refusal_or_a_word(tmp_path, monkeypatch, capsys):
+    """A grid that names a value twice is refused (it would silently be one setting); --resume of
+    a folder with no run says it starts afresh; an empty model.hidden says the model is linear."""
+    from mjx_mbrl.run import host, runner, sweep
+
+    for spec, word in (("horizon=24,24", "given twice"), ("gamma=0.5,.5", "again")):
+        with pytest.raises(ConfigError, match=word):
+            sweep.parse_grid(Config.smoke().validate(), [spec], "planner")
+    with host.claim(tmp_path / "empty", "model", resume=True):
+        pass
+    assert "holds no run to resume: starting afresh" in capsys.readouterr().err
+    row = {"episode": 0, "env_steps": 1, "return": 0.0, "mean_speed_const": 0.0, "fell": False, "mean_yaw_rate_const": 0.0}
+    monkeypatch.setattr(runner, "run", lambda *a: [row])
+    assert cli.main(["train", "--preset", "smoke", "--set", "model.hidden=", "--out", str(tmp_path / "lin")]) == 0
+    assert "the dynamics model is linear" in capsys.readouterr().err

@@ -552,6 +552,8 @@ def _train(args, on_saved=None) -> int:
         return 2
     cfg = preset(args.preset).override(args.set).validate()
     _check_fits(cfg, args.seeds)
+    if not cfg.model.hidden:
+        print("mjx-mbrl: model.hidden is empty: the dynamics model is linear (no hidden layer)", file=sys.stderr)
     if args.robot != "pybullet" and args.init_from is not None:
         print("mjx-mbrl: --init-from starts a --robot pybullet run from an MJX model", file=sys.stderr)
         return 2

@@ -518,8 +518,47 @@ FINETUNE = ("all", "last")
 MPC_MODES = ("ideal", "sync", "async")
 
 
+# the longest reach of a leg, hip to toe (m): its upper link and the long lower link (sim/legs.py)
+LEG_REACH = 0.112 + 0.2315
+
+
+def top_speed(r: RobotConfig) -> float:
+    """An upper bound on the forward speed (m/s) the legs can carry the body at: a toe in stance
+    moves the body at most its sweep, 2 sin(robot.swing_limit) x the leg's reach per TG cycle, at
+    most robot.max_phase_rate / 2 pi cycles a second."""
+    return 2.0 * math.sin(min(r.swing_limit, math.pi / 2)) * LEG_REACH * r.max_phase_rate / (2.0 * math.pi)
+
+
+def _check_bounds(cfg: Config) -> None:
+    """Upper bounds where a larger value cannot make sense; each message says where it comes from."""
+    t, steps = cfg.task, cfg.episode_steps
+    for name, v in (("sim.obs_delay", cfg.sim.obs_delay), ("model.obs_delay", cfg.model.obs_delay)):
+        if v >= steps:
+            raise ConfigError(f"{name} ({v} steps) must be below an episode's {steps} steps (task.episode_time / "
+                              f"robot.control_dt): no observation would arrive within the episode")
+    if cfg.cem.horizon > steps:
+        raise ConfigError(f"cem.horizon ({cfg.cem.horizon} steps) is longer than an episode ({steps} steps, "
+                          f"task.episode_time / robot.control_dt)")
+    v_max = top_speed(cfg.robot)
+    for name, std, bound, why in (("sim.noise_vel", cfg.sim.noise_vel, 5 * v_max,
+                                   "m/s: 5x the fastest the legs can carry the body"),
+                                  ("sim.noise_rpy", cfg.sim.noise_rpy, math.pi, "rad: half a turn"),
+                                  ("sim.noise_motor", cfg.sim.noise_motor, math.pi, "rad: half a turn of a motor")):
+        if std > bound:
+            raise ConfigError(f"{name} ({std}) must be at most {bound:.3g} {why}")
+    speeds = [("task.top_speed", t.top_speed), ("task.backward_speed", t.backward_speed)]
+    if t.name.startswith("speed:"):
+        speeds.append(("task.name", float(t.name.split(":", 1)[1])))
+    for name, v in speeds:
+        if abs(v) > v_max:
+            raise ConfigError(f"{name}: {v} m/s is faster than the legs can carry the body ({v_max:.2f} m/s: "
+                              f"a toe sweeps at most 2 sin(robot.swing_limit) x {LEG_REACH:.3f} m per TG cycle, "
+                              f"at most robot.max_phase_rate / 2 pi cycles a second)")
+
+
 def _check_across(cfg: Config) -> None:
     """The ranges that tie one section to another."""
+    _check_bounds(cfg)
     r, c, mpc, lp, ex = cfg.robot, cfg.cem, cfg.mpc, cfg.loop, cfg.explore
     if not 0.0 <= cfg.tg.nominal_rate <= r.max_phase_rate:
         raise ConfigError(f"tg.frequency ({cfg.tg.frequency} Hz) must lie in [0, robot.max_phase_rate / 2 pi]")

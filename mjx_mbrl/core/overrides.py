@@ -28,9 +28,18 @@ def apply(cfg, assignments: list[str]):
                     raise ValueError
                 new = value.lower() in ("true", "1")
             elif isinstance(current, tuple):
-                new = tuple(type(current[0] if current else 0.0)(v) for v in value.split(",") if v)
+                kind = type(current[0] if current else 0.0)
+                new = []
+                for v in (v for v in value.split(",") if v):
+                    try:
+                        new.append(kind(v))
+                    except ValueError:
+                        raise ConfigError(f"{path}: cannot read {v!r} (in {value!r}) as {kind.__name__}") from None
+                new = tuple(new)
             else:
                 new = type(current)(value)
+        except ConfigError:
+            raise
         except ValueError:
             raise ConfigError(f"{path}: cannot read {value!r} as {type(current).__name__}") from None
         cfg = dataclasses.replace(cfg, **{section: dataclasses.replace(sub, **{name: new})})

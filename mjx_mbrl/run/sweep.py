@@ -99,6 +99,14 @@ def parse_grid(base: Config, specs: list[str], kind: str, each: bool = False) ->
         except ConfigError as e:
             raise ConfigError(f"--grid setting {', '.join(f'{f}={v}' for f, v in assign)}: {e}") from None
 
+    for f, vs, spec in zip(fields, values, specs):
+        seen = {}
+        for v in vs:
+            value = field_value(setting([(f, v)]), f)
+            if value in seen:
+                raise ConfigError(f"--grid {spec}: {v} is {seen[value]} again (each value once)" if v != seen[value]
+                                  else f"--grid {spec}: {v} given twice (each value once)")
+            seen[value] = v
     if each:
         settings = [base]
         for f, vs in zip(fields, values):
