@@ -9,6 +9,8 @@ import pytest
 from conftest import STAND_STEPS
 from mjx_mbrl.sim import legs, tg
 from mjx_mbrl.core.obs import MOTORS, PHASES, RPY
+from mjx_mbrl.core.rollout import rollout
+from mjx_mbrl.sim.robot import Robot
 
 
 @pytest.fixture(scope="module")
@@ -27,28 +29,60 @@ def gait(robot, run_robot, state0, cfg):
     return [np.asarray(x) for x in run_robot(state0, actions)]
 
 
-def test_stands_for_5s_and_matches_c_mujoco(robot, state0, stand):
-    qpos, obs, done, nan, _, _ = stand
-    assert not done.any() and not nan.any()
-    assert 0.17 < qpos[:, 2].min() and qpos[:, 2].max() < 0.21  # hips ~0.19 m up on straight-ish legs
-    assert np.abs(obs[:, RPY][:, :2]).max() < 0.05
-    # Same model, same initial state, same (constant) targets in C MuJoCo, float64.
+def _c_mujoco_stand(robot, qpos0, phase0, qpos):
+    """The same model, initial state and (constant) targets in C MuJoCo, float64, against `qpos`
+    (STAND_STEPS, nq): 2 mm on the base position, 0.005 on the quaternion, 0.03 rad on the motors
+    (float32 vs float64; the largest gap is in the first landing transient)."""
     m = robot.mj_model
     d = mujoco.MjData(m)
-    d.qpos[:] = np.asarray(state0.data.qpos, np.float64)
-    d.ctrl[:] = np.asarray(robot.motor_targets(state0.phase, jnp.zeros(12), True), np.float64)
+    d.qpos[:] = np.asarray(qpos0, np.float64)
+    d.ctrl[:] = np.asarray(robot.motor_targets(phase0, jnp.zeros(12), True), np.float64)
     ref = []
     for _ in range(STAND_STEPS):
         for _ in range(robot.substeps):
             mujoco.mj_step(m, d)
         ref.append(d.qpos.copy())
     ref = np.array(ref)
-    # float32 MJX vs float64 C: 2 mm on the base position, 0.005 on the quaternion, 0.03 rad on the
-    # motors (the largest gap is in the first landing transient).
     np.testing.assert_allclose(qpos[:, :3], ref[:, :3], atol=2e-3)
     np.testing.assert_allclose(qpos[:, 3:7], ref[:, 3:7], atol=5e-3)
     motors = np.asarray(robot.motor_qpos)
     np.testing.assert_allclose(qpos[:, motors], ref[:, motors], atol=3e-2)
+
+
+def test_stands_for_5s_and_matches_c_mujoco(robot, state0, stand):
+    qpos, obs, done, nan, _, _ = stand
+    assert not done.any() and not nan.any()
+    assert 0.17 < qpos[:, 2].min() and qpos[:, 2].max() < 0.21  # hips ~0.19 m up on straight-ish legs
+    assert np.abs(obs[:, RPY][:, :2]).max() < 0.05
+    _c_mujoco_stand(robot, state0.data.qpos, state0.phase, qpos)
+
+
+def test_warp_physics_stands_like_c_mujoco(cfg):
+    """sim.impl=warp (MuJoCo Warp; skipped where warp-lang is not installed): two vmapped robots
+    stand as C MuJoCo does, within the MJX tolerances above."""
+    pytest.importorskip("warp")
+    c = cfg.override(["sim.impl=warp"]).validate()
+    robot = Robot(c.robot, c.tg, c.sim, worlds=2)
+    s0 = jax.jit(jax.vmap(lambda k: robot.reset(k, True)))(jax.random.split(jax.random.PRNGKey(0), 2))
+    qpos, done = jax.jit(lambda s, a: rollout(jax.vmap(robot.step), s, a, lambda s, a: (s.data.qpos, s.done))[1])(
+        s0, jnp.zeros((STAND_STEPS, 2, 12)))
+    assert not np.asarray(done).any()
+    for i in range(2):
+        _c_mujoco_stand(robot, s0.data.qpos[i], s0.phase[i], np.asarray(qpos[:, i]))
+
+
+def test_warp_without_warp_lang_is_one_line(monkeypatch, tmp_path, capsys):
+    """Where warp-lang is missing (CPU CI), sim.impl=warp is refused in one line before any work."""
+    import importlib.util
+
+    from mjx_mbrl.cli import main as cli
+
+    find = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "warp" else find(name, *a))
+    assert cli.main(["train", "--preset", "smoke", "--set", "sim.impl=warp", "--out", str(tmp_path / "w")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "warp-lang" in err, err
+    assert not (tmp_path / "w").exists()
 
 
 def test_loop_stays_closed_during_tg_rollout(gait):

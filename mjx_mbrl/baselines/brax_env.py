@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_mbrl.core import tasks
-from mjx_mbrl.core.config import Config
+from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.sim.robot import Robot  # before brax: robot.py imports mjx quietly
 
@@ -31,6 +31,8 @@ from brax.envs.base import Env, State  # noqa: E402
 
 class MinitaurEnv(Env):
     def __init__(self, cfg: Config, robot: Robot | None = None):
+        if cfg.sim.impl != "jax":  # Brax batches the env itself: MuJoCo Warp's contact buffer would not know its size
+            raise ConfigError("the Brax baselines run on sim.impl=jax")
         self.cfg = cfg
         self.robot = robot or Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
         self.use_tg = bool(cfg.tg.enabled)

@@ -18,7 +18,7 @@ from mjx_mbrl.core.rollout import rollout
 
 def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
     """Time `steps` control steps of `envs` vmapped robots under the nominal TG action."""
-    robot = Robot(cfg.robot, cfg.tg, cfg.sim)
+    robot = Robot(cfg.robot, cfg.tg, cfg.sim, worlds=envs)
     keys = jax.random.split(jax.random.PRNGKey(0), envs)
     actions = jnp.tile(tg.nominal_action(cfg.tg), (steps, envs, 1))
     step = jax.vmap(robot.step)
@@ -37,7 +37,7 @@ def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
     physics = envs * steps * robot.substeps
     return {
         "bench": "step", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
-        "envs": envs, "control_steps": steps, "substeps": robot.substeps, "compile_s": round(compile_s, 2),
+        "impl": cfg.sim.impl, "envs": envs, "control_steps": steps, "substeps": robot.substeps, "compile_s": round(compile_s, 2),
         "run_s": round(best, 4), "physics_steps_per_s": round(physics / best),
         "control_steps_per_s": round(envs * steps / best),
     }
@@ -48,9 +48,9 @@ def print_table(rows: list[dict], as_json: bool) -> None:
         for r in rows:
             print(json.dumps(r))
         return
-    print(f"{'envs':>7} {'compile s':>10} {'run s':>9} {'physics steps/s':>16} {'control steps/s':>16}")
+    print(f"{'impl':>5} {'envs':>7} {'compile s':>10} {'run s':>9} {'physics steps/s':>16} {'control steps/s':>16}")
     for r in rows:
-        print(f"{r['envs']:>7} {r['compile_s']:>10.2f} {r['run_s']:>9.4f} "
+        print(f"{r['impl']:>5} {r['envs']:>7} {r['compile_s']:>10.2f} {r['run_s']:>9.4f} "
               f"{r['physics_steps_per_s']:>16,} {r['control_steps_per_s']:>16,}")
     if rows:
         print(f"device: {rows[0]['device']} ({rows[0]['platform']}), {rows[0]['substeps']} physics steps "

@@ -271,6 +271,8 @@ def _bench_args(sub) -> None:
     bs.add_argument("--envs", type=_int_list, default=[1, 64, 1024],
                     help="comma-separated batch sizes (default: 1,64,1024)")
     bs.add_argument("--steps", type=int, default=100, help="control steps per timed run (default: 100)")
+    bs.add_argument("--impl", type=lambda s: s.split(","), default=None, metavar="jax,warp",
+                    help="physics implementations to time side by side (default: the config's sim.impl)")
     _bench_config_args(bs)
     bs.add_argument("--json", action="store_true", help="print one JSON object per batch size")
     bt = bsub.add_parser(
@@ -690,10 +692,12 @@ def _bench(args) -> int:
         print("mjx-mbrl: --steps must be positive", file=sys.stderr)
         return 2
     rows = []
-    for n in args.envs:
-        rows.append(bench_step(cfg, n, args.steps))
-        if not args.json:
-            print(f"  envs={n}: {rows[-1]['physics_steps_per_s']:,} physics steps/s", file=sys.stderr)
+    for impl in args.impl or [cfg.sim.impl]:
+        c = cfg.override([f"sim.impl={impl}"]).validate()
+        for n in args.envs:
+            rows.append(bench_step(c, n, args.steps))
+            if not args.json:
+                print(f"  {impl} envs={n}: {rows[-1]['physics_steps_per_s']:,} physics steps/s", file=sys.stderr)
     print_table(rows, args.json)
     return 0
 

@@ -8,6 +8,7 @@ before anything is compiled. Serialising and `--set` overrides: overrides.py.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import sys
 from dataclasses import dataclass, field
@@ -198,6 +199,9 @@ class ExploreConfig:
             raise ConfigError(f"explore.gamma must lie in [0, 1), got {self.gamma}")
 
 
+SIM_IMPLS = ("jax", "warp")
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """A rougher simulator than the ideal MJX robot (mjx_mbrl/sim/realism.py): all off by
@@ -216,6 +220,7 @@ class SimConfig:
     base_inertia: tuple[float, ...] = (1.0, 1.0)  # base inertia multiplier
     motor_strength: tuple[float, ...] = (1.0, 1.0)  # per-motor torque multiplier
     rough: bool = False  # take the rough path even with every option neutral (sweeps that vary them)
+    impl: str = "jax"  # physics: MJX's JAX path, or MuJoCo Warp ("warp": needs warp-lang; ideal robot only)
 
     @property
     def enabled(self) -> bool:
@@ -225,6 +230,13 @@ class SimConfig:
                     or any(tuple(r) != (1.0, 1.0) for r in ranges))
 
     def check(self) -> None:
+        if self.impl not in SIM_IMPLS:
+            raise ConfigError(f"sim.impl: unknown {self.impl!r}; known: {', '.join(SIM_IMPLS)}")
+        if self.impl == "warp" and importlib.util.find_spec("warp") is None:
+            raise ConfigError("sim.impl=warp needs the warp-lang package (pip install warp-lang), which is not installed")
+        if self.impl == "warp" and self.enabled:
+            raise ConfigError("sim.impl=warp runs the ideal robot only (the rough simulator changes the model per "
+                              "episode); use sim.impl=jax with these sim.* options")
         for name in ("noise_vel", "noise_rpy", "noise_motor", "obs_delay"):
             if getattr(self, name) < 0:
                 raise ConfigError(f"sim.{name} must be >= 0, got {getattr(self, name)}")

@@ -38,7 +38,8 @@ class Runner:
 
     def __init__(self, cfg: Config, size: int):
         self.cfg, self.size = cfg, size
-        self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
+        worlds = size * max(cfg.explore.episodes, cfg.loop.episodes_per_round)  # robots a phase steps at once
+        self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames, worlds)
         self.model = dynamics.build(cfg)
         self.batch = Batch(size)
         r, m = self.robot, self.model

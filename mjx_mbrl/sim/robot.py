@@ -54,20 +54,46 @@ def quat_to_rpy(q):
     return jnp.stack([roll, pitch, yaw], -1)
 
 
+def _put_model(mj_model, impl: str):
+    """The MJX model of `mj_model` on the first local device, for MJX's JAX path or MuJoCo Warp."""
+    if impl == "jax":
+        return mjx.put_model(mj_model, device=jax.local_devices()[0])
+    with contextlib.redirect_stdout(io.StringIO()):  # warp prints its banner and kernel builds
+        return mjx.put_model(mj_model, impl="warp")
+
+
 @functools.lru_cache(maxsize=8)
-def _simulator(xml_path: str, control_dt: float):
+def _simulator(xml_path: str, control_dt: float, impl: str = "jax"):
     """(MjModel, mjx.Model, physics substeps per control step, jitted control-step physics, jitted
     forward kinematics) of one MJCF file, shared by all Robots of it. The physics are inner jits, so
     every graph that contains them reuses one trace (and vmap one batched trace) instead of tracing
     MJX again: tracing, not XLA, was half of a CPU smoke run's compile time."""
     mj_model = mujoco.MjModel.from_xml_path(xml_path)
-    model = mjx.put_model(mj_model, device=jax.local_devices()[0])
+    model = _put_model(mj_model, impl)
     substeps = round(control_dt / mj_model.opt.timestep)
     if not math.isclose(substeps * mj_model.opt.timestep, control_dt, rel_tol=1e-6):
         raise ValueError(f"robot.control_dt ({control_dt}) is not a multiple of the MJCF timestep "
                          f"({mj_model.opt.timestep})")
     physics = jax.jit(lambda d: jax.lax.fori_loop(0, substeps, lambda _, x: mjx.step(model, x), d))
     return mj_model, model, substeps, physics, jax.jit(lambda d: mjx.forward(model, d))
+
+
+def _make_data(mj_model, model, impl: str, worlds: int):
+    """Initial mjx.Data. MuJoCo Warp keeps one contact buffer for all the worlds of a batch (its
+    contact fields are not batched): it holds `worlds` robots' contacts, at most one for each of the
+    MJCF's contact pairs (toe spheres on the floor plane), so it cannot overflow (an overflow would
+    drop contacts silently) as long as no more than `worlds` robots step in one batch."""
+    if impl == "jax":
+        return mjx.make_data(model, device=jax.local_devices()[0])
+    with contextlib.redirect_stdout(io.StringIO()):
+        return mjx.make_data(mj_model, impl="warp", naconmax=max(1, mj_model.npair) * worlds)
+
+
+def _where(cond, a: RobotState, b: RobotState) -> RobotState:
+    """a where cond, else b, leaf by leaf; mjx.Data through Data.where, which leaves MuJoCo Warp's
+    unbatched buffers (contacts, constraints: the step's scratch space) alone."""
+    rest = jax.tree.map(lambda x, y: jnp.where(cond, x, y), a.replace(data=None), b.replace(data=None))
+    return rest.replace(data=b.data.where(cond, a.data))
 
 
 @functools.lru_cache(maxsize=8)
@@ -100,13 +126,14 @@ class Robot:
     """Holds the (static) model; its methods are pure functions of their arguments."""
 
     def __init__(self, robot_cfg: RobotConfig, tg_cfg: TGConfig, sim_cfg: SimConfig = SimConfig(),
-                 frames: int | None = None):
+                 frames: int | None = None, worlds: int = 1):
         """frames: observations the state's history keeps (default robot_cfg.history; Config.state_frames
-        when a task looks further back)."""
+        when a task looks further back); worlds: the most robots one vmapped batch steps (sizes
+        MuJoCo Warp's shared contact buffer; unused by MJX's JAX path)."""
         self.robot_cfg, self.tg_cfg, self.sim_cfg = robot_cfg, tg_cfg, sim_cfg
         self.frames = robot_cfg.history if frames is None else frames
         self.mj_model, self.mjx_model, self.substeps, self._physics, self._forward = _simulator(
-            robot_cfg.xml_path, robot_cfg.control_dt)
+            robot_cfg.xml_path, robot_cfg.control_dt, sim_cfg.impl)
         m = self.mj_model
         adr = lambda name: int(m.jnt_qposadr[m.joint(name).id])
         self.motor_qpos = jnp.array([adr(f"motor_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
@@ -116,7 +143,7 @@ class Robot:
         self.toe_site = [m.site(f"toe_{n}").id for n in legs.LEGS]
         self.toe_radius = float(m.geom("toe_fl").size[0])
         self.action_low, self.action_high = tg.action_bounds(robot_cfg)
-        self._data0 = mjx.make_data(self.mjx_model, device=jax.local_devices()[0])
+        self._data0 = _make_data(m, self.mjx_model, sim_cfg.impl, worlds)
         if sim_cfg.enabled:
             self.base_body = m.body("base").id
             tm, self.kp, self.kv, self.saturation = _torque_model(robot_cfg.xml_path)
@@ -167,7 +194,7 @@ class Robot:
         # Every leaf made to depend on the key (values unchanged): under vmap the whole state is then
         # batched from the start, and lax.scan's batching rule batches an episode's body once instead
         # of again for each carry that turns batched (halves tracing a vmapped episode of MJX).
-        return jax.tree.map(lambda x: jnp.where(drop >= 0, x, x), state)
+        return _where(drop >= 0, state, state)
 
     def bounds(self, use_tg):
         """Action bounds (low (12,), high (12,)) with or without the TG."""
@@ -196,7 +223,7 @@ class Robot:
         phase = tg.advance(state.phase, action[8:12], self.robot_cfg.control_dt)
         nan = bad_action | ~(jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel)))
         # Keep the last finite physics state so that nothing downstream sees NaN; the flag says why.
-        data = jax.tree.map(lambda new, old: jnp.where(nan, old, new), data, state.data)
+        data = data.where(nan, state.data)
         true = self.observe(data, phase)
         obs, rough = true, None
         if self.sim_cfg.enabled:
@@ -209,7 +236,7 @@ class Robot:
             history=jnp.concatenate([state.history[1:], obs[None]], 0),
             t=state.t + 1, fallen=fallen, nan=nan, done=fallen | nan, use_tg=state.use_tg, true_obs=true,
             rough=rough)
-        return jax.tree.map(lambda n, o: jnp.where(state.done, o, n), new, state)
+        return _where(state.done, state, new)
 
     def observe(self, data: mjx.Data, phase) -> jax.Array:
         rpy = quat_to_rpy(data.qpos[3:7])
