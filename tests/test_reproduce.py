@@ -48,6 +48,7 @@ def test_smoke_run_summaries_equal_their_rows(smoke_run, tmp_path):
             last[r["seed"]] = r
     v = fig4.summarize(tmp_path)
     assert v["speed_per_seed"] == [last[s]["mean_speed_const"] for s in sorted(last)]
+    assert v["return_per_seed"] == [last[s]["return"] for s in sorted(last)]  # speeds are 0 at smoke sizes
     assert v["falls"] == sum(bool(last[s]["fell"]) for s in last)
     assert fig4.CLAIM.status(v) in spec.STATUSES
     w = less_data.claim_summarize(tmp_path)
