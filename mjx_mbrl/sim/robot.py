@@ -58,8 +58,15 @@ def _put_model(mj_model, impl: str):
     """The MJX model of `mj_model` on the first local device, for MJX's JAX path or MuJoCo Warp."""
     if impl == "jax":
         return mjx.put_model(mj_model, device=jax.local_devices()[0])
+    from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
+
     with contextlib.redirect_stdout(io.StringIO()):  # warp prints its banner and kernel builds
-        return mjx.put_model(mj_model, impl="warp")
+        model = mjx.put_model(mj_model, impl="warp")
+    # The MJCF caps the solver at 4 iterations on purpose (MJX speed): Warp would print a warning
+    # whenever that cap is reached. Its buffer overflows (contacts, constraints) still warn.
+    o = model.opt._impl
+    quiet = int(o.warn_overflow) & ~int(OverflowType.ITERATIONS | OverflowType.LS_ITERATIONS)
+    return model.replace(opt=model.opt.replace(_impl=o.replace(warn_overflow=quiet)))
 
 
 @functools.lru_cache(maxsize=8)
