@@ -4,7 +4,7 @@ over seeds), a table, and the transfer criterion per seed (>= 0.55 m/s at the 6t
 fall in any adapted episode, and a 9th-episode return at least the from-scratch run's 36th).
 
     python -m mjx_mbrl.experiments.transfer --zeroshot runs/transfer/zeroshot.jsonl \
-        --adapt prior36='runs/transfer/prior36_*' --scratch docs/results/pybullet_laptop_cpu --out runs/transfer
+        --adapt prior36='runs/transfer/prior36_*' --scratch docs/results/pybullet/pybullet_laptop_cpu --out runs/transfer
 
 Writes transfer.png, transfer.md and transfer.json to --out.
 """
