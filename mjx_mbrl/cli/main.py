@@ -436,7 +436,7 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
         if args.verb == "bench":
             return _bench(args)
         if args.verb == "reproduce":
-            return reproduce.run(args)
+            return reproduce.run(args, main)
         if args.verb == "drive":
             return _drive(args)
     except ConfigError as e:

@@ -11,6 +11,7 @@ import shlex
 import shutil
 import sys
 from pathlib import Path
+from typing import Callable
 
 from mjx_mbrl import experiments
 from mjx_mbrl.experiments import report, spec
@@ -50,9 +51,9 @@ def commands(claim: spec.Claim, scale: str, out: Path, seeds: int | None, resume
     return [(r, r.argv(out, k, resume and (out / r.folder).exists())) for r in claim.runs[scale]]
 
 
-def run(args) -> int:
-    from mjx_mbrl.cli import main as cli
-
+def run(args, entry: Callable[[list[str]], int]) -> int:
+    """`entry` runs one command line (argv without the program name) and returns its exit status:
+    the CLI's own entry point, passed in by the CLI so that this verb does not import its caller."""
     if args.report:
         print(report.write(args.docs))
         return 0
@@ -75,7 +76,7 @@ def run(args) -> int:
             if args.resume and r.verb in ("zero-shot", "drive") and _done(out / r.folder):
                 continue
             print(f"{name}: {line}", file=sys.stderr)
-            rc = cli.main(argv)
+            rc = entry(argv)
             if rc:
                 return rc
         if args.dry_run or claim.summarize is None:
