@@ -27,6 +27,22 @@ from mjx_mbrl.sim.robot import Robot  # noqa: E402
 from mjx_mbrl.core.rollout import rollout  # noqa: E402
 
 STAND_STEPS = 834  # 5 s at 6 ms
+ISAS = ("SSE4_2", "AVX", "AVX2", "AVX512")
+
+
+def pytest_addoption(parser):
+    parser.addoption("--isa", choices=ISAS, default=None,
+                     help="compile XLA:CPU as for a CPU with at most this instruction set (a CPU of the CI "
+                          "type lacks AVX-512); spawned processes inherit it. `pytest --isa AVX2 -m equality` "
+                          "reruns the tests that compare two runs for equality")
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "equality: compares two runs for equality (exact by construction, "
+                                       "or before a closed loop can amplify rounding, or to a measured spread)")
+    isa = config.getoption("--isa")
+    if isa:  # read when XLA's CPU backend starts, i.e. at the first computation, after this
+        os.environ["XLA_FLAGS"] += f" --xla_cpu_max_isa={isa}"
 
 
 @pytest.fixture(scope="session")

@@ -64,6 +64,7 @@ def test_policy_checkpoint_round_trip(trained):
     np.testing.assert_array_equal(np.asarray(eps.actions), saved["actions"])
 
 
+@pytest.mark.equality
 def test_resume_adds_seeds_and_keeps_the_first(trained, tmp_path):
     algo, cfg, out, _ = trained
     if algo != "ppo":

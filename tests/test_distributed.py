@@ -19,6 +19,8 @@ import numpy as np
 import pytest
 from cli_driver import spawn, spawn_processes
 
+pytestmark = pytest.mark.equality  # every test here compares runs (see conftest --isa)
+
 TRAIN = ["train", "--preset", "smoke", "--seeds", "4", "--no-video", "--no-progress"]
 
 
@@ -52,6 +54,9 @@ def runs(tmp_path_factory):
 
 
 def test_two_processes_equal_one_process_of_four_devices(runs):
+    """Equal by construction: both compile one program for a mesh of 4 devices with 1 run a device,
+    so every device runs the same partitioned computation on the same inputs, whichever process
+    holds it; a wrong shard, key or resumed state changes the rows."""
     d, resumed = runs
     assert "resuming after phase 2/" in resumed[0].stderr
     assert _rows(d / "p2" / "metrics.jsonl") == _rows(d / "p1" / "metrics.jsonl")  # every field, every row
@@ -85,7 +90,10 @@ def jax_leaves(tree):
 
 def test_exploration_equals_one_device_to_float_tolerance(runs, smoke_run):
     """Seeds 0 and 1 of the 2 x 2 run explore as the shared in-process smoke run's 2 seeds on one
-    device (a run's keys do not depend on how many seeds it has: runner.seed_keys)."""
+    device (a run's keys do not depend on how many seeds it has: runner.seed_keys). Another batch
+    width is another program: exploration (open loop, before any plan) at widths 1, 2 and 6
+    differed by at most 1.3e-6 relative in these metrics under XLA's default, AVX2 and SSE4_2
+    instruction sets; rtol 1e-4 is 80x that, and a wrong seed's keys miss it by far."""
     d, _ = runs
     rows1 = [r for r in smoke_run[1] if r["kind"] == "explore"]
     rows2 = [r for r in _rows(d / "p2" / "metrics.jsonl") if r["kind"] == "explore" and r["seed"] < 2]

@@ -73,6 +73,7 @@ class _Stop(Exception):
     pass
 
 
+@pytest.mark.equality
 def test_a_pybullet_run_stopped_after_a_phase_resumes_to_the_same_rows(pybullet_run, tmp_path, capsys):
     """Stopped right after its second checkpoint (exploration, then training), then resumed with
     --resume: the same rows as the run never stopped (PyBullet is deterministic given the seeds),

@@ -20,6 +20,8 @@ from mjx_mbrl.cli import main as cli
 from mjx_mbrl.io import results
 from mjx_mbrl.run import runner
 
+pytestmark = pytest.mark.equality  # every test here compares runs (see conftest --isa)
+
 ARGS = ["train", "--preset", "smoke", "--seeds", "2", "--no-video", "--no-progress"]
 
 
@@ -52,7 +54,9 @@ def test_kill_mid_phase_and_mid_save_then_resume_is_identical(smoke_run, tmp_pat
     """SIGKILL while phase 3 (collect) is being saved (episodes simulated, no checkpoint yet), then,
     resumed, while step 3 is committed (its files written, the step not complete): the next resume
     ends with the uninterrupted run's metrics and checkpoints, bit for bit. The killed processes'
-    lock file stays behind; their lock died with them, so the resume takes the folder over."""
+    lock file stays behind; their lock died with them, so the resume takes the folder over. Equal by
+    construction: every process compiles the same phases from the same config and batch width, and
+    a resumed phase starts from the checkpoint's exact state."""
     ref = smoke_run[0]
     out = tmp_path / "killed"
     args = ARGS + ["--out", str(out)]

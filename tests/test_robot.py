@@ -118,6 +118,7 @@ def vstep(robot):
     return jax.jit(jax.vmap(robot.step))
 
 
+@pytest.mark.equality
 def test_vmapped_seeds_draw_their_own_resets_and_step_as_alone(robot, vstep, cfg):
     """Each seed's reset is its own draw inside the configured ranges (yaw within init_yaw, TG
     phases within init_phase of the initial ones, motors within init_motor of the pose, the base

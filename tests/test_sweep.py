@@ -16,9 +16,12 @@ from mjx_mbrl.cli import main as cli
 from mjx_mbrl.model import dynamics as D
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import checkpoint as C
+from mjx_mbrl.io import results
 from mjx_mbrl.run import runner, sweep
 from mjx_mbrl.run.host import Options
 from mjx_mbrl.core.config import CEMConfig, Config, ConfigError, ModelConfig
+
+pytestmark = pytest.mark.equality  # every test here compares runs (see conftest --isa)
 
 
 
@@ -93,37 +96,38 @@ def _eval_keys(seed0, s, e):
 
 
 def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
-    """A 2 x 2 grid (gamma x iterations) x 2 seeds, one graph padded to 2 iterations: its setting
-    (0.2, 1), a gamma off the base's and an iteration count under the padding, equals its episodes
-    run alone, through loop.model_episodes with that setting's knobs and keys derived here from the
-    seeds. The reference keeps the grid's static config and batch width (8: each setting's 2 seeds
-    repeated): kernels of other widths or graphs of other shapes round differently, and the closed
-    loop (contacts, elite selection) amplifies last-bit differences past any tolerance that would
-    still catch a wrong setting or seed. That a padded plan equals the unpadded one is checked
-    where it is exact, on the toy problem above."""
+    """A 2 x 2 grid (gamma x iterations) x 2 seeds, one graph padded to 2 iterations: each setting's
+    rows equal its episodes run alone, exactly. Equal by construction: the reference goes through
+    the sweep job's own compiled episode function at the grid's batch width (8), every lane given
+    that one setting's knobs, its training seed's model and keys derived here from the seeds, so
+    what differs from the sweep is only data that reaches the program as arguments (a lane's
+    result depends on its own inputs alone). A wrong setting, seed or key in any lane changes its
+    row. Other widths or shapes would be other programs, whose last-bit rounding a closed loop
+    (contacts, elite selection) turns into another gait on another CPU; that a padded plan equals
+    the unpadded one is checked where it is exact, on the toy problem above."""
     out_run, _ = smoke_run
     trained, rs, _ = runner.load_run(out_run)
     grid = sweep.parse_grid(trained, ["gamma=0.2,0.8", "iterations=1,2"], "planner")
     assert len(grid.settings) == 4
     res = sweep.planner(grid, out_run, seeds=2, episodes=1, opts=Options(tmp_path / "sw", progress=False))
     rows = [json.loads(l) for l in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
-    robot = runner.Runner(trained, 1).robot
-    model = D.build(trained)
+    (static, idx), = sweep.groups(grid)
+    assert idx == [0, 1, 2, 3] and static.cem.iterations == 2
+    job = sweep.PlannerJob(grid, out_run, 2, 1, tmp_path / "ref", True, 0)
+    episodes_fn, metrics_fn = job._prepared(0)[4:]
     seeds = jnp.array([0, 1] * 4)
     params = jax.tree.map(lambda x: x[seeds], rs.train.best)
     keys = jax.vmap(lambda s: _eval_keys(0, s, 0))(seeds)
-    (i,) = [i for i, c in enumerate(grid.settings) if (c.cem.gamma, c.cem.iterations) == (0.2, 1)]
-    setting = grid.settings[i]
-    (static, idx), = sweep.groups(grid)
-    assert idx == [0, 1, 2, 3] and static.cem.iterations == 2
-    knobs = loop.knobs(setting)
-    eps = jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, static, p, k[None], knobs)[0]))(params, keys)
-    for s in range(2):
-        m = jax.tree.map(float, loop.episode_metrics(setting, jax.tree.map(lambda x: x[s, 0], eps)))
-        row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
-        assert row["cem.gamma"] == setting.cem.gamma and row["cem.iterations"] == setting.cem.iterations
-        np.testing.assert_allclose(row["return"], m["return"], rtol=1e-4, atol=1e-5)
-        np.testing.assert_allclose(row["tracking_error"], m["tracking_error"], rtol=1e-4, atol=1e-5)
+    for i, setting in enumerate(grid.settings):
+        knobs = jax.tree.map(lambda x: jnp.broadcast_to(x, (8,) + x.shape), loop.knobs(setting))
+        eps = episodes_fn(params, knobs, keys)
+        m = jax.tree.map(np.asarray, metrics_fn(jax.tree.map(lambda x: x[:, None], eps)))
+        for s in range(2):
+            row = next(r for r in rows if r["setting"] == i and r["seed"] == s)
+            assert row["cem.gamma"] == setting.cem.gamma and row["cem.iterations"] == setting.cem.iterations
+            lane = 2 * i + s  # the sweep's lane of (setting i, seed s): settings-major
+            for k in ("return", "tracking_error", "mean_speed", "smoothness"):
+                assert row[k] == round(float(m[k][lane, 0]), results.METRICS[k]), (i, s, k)
     assert {"results.csv", "summary.csv", "table.md"} <= set(res["files"])
     assert len(_read_csv(tmp_path / "sw" / "results.csv")) == 8
     summary = _read_csv(tmp_path / "sw" / "summary.csv")
@@ -145,25 +149,28 @@ def learning_sweep(tmp_path_factory):
 
 
 def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
-    """The three settings x 2 seeds in one graph; each setting's metrics equal a learning run of
-    that setting alone, with its own (unpadded) config and the same keys, at the grid's batch width
-    (see the planner test)."""
+    """The three settings x 2 seeds in one graph; each setting's rows equal a learning run of that
+    setting alone with the same keys, exactly. Equal by construction, as in the planner test: the
+    reference is the same compiled computation (the group's padded config, the grid's batch width 6)
+    with every lane given that setting's knobs, so only argument data differs from the sweep.
+    (That padding n = 1 to 3 loss steps trains as n = 1 does is checked on the loss itself, above.)"""
     grid, out, res = learning_sweep
     base = grid.base
     assert [grid.name(i) for i in range(3)] == ["base", "n=1", "tg=False"]
     rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
+    (static, _), = sweep.groups(grid)
     keys = jnp.tile(runner.seed_keys(0, 2), (3, 1))
     labels = [{"seed": b % 2, "copy": b // 2} for b in range(6)]
     for i, setting in enumerate(grid.settings):
         knobs = jax.tree.map(lambda x: jnp.broadcast_to(x, (6,) + x.shape), loop.knobs(setting))
-        ref = runner.learn(runner.LearnJob(setting, keys, knobs, labels), Options(tmp_path / f"one{i}", progress=False)).rows
-        ref = [r for r in ref if r["copy"] == 0]
+        ref = runner.learn(runner.LearnJob(static, keys, knobs, labels), Options(tmp_path / f"one{i}", progress=False)).rows
+        ref = [r for r in ref if r["copy"] == i]  # the lanes the sweep gave setting i
         mine = [r for r in rows if r["setting"] == i]
         assert len(mine) == len(ref) == 2 * base.loop.total_episodes
         for a, b in zip(mine, ref):
             assert (a["seed"], a["episode"]) == (b["seed"], b["episode"])
             for k in ("return", "tracking_error", "smoothness", "env_steps"):
-                np.testing.assert_allclose(a[k], b[k], rtol=1e-4, atol=1e-5, err_msg=f"setting {i} {k}")
+                assert a[k] == b[k], (i, k, a, b)
     for name in ("learning_curves.png", "fig6b_open_loop.png", "fig6d_swing.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     assert set(res["fig6b"]) == {"1", "3"}
@@ -172,8 +179,11 @@ def test_learning_grid_equals_runs_one_at_a_time(learning_sweep, tmp_path):
 
 def test_sharded_learning_phases_equal_unsharded(learning_sweep, tmp_path):
     """The learning sweep's 6 runs padded to 8 on 4 forced host devices: its exploration episodes
-    and first trained models equal the 1-device sweep's. (Later phases are closed-loop MPC, which
-    amplifies the kernels' last-bit differences between batch widths: see sweep.py.)"""
+    and first trained models equal the 1-device sweep's. Two programs (2 robots a device vs 6), so
+    compared before the closed loop and to a measured spread: exploration at batch widths 1, 2 and 6
+    differed by at most 2.4e-6 in an observation and 1.3e-6 relative in a row's metric, the same
+    under XLA's default, AVX2 and SSE4_2 instruction sets; the tolerances below are 4x and 80x
+    that. (Later phases are closed-loop MPC, which amplifies last-bit differences: see sweep.py.)"""
     grid, out1, _ = learning_sweep
     out4 = tmp_path / "sw4"
     r = spawn([["sweep", "--kind", "learning", "--preset", "smoke", *LEARNING_GRID, "--seeds", "2",
