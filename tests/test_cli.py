@@ -117,3 +117,48 @@ def test_compiles_counts_each_xla_compilation():
         f(a), f(a), f(b)
     row = compile_summary(seen)
     assert row["more_than_once"] == {"jit(doubled_for_the_compile_test)": 2} and row["count"] == 2
+
+
+# a list flag of a bench command -> the row field that reports it
+_ASKED = {"--envs": "envs", "--steps": "control_steps", "--seeds": "seeds", "--multi-step": "multi_step",
+          "--batch": "batch"}
+
+
+def test_every_benchmark_case_runs_at_smoke_size(smoke_run, tmp_path, capsys):
+    """The suite that benchmarks/gpu.sh drives cannot break unnoticed: every case's commands at
+    their reported sizes still parse with the real parser and their presets and --set fields still
+    validate, and every case runs at its smallest size through `bench case --smoke` (a smoke command
+    shared by several cases runs once), each row of the kind its commands are and of the sizes asked;
+    the protocol's last episode is the smoke `train` run's (same config, keys and steps)."""
+    from mjx_mbrl.cli import benchmarks
+    from mjx_mbrl.core.config import preset
+
+    parser = cli.build_parser()
+    for case in benchmarks.CASES:
+        kinds = {a[1] for a in benchmarks.commands(case, False, tmp_path)}
+        for argv in benchmarks.commands(case, False, tmp_path) + benchmarks.commands(case, True, tmp_path):
+            args = parser.parse_args(argv)  # exits (fails the test) on a renamed flag or a bad value
+            assert args.verb == "bench" and args.what in kinds
+            cfg = preset(args.preset).override(args.set)  # every field named exists
+            if cfg.sim.impl == "warp":  # refused where warp-lang is absent (CPU CI); the rest still checked
+                cfg = cfg.override(["sim.impl=jax"])
+            cfg.validate()
+    _, train_rows = smoke_run
+    last = [r for r in train_rows if r["episode"] == train_rows[-1]["episode"]]
+    ran = set()
+    for case in benchmarks.CASES:
+        (argv,) = benchmarks.commands(case, True, tmp_path)
+        if tuple(argv) in ran:
+            continue
+        ran.add(tuple(argv))
+        assert cli.main(["bench", "case", case.name, "--smoke", "--dir", str(tmp_path)]) == 0, case.name
+        rows = [json.loads(l) for l in capsys.readouterr().out.splitlines()]
+        assert rows and {r["bench"] for r in rows} == {argv[1]}, case.name
+        for flag, field in _ASKED.items():
+            if flag in argv:
+                asked = {int(v) for v in argv[argv.index(flag) + 1].split(",")}
+                assert {r[field] for r in rows} == asked, (case.name, flag)
+        if argv[1] == "protocol":
+            assert rows[0]["last_episode"] == {"speed": [r["mean_speed_const"] for r in last],
+                                               "fell": [r["fell"] for r in last]}
+    assert not any(tmp_path.iterdir())  # the scratch folders are removed

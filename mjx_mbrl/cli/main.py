@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mjx_mbrl.cli import reproduce
+from mjx_mbrl.cli import benchmarks, reproduce
 from mjx_mbrl.io.checkpoint import CheckpointError
 from mjx_mbrl.core.config import LOSS_ROLLOUTS, PRESETS, TRAIN_DTYPES, ConfigError
 from mjx_mbrl.run.fields import fields_help
@@ -340,6 +340,7 @@ def _bench_args(sub) -> None:
                      help="compile each phase at its first call, not during exploration")
     bpr.add_argument("--dir", type=Path, default=Path("bench_protocol"),
                      help="scratch folder, removed afterwards (default: ./bench_protocol)")
+    benchmarks.add_args(bsub)
 
 
 
@@ -620,6 +621,8 @@ def _drive(args) -> int:
 
 
 def _bench(args) -> int:
+    if args.what == "case":
+        return benchmarks.run(args, main)
     from mjx_mbrl.cli.bench import bench_step, bench_train, print_table
     from mjx_mbrl.core.config import preset
 
