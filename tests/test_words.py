@@ -12,9 +12,6 @@ SUFFIXES = {".py", ".md", ".sh", ".txt", ".toml", ".cfg", ".json", ".yaml", ".ym
 ALLOWED = [re.compile(r"""scope=["']""" + "sess" + r"""ion["']""")]
 FORBIDDEN = re.compile(r"(?<![a-z])(" + "|".join(["iss" + r"ues?\b", "sess" + r"ions?\b", "vis" + r"it\w*"]) + ")",
                        re.IGNORECASE)
-# Documents and GPU scripts still in the old diary form, until they are generated or replaced.
-PENDING = {"docs/BENCHMARKS.md"} | {
-    f"benchmarks/{p.name}" for p in (ROOT / "benchmarks").glob("gpu_*.sh")}
 
 
 def files(root: Path) -> list[Path]:
@@ -29,13 +26,11 @@ def files(root: Path) -> list[Path]:
     return out
 
 
-def offences(root: Path, pending=frozenset()) -> list[str]:
+def offences(root: Path) -> list[str]:
     """'path:line: text' for every forbidden word in a scanned file's text or in its path."""
     found = []
     for f in files(root):
         rel = f.relative_to(root).as_posix()
-        if rel in pending:
-            continue
         if FORBIDDEN.search(rel):
             found.append(f"{rel}: (file name)")
         for i, line in enumerate(f.read_text(errors="replace").splitlines(), 1):
@@ -47,7 +42,7 @@ def offences(root: Path, pending=frozenset()) -> list[str]:
 
 
 def test_the_tree_names_no_working_history():
-    found = offences(ROOT, PENDING)
+    found = offences(ROOT)
     assert not found, "history words (git keeps history):\n" + "\n".join(found)
 
 

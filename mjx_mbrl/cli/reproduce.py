@@ -1,6 +1,7 @@
 """`mjx-mbrl reproduce NAME|all`: a claim's runs through the existing verbs (each its own host
 loop: progress, one writer per folder, resumable), then DIR/NAME/summary.json, its figure and its
-section of the report; `--report` rebuilds docs/RESULTS.md from the committed summaries."""
+section of the report; `--report` rebuilds docs/RESULTS.md and docs/BENCHMARKS.md from the committed
+summaries."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from mjx_mbrl import experiments
+from mjx_mbrl.cli import benchmarks
 from mjx_mbrl.experiments import report, spec
 
 
@@ -22,7 +24,8 @@ def add_args(sub) -> None:
         "reproduce", help="rerun a claim of the paper and summarise it",
         description="Run a claim's runs (train / sweep / baseline / zero-shot / drive) at a scale, then write "
                     "DIR/NAME/summary.json, its figure and its report section. Claims: "
-                    + ", ".join(experiments.MODULES) + ". --report rebuilds docs/RESULTS.md from docs/results/*/summary.json.")
+                    + ", ".join(experiments.MODULES) + ". --report rebuilds docs/RESULTS.md from docs/results/*/summary.json and docs/BENCHMARKS.md "
+                    "from docs/results/benchmarks/*.json.")
     r.add_argument("name", nargs="?", help="a claim's name, or all")
     r.add_argument("--scale", choices=spec.SCALES, default="laptop",
                    help="smoke (seconds, tests), laptop (a 2-core CPU) or paper (a GPU); default: laptop")
@@ -30,7 +33,7 @@ def add_args(sub) -> None:
     r.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder (default: runs/reproduce)")
     r.add_argument("--resume", action="store_true", help="continue killed runs; finished ones are kept")
     r.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
-    r.add_argument("--report", action="store_true", help="rebuild DOCS/RESULTS.md from the committed summaries")
+    r.add_argument("--report", action="store_true", help="rebuild DOCS/RESULTS.md and DOCS/BENCHMARKS.md from the committed summaries")
     r.add_argument("--docs", type=Path, default=Path("docs"), help="the docs folder for --report (default: docs)")
 
 
@@ -56,6 +59,7 @@ def run(args, entry: Callable[[list[str]], int]) -> int:
     the CLI's own entry point, passed in by the CLI so that this verb does not import its caller."""
     if args.report:
         print(report.write(args.docs))
+        print(benchmarks.write(args.docs))
         return 0
     cs = experiments.claims()
     if args.name is None or (args.name != "all" and args.name not in cs):
