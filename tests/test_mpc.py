@@ -36,7 +36,7 @@ def run(mode, steps=T):
     cfg = MPCConfig(mode=mode, replan_every=K, latency=L)
     s0 = Toy(jnp.zeros(2), jnp.zeros((), jnp.int32))  # at rest: zero actions keep it there
     return jax.jit(lambda k: mpc.episode(
-        cfg, CTRL, toy_step, s0, CTRL.planner.init(jnp.zeros((CEM.horizon, 1)), k), steps, jnp.zeros((L, 1)),
+        mpc.Schedule.of(cfg), CTRL, toy_step, s0, CTRL.planner.init(jnp.zeros((CEM.horizon, 1)), k), steps, jnp.zeros((L, 1)),
         cem.knobs(CEM), mpc.mode_index(mode), record=lambda s, a: s.x))(jax.random.PRNGKey(0))
 
 
@@ -78,7 +78,7 @@ def run_late(delay, catch_up):
     ctrl = CTRL.replace(observe=lambda s: Toy(s.seen[0], s.now.t - d), delay=d)
     s0 = Late(Toy(jnp.zeros(2), jnp.zeros((), jnp.int32)), jnp.zeros((delay + 1, 2)))
     return jax.jit(lambda k: mpc.episode(
-        cfg, ctrl, late_step, s0, CTRL.planner.init(jnp.zeros((CEM.horizon, 1)), k), T, jnp.zeros((d + L, 1)),
+        mpc.Schedule.of(cfg, d), ctrl, late_step, s0, CTRL.planner.init(jnp.zeros((CEM.horizon, 1)), k), T, jnp.zeros((d + L, 1)),
         cem.knobs(CEM), mpc.mode_index("async"), record=lambda s, a: s.now.x))(jax.random.PRNGKey(0))
 
 

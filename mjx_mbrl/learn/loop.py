@@ -87,8 +87,9 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, knobs: Kno
     state0 = robot.reset(k_reset, knobs.use_tg, knobs.sim)
     nominal = tg.nominal_action(cfg.tg)
     ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
-    initial = jnp.tile(nominal, (cfg.mpc.latency + ctrl.delay, 1))  # the first `delay` rows: before the start
-    res = mpc.episode(cfg.mpc, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, knobs.plan, knobs.mode,
+    schedule = mpc.Schedule.of(cfg.mpc, ctrl.delay)
+    initial = jnp.tile(nominal, (len(schedule.seeded()), 1))
+    res = mpc.episode(schedule, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, knobs.plan, knobs.mode,
                       record=_record)
     return assemble_episode(state0, res.actions, *res.record), res
 

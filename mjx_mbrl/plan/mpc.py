@@ -12,11 +12,15 @@ The controller is generic: the environment (true robot, or a toy system) and the
 The mode is a traced value (an index into MPC_MODES), so that a sweep compares modes inside one
 compiled graph: every cycle keeps a queue of L = mpc.latency actions, and the mode selects which
 start state the plan is made from and which actions execute.
+
+The timing is one value, `Schedule`, that this in-graph episode and both host clocks
+(run/realtime.py: a virtual one and the wall clock) read.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import jax
@@ -26,6 +30,58 @@ from flax import struct
 from mjx_mbrl.plan import cem
 from mjx_mbrl.core.config import MPC_MODES, MPCConfig
 from mjx_mbrl.core.rollout import rollout
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The receding-horizon timing (static: it sets shapes). Every K = `replan_every` control steps,
+    at step t, a plan starts from the observation of step t - D (D = `delay`, the observation's
+    lag), caught up through the actions of steps t - D .. t - 1 (`caught_up`) and predicted through
+    the L = `latency` actions queued for t .. t + L - 1 (`queued`); it lands at t + L (`lands`) and
+    sets the actions from there on. Before the first plan lands, steps -D .. L - 1 (`seeded`) hold
+    the nominal action (the first D stand for the actions before the episode's start)."""
+
+    replan_every: int
+    latency: int
+    delay: int = 0
+
+    @classmethod
+    def of(cls, timing: MPCConfig, delay: int = 0) -> "Schedule":
+        return cls(timing.replan_every, timing.latency, delay)
+
+    def with_latency(self, latency: int) -> "Schedule":
+        """The same schedule for a plan made for another latency (the wall clock's measured one)."""
+        return replace(self, latency=latency)
+
+    def replans(self, t: int) -> bool:
+        return t % self.replan_every == 0
+
+    def cycles(self, steps: int) -> int:
+        return math.ceil(steps / self.replan_every)
+
+    def seeded(self) -> range:
+        return range(-self.delay, self.latency)
+
+    def caught_up(self, t: int) -> range:
+        return range(t - self.delay, t)
+
+    def queued(self, t: int) -> range:
+        return range(t, t + self.latency)
+
+    def given(self, t: int) -> range:
+        """The steps whose actions a plan started at t is handed: caught_up(t), then queued(t)."""
+        return range(t - self.delay, t + self.latency)
+
+    def lands(self, t: int) -> int:
+        return t + self.latency
+
+    def execute(self, queue, plan, ideal):
+        """In the graph, one cycle from step t: the K actions it executes (queued(t) from `queue`
+        (L, A), then the plan's from lands(t) on; ideal mode: the plan's from t) and the queue of
+        the next cycle (the plan's entries for queued(t + K))."""
+        K, L = self.replan_every, self.latency
+        executed = jnp.where(ideal, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
+        return executed, plan[K - L: K]  # plan[j] is step lands(t) + j's action
 
 
 @struct.dataclass
@@ -82,33 +138,32 @@ def plan_cycle(planner: cem.CEM, ps: cem.PlannerState, observed, recent, queue, 
     return planner.warm_start(ps, replan_every, plan_knobs.horizon), res.mean
 
 
-def episode(timing: MPCConfig, ctrl: Controller, env_step: Callable, env0, ps0: cem.PlannerState, steps: int,
+def episode(schedule: Schedule, ctrl: Controller, env_step: Callable, env0, ps0: cem.PlannerState, steps: int,
             initial_actions, plan_knobs: cem.Knobs, mode, record: Callable = lambda s, a: None) -> EpisodeResult:
-    """Run `steps` control steps of MPC on the environment.
+    """Run `steps` control steps of MPC on the environment, on `schedule` (its delay is ctrl.delay).
 
-    initial_actions (D + L, A), D = ctrl.delay: the first D stand for the actions before the
-    episode's start (what a delayed observation is caught up through at first), the other L execute
-    while the first plan is computed (ideal mode: never); ps0 is the first plan's start (warm start
-    and key: cycle c plans with fold_in(ps0.key, c)); plan_knobs the CEM knobs; mode an index into
-    MPC_MODES (traced)."""
-    K, L, D = timing.replan_every, timing.latency, ctrl.delay
-    cycles = math.ceil(steps / K)
+    initial_actions (D + L, A): the actions of schedule.seeded() (ideal mode: the L are never
+    executed); ps0 is the first plan's start (warm start and key: cycle c plans with
+    fold_in(ps0.key, c)); plan_knobs the CEM knobs; mode an index into MPC_MODES (traced)."""
+    if schedule.delay != ctrl.delay:
+        raise ValueError(f"the schedule's observation delay ({schedule.delay}) is not the controller's ({ctrl.delay})")
+    K, D = schedule.replan_every, schedule.delay
     planner = ctrl.planner
 
     def cycle(carry, c):
         env, queue, ps, recent = carry
         ps, plan = plan_cycle(planner, ps, ctrl.observe(env), recent, queue, plan_knobs, mode, K)
-        executed = jnp.where(mode == IDEAL, plan[:K], jnp.concatenate([queue, plan[: K - L]], 0))
+        executed, queue = schedule.execute(queue, plan, mode == IDEAL)
 
         def env_record(s, a):
             return record(s, a), planner.reward(ctrl.observe(s), a)
 
         env, (rec, rew) = rollout(env_step, env, executed, env_record)
-        recent = jnp.concatenate([recent, executed], 0)[executed.shape[0]:]
-        return (env, plan[K - L: K], ps, recent), (rec, executed, rew)
+        recent = jnp.concatenate([recent, executed], 0)[executed.shape[0]:]  # caught_up(t + K)
+        return (env, queue, ps, recent), (rec, executed, rew)
 
     initial_actions = jnp.asarray(initial_actions)
-    init = (env0, initial_actions[D: D + L], ps0, initial_actions[:D])
-    _, (rec, acts, rew) = jax.lax.scan(cycle, init, jnp.arange(cycles))
+    init = (env0, initial_actions[D: D + schedule.latency], ps0, initial_actions[:D])
+    _, (rec, acts, rew) = jax.lax.scan(cycle, init, jnp.arange(schedule.cycles(steps)))
     flat = lambda x: x.reshape((-1,) + x.shape[2:])[:steps]
     return EpisodeResult(record=jax.tree.map(flat, rec), actions=flat(acts), rewards=flat(rew))

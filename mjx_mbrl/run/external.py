@@ -71,9 +71,8 @@ def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episod
     k_reset, k_plan = jax.random.split(key)
     planner.restart(k_plan)
     rec = _Recorder(env)
-    log = realtime.run_virtual(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps,
-                               cfg.state_frames, seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)),
-                               delay=cfg.model.obs_delay)
+    log = realtime.run_virtual(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames,
+                               seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)))
     fell = len(log.actions) < cfg.episode_steps
     return episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true, fell)
 
@@ -220,8 +219,7 @@ def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
     run = realtime.run_realtime if on_wall_clock else realtime.run_virtual
     kw = {"dt": cfg.robot.control_dt} if on_wall_clock else {}
     t0 = time.perf_counter()
-    log = run(rec, planner, cfg.mpc.replan_every, cfg.mpc.latency, cfg.episode_steps, cfg.state_frames,
-              seed=seed, delay=cfg.model.obs_delay, **kw)
+    log = run(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames, seed=seed, **kw)
     wall = time.perf_counter() - t0
     ep = episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true,
                           len(log.actions) < cfg.episode_steps)
