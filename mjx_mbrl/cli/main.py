@@ -437,7 +437,7 @@ def main(argv: list[str] | None = None, on_saved=None) -> int:
         if args.verb == "bench":
             return _bench(args)
         if args.verb == "reproduce":
-            return reproduce.run(args, main)
+            return reproduce.run(args, main, build_parser())
         if args.verb == "drive":
             return _drive(args)
     except ConfigError as e:

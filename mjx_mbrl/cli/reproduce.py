@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from mjx_mbrl import experiments
-from mjx_mbrl.cli import benchmarks
+from mjx_mbrl.cli import benchmarks, clidoc
 from mjx_mbrl.experiments import report, spec
 
 
@@ -25,7 +25,7 @@ def add_args(sub) -> None:
         description="Run a claim's runs (train / sweep / baseline / zero-shot / drive) at a scale, then write "
                     "DIR/NAME/summary.json, its figure and its report section. Claims: "
                     + ", ".join(experiments.MODULES) + ". --report rebuilds docs/RESULTS.md from docs/results/*/summary.json and docs/BENCHMARKS.md "
-                    "from docs/results/benchmarks/*.json.")
+                    "from docs/results/benchmarks/*.json, docs/CLI.md from this parser and README.md's table of claims.")
     r.add_argument("name", nargs="?", help="a claim's name, or all")
     r.add_argument("--scale", choices=spec.SCALES, default="laptop",
                    help="smoke (seconds, tests), laptop (a 2-core CPU) or paper (a GPU); default: laptop")
@@ -33,7 +33,7 @@ def add_args(sub) -> None:
     r.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder (default: runs/reproduce)")
     r.add_argument("--resume", action="store_true", help="continue killed runs; finished ones are kept")
     r.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
-    r.add_argument("--report", action="store_true", help="rebuild DOCS/RESULTS.md and DOCS/BENCHMARKS.md from the committed summaries")
+    r.add_argument("--report", action="store_true", help="rebuild DOCS/RESULTS.md, DOCS/BENCHMARKS.md, DOCS/CLI.md and the README's claims table")
     r.add_argument("--docs", type=Path, default=Path("docs"), help="the docs folder for --report (default: docs)")
 
 
@@ -54,12 +54,18 @@ def commands(claim: spec.Claim, scale: str, out: Path, seeds: int | None, resume
     return [(r, r.argv(out, k, resume and (out / r.folder).exists())) for r in claim.runs[scale]]
 
 
-def run(args, entry: Callable[[list[str]], int]) -> int:
-    """`entry` runs one command line (argv without the program name) and returns its exit status:
-    the CLI's own entry point, passed in by the CLI so that this verb does not import its caller."""
+def run(args, entry: Callable[[list[str]], int], parser=None) -> int:
+    """`entry` runs one command line (argv without the program name) and returns its exit status,
+    `parser` is the CLI's argument parser (for docs/CLI.md): both the CLI's own, passed in by the CLI
+    so that this verb does not import its caller."""
     if args.report:
         print(report.write(args.docs))
         print(benchmarks.write(args.docs))
+        if parser is not None:
+            print(clidoc.write(args.docs, parser))
+        readme = Path(args.docs).resolve().parent / "README.md"
+        if readme.exists() and report.README_BEGIN in readme.read_text():
+            print(report.update_readme(readme, args.docs))
         return 0
     cs = experiments.claims()
     if args.name is None or (args.name != "all" and args.name not in cs):
