@@ -265,8 +265,8 @@ def in_graph_episode(cfg, model, params, k_reset, k_plan):
         s0 = r.robot.reset(k_reset, knobs.use_tg, knobs.sim)
         res = mpc.episode(schedule, ctrl, r.robot.step, s0, ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan),
                           cfg.episode_steps, jnp.tile(nominal, (len(schedule.seeded()), 1)), knobs.plan, mpc.ASYNC,
-                          record=lambda s, a: s.obs)
-        return res.actions, jnp.concatenate([s0.obs[None], res.record])
+                          record=loop.frame)
+        return res.actions, jnp.concatenate([s0.obs[None], res.record.obs])
 
     return jax.tree.map(np.asarray, jax.jit(episode)(k_reset, k_plan))
 
@@ -338,7 +338,7 @@ def test_virtual_clock_on_the_mjx_robot_is_mpc_episode_over_its_first_replan_int
     knobs = loop.knobs(c)
     robot = runner.Runner.cached(c, 1).robot
     eps, _ = jax.jit(lambda k: loop.model_episodes(robot, model, c, params, k[None], knobs))(key)
-    k_reset, k_plan = jax.random.split(key)  # as loop.mpc_episode splits it
+    k_reset, k_plan = loop.mpc_keys(key)
     planner = realtime.Planner(c, model, params, key=k_plan)
     log = realtime.run_virtual(MjxMinitaur(c), planner, planner.schedule, steps, c.state_frames,
                                options={"key": k_reset})

@@ -170,12 +170,11 @@ def policy_episode(env, policy, key) -> loop.Episode:
         return env.step(carry[0], u), env.robot_action(u)
 
     def record(carry, k):
-        rs = carry[0].pipeline_state
-        return rs.obs, rs.true_obs, rs.data.qpos, rs.done, rs.data.ctrl, carry[1]
+        return loop.frame(carry[0].pipeline_state), carry[1]
 
     carry0 = (s0, jnp.zeros(12, jnp.float32))
-    *rec, actions = rollout(step, carry0, jax.random.split(k_act, env.episode_steps), record)[1]
-    return loop.assemble_episode(s0.pipeline_state, actions, *rec)
+    steps, actions = rollout(step, carry0, jax.random.split(k_act, env.episode_steps), record)[1]
+    return loop.assemble_episode(loop.frame(s0.pipeline_state), steps, actions)
 
 
 def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:

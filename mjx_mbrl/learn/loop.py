@@ -55,43 +55,68 @@ def exploration_actions(key, cfg: Config, steps: int, use_tg):
     return jnp.clip(tg.nominal_action(cfg.tg) + std * noise, *tg.bounds(cfg.robot, cfg.tg, use_tg))
 
 
-def assemble_episode(state0, actions, obs, true_obs, qpos, done, command) -> Episode:
-    """Assemble an Episode from per-step records; frozen steps after a fall are kept but
-    excluded from `length`."""
+@struct.dataclass
+class Frame:
+    """What an episode keeps of one state: the reset's, or each step's (`frame`); a host robot
+    fills the same fields."""
+
+    obs: jax.Array  # (18,) as the controller saw it
+    true_obs: jax.Array  # (18,)
+    qpos: jax.Array  # (nq,)
+    done: jax.Array  # () bool: fallen
+    command: jax.Array  # (8,) the motor angles commanded
+
+
+def frame(s, a=None) -> Frame:
+    """A robot state's Frame (a rollout's record)."""
+    return Frame(s.obs, s.true_obs, s.data.qpos, s.done, s.data.ctrl)
+
+
+def assemble_episode(first: Frame, steps: Frame, actions) -> Episode:
+    """An Episode from the reset's frame and the per-step frames (T, ...) of `actions` (T, 12);
+    steps after a fall (frozen on MJX, repeats on a host robot) are kept but excluded from
+    `length`. The one assembly for MJX, host robots and the baselines' policies."""
+    done = steps.done
     length = jnp.where(jnp.any(done), jnp.argmax(done) + 1, actions.shape[0])
-    return Episode(obs=jnp.concatenate([state0.obs[None], obs]),
-                   true_obs=jnp.concatenate([state0.true_obs[None], true_obs]), actions=actions, length=length,
-                   fell=jnp.any(done), qpos=jnp.concatenate([state0.data.qpos[None], qpos]), command=command)
-
-
-def _record(s, a):
-    return s.obs, s.true_obs, s.data.qpos, s.done, s.data.ctrl
+    return Episode(obs=jnp.concatenate([first.obs[None], steps.obs]),
+                   true_obs=jnp.concatenate([first.true_obs[None], steps.true_obs]), actions=actions, length=length,
+                   fell=jnp.any(done), qpos=jnp.concatenate([first.qpos[None], steps.qpos]), command=steps.command)
 
 
 def run_episode(robot: Robot, state0, actions) -> Episode:
     """Execute recorded actions (T, 12) from a reset state."""
-    _, rec = rollout(robot.step, state0, actions, _record)
-    return assemble_episode(state0, actions, *rec)
+    _, steps = rollout(robot.step, state0, actions, frame)
+    return assemble_episode(frame(state0), steps, actions)
+
+
+def explore_start(cfg: Config, key, use_tg):
+    """An exploration episode's reset key and actions (T, 12), on MJX and on a host robot alike."""
+    k_reset, k_act = jax.random.split(key)
+    return k_reset, exploration_actions(k_act, cfg, cfg.episode_steps, use_tg)
+
+
+def mpc_keys(key):
+    """An MPC episode's (reset key, planner key), on MJX and on a host robot alike."""
+    return jax.random.split(key)
 
 
 def explore_episode(robot: Robot, cfg: Config, key, knobs: Knobs) -> Episode:
-    k_reset, k_act = jax.random.split(key)
-    return run_episode(robot, robot.reset(k_reset, knobs.use_tg, knobs.sim),
-                       exploration_actions(k_act, cfg, cfg.episode_steps, knobs.use_tg))
+    k_reset, actions = explore_start(cfg, key, knobs.use_tg)
+    return run_episode(robot, robot.reset(k_reset, knobs.use_tg, knobs.sim), actions)
 
 
 def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, knobs: Knobs):
     """One episode under MPC from a reset state. The TG's nominal action runs while the first plan
     is computed and seeds the first warm start. Returns (Episode, mpc.EpisodeResult)."""
-    k_reset, k_plan = jax.random.split(key)
+    k_reset, k_plan = mpc_keys(key)
     state0 = robot.reset(k_reset, knobs.use_tg, knobs.sim)
     nominal = tg.nominal_action(cfg.tg)
     ps0 = ctrl.planner.init(jnp.tile(nominal, (cfg.cem.horizon, 1)), k_plan)
     schedule = mpc.Schedule.of(cfg.mpc, ctrl.delay)
     initial = jnp.tile(nominal, (len(schedule.seeded()), 1))
     res = mpc.episode(schedule, ctrl, robot.step, state0, ps0, cfg.episode_steps, initial, knobs.plan, knobs.mode,
-                      record=_record)
-    return assemble_episode(state0, res.actions, *res.record), res
+                      record=frame)
+    return assemble_episode(frame(state0), res.record, res.actions), res
 
 
 # -- the learning loop: pure per-phase functions of a per-seed RunState --------------------------------

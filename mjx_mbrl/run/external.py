@@ -1,8 +1,9 @@
 """Learning on an external robot: the paper's protocol with the robot outside the JAX
 graph, stepped from Python through gymnasium's interface (hostenv.py): PyBullet's Minitaur, or a
 real one. The pure pieces are the in-graph learner's own: loop.exploration_actions, loop's buffer
-update and train_phase, loop.episode_metrics; MPC episodes run through realtime.run_virtual (exact
-latency) with the same planner. One run (one seed); a checkpoint after every phase.
+update and train_phase, loop.episode_metrics, the episode definitions (loop.explore_start,
+loop.mpc_keys) and their assembly (loop.assemble_episode); MPC episodes run through
+realtime.run_virtual (exact latency) with the same planner. One run (one seed); a checkpoint after every phase.
 """
 
 from __future__ import annotations
@@ -25,29 +26,41 @@ from mjx_mbrl.core import streams
 from mjx_mbrl.core.config import Config, ConfigError
 
 
-def episode_from_log(cfg: Config, first_obs, first_true, actions, obs, true_obs, fell: bool) -> loop.Episode:
-    """A host episode as loop.Episode (steps after a fall repeat the last, outside `length`)."""
+def _frames(obs, true_obs, done=False) -> loop.Frame:
+    """A host robot's frames (..., 18): no joint positions or motor commands kept."""
+    lead = np.shape(obs)[:-1]
+    return loop.Frame(obs=np.asarray(obs, np.float32), true_obs=np.asarray(true_obs, np.float32),
+                      qpos=np.zeros(lead + (1,), np.float32), done=np.broadcast_to(np.asarray(done), lead),
+                      command=np.zeros(lead + (8,), np.float32))
+
+
+def episode_from_log(cfg: Config, first, actions, obs, true_obs, fell: bool) -> loop.Episode:
+    """A host episode (first: the reset's (obs, true_obs); per step the action and the observations
+    after it, n <= T steps) through loop.assemble_episode: the steps after a fall repeat the last."""
     T, n = cfg.episode_steps, len(actions)
-    pad = lambda rows, first: np.concatenate([[first], rows, np.repeat(rows[-1:], T - n, 0)]).astype(np.float32)
-    acts = np.concatenate([actions, np.repeat(actions[-1:], T - n, 0)]).astype(np.float32)
-    return loop.Episode(obs=pad(np.asarray(obs), first_obs), true_obs=pad(np.asarray(true_obs), first_true),
-                        actions=acts, length=np.int32(n), fell=np.bool_(fell),
-                        qpos=np.zeros((T + 1, 1), np.float32), command=np.zeros((T, 8), np.float32))
+    pad = lambda rows: np.concatenate([rows, np.repeat(rows[-1:], T - n, 0)])
+    done = np.arange(T) >= n - 1 if fell else np.zeros(T, bool)
+    steps = _frames(pad(np.asarray(obs)), pad(np.asarray(true_obs)), done)
+    return loop.assemble_episode(_frames(*first), steps, pad(np.asarray(actions, np.float32)))
 
 
 def explore_episode(env, cfg: Config, key, use_tg: bool) -> loop.Episode:
-    k_reset, k_act = jax.random.split(key)
-    actions = np.asarray(loop.exploration_actions(k_act, cfg, cfg.episode_steps, use_tg))
-    obs0, info0 = env.reset(seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)))
+    k_reset, actions = loop.explore_start(cfg, key, use_tg)
+    obs0, info0 = env.reset(seed=_seed(k_reset))
     seen, true = [], []
     fell = False
-    for a in actions:
+    for a in np.asarray(actions):
         o, _, fell, trunc, info = env.step(a)
         seen.append(o)
         true.append(info["true_obs"])
         if fell or trunc:
             break
-    return episode_from_log(cfg, obs0, info0["true_obs"], actions[: len(seen)], seen, true, fell)
+    return episode_from_log(cfg, (obs0, info0["true_obs"]), actions[: len(seen)], seen, true, fell)
+
+
+def _seed(k_reset) -> int:
+    """A host robot's reset seed from an episode's reset key."""
+    return int(jax.random.randint(k_reset, (), 0, 2**31 - 1))
 
 
 class _Recorder:
@@ -66,15 +79,18 @@ class _Recorder:
         self.true.append(out[4]["true_obs"])
         return out
 
+    def episode(self, cfg: Config, log: realtime.Log) -> loop.Episode:
+        """The episode `log` recorded (it fell if it ended early)."""
+        fell = len(log.actions) < cfg.episode_steps
+        return episode_from_log(cfg, self.first, np.asarray(log.actions), log.obs, self.true, fell)
+
 
 def mpc_episode(env, planner: realtime.Planner, cfg: Config, key) -> loop.Episode:
-    k_reset, k_plan = jax.random.split(key)
+    k_reset, k_plan = loop.mpc_keys(key)
     planner.restart(k_plan)
     rec = _Recorder(env)
-    log = realtime.run_virtual(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames,
-                               seed=int(jax.random.randint(k_reset, (), 0, 2**31 - 1)))
-    fell = len(log.actions) < cfg.episode_steps
-    return episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true, fell)
+    log = realtime.run_virtual(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames, seed=_seed(k_reset))
+    return rec.episode(cfg, log)
 
 
 @dataclass(frozen=True)
@@ -221,9 +237,7 @@ def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     log = run(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames, seed=seed, **kw)
     wall = time.perf_counter() - t0
-    ep = episode_from_log(cfg, rec.first[0], rec.first[1], np.asarray(log.actions), log.obs, rec.true,
-                          len(log.actions) < cfg.episode_steps)
-    m = jax.tree.map(float, loop.episode_metrics(cfg, jax.tree.map(jnp.asarray, ep)))
+    m = jax.tree.map(float, loop.episode_metrics(cfg, rec.episode(cfg, log)))
     return {"clock": "wall" if on_wall_clock else "virtual", "wall_s": round(wall, 2),
             "return": round(m["return"], 4), "mean_speed_const": round(m["mean_speed_const"], 4),
             "fell": bool(m["fell"]), "latency_steps_used": sorted(set(log.plan_latency_steps)), **log.summary()}
