@@ -98,7 +98,7 @@ class _Counting(host.Job):
 
     def __init__(self, cfg, n, ckpt, fail=None):
         self.cfg, self.steps, self.ckpt, self.fail, self.seen = cfg, [f"s{i}" for i in range(n)], ckpt, fail, []
-        self.files, self.files_seen, self.file_s = [], [], 0.0  # step i's file: file{i} holding its total
+        self.files_seen, self.file_s = [], 0.0  # step i's file: file{i} holding its total
 
     def init(self):
         return {"n": jnp.zeros(3)}
@@ -114,8 +114,8 @@ class _Counting(host.Job):
         if i == self.fail:
             raise RuntimeError("step failed")
         n = state["n"] + (i + 1)
-        self.files = [lambda: (time.sleep(self.file_s), (self.ckpt.parent / f"file{i}").write_text(str(float(n[0]))))]
-        return {"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], ""
+        write = lambda: (time.sleep(self.file_s), (self.ckpt.parent / f"file{i}").write_text(str(float(n[0]))))
+        return host.StepResult({"n": n}, [{"seed": 0, "episode": i, "total": float(n[0])}], "", (write,))
 
 
 def test_checkpoints_are_written_while_the_next_step_runs(tmp_path, monkeypatch):

@@ -1,12 +1,16 @@
 """The one host loop. Every long run (`train` on MJX or a host robot, both sweep kinds' evaluation
-and learning, `baseline`, `bench protocol`) is a `Job`: a list of named steps over a state. This
-loop alone holds the run folder's lock, checks and performs resume, drives the progress bar, saves
-a checkpoint and the step's files after every step (in the background while the next step runs),
-writes metrics.jsonl (and TensorBoard scalars) and calls `on_saved` once that checkpoint is complete.
+and learning, `baseline`, `bench protocol`) is a `Job`: a list of named steps over a state. The
+loop checks and performs resume, drives the progress bar, saves a checkpoint and the files the
+step returned after every step (in the background while the next step runs), writes
+metrics.jsonl (and TensorBoard scalars) and calls `on_saved` once that checkpoint is complete.
+
+`claim` is the one place that takes a run folder's lock (and refuses a folder that holds another
+run): `run` holds the job's folder through it for the whole job; a learning sweep (sweep.learning)
+holds its folder through it while each group runs as a job in a folder of its own, and zero-shot
+(zeroshot.zero_shot), which runs no job, holds its folder through it too.
 
 A step is a deterministic function of the checkpointed state, so a run killed at any point and
-resumed from its newest intact checkpoint writes the same rows as one never killed.
-"""
+resumed from its newest intact checkpoint writes the same rows as one never killed."""
 
 from __future__ import annotations
 
@@ -17,7 +21,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import jax
 
@@ -45,6 +49,18 @@ class Options:
         return dataclasses.replace(self, out=Path(out))
 
 
+class StepResult(NamedTuple):
+    """What a job's step returns. `files`: the calls that write its files besides its rows (a
+    rollout archive); the loop makes them just before that step's checkpoint (both in the
+    background while the next step runs), so a step whose checkpoint is complete has its files. A
+    plain (state, rows, note) is a StepResult without files."""
+
+    state: Any
+    rows: list[dict]
+    note: str = ""
+    files: tuple[Callable[[], None], ...] = ()
+
+
 class Job:
     """What the loop runs. Subclasses set the attributes and implement `init`, `template` and `step`."""
 
@@ -57,10 +73,7 @@ class Job:
     unit: str = "phase"
     x_axis: str = "env_steps"  # the row field TensorBoard steps along (rows without it: their index)
     sliced: tuple[str, ...] = ()  # stored arrays saved slice by slice along axis 1 (checkpoint.save)
-    # a step sets `files` to the calls that write its files besides its rows (a rollout archive): the
-    # loop takes them and makes them just before that step's checkpoint (both in the background while
-    # the next step runs), so a step whose checkpoint is complete has its files
-    files: list[Callable[[], None]] = []
+    batch_layout: dict | None = None  # how the batch is stored over processes (devices.Batch.meta), for restore
 
     def init(self) -> Any:
         """The state before the first step."""
@@ -70,9 +83,10 @@ class Job:
         """The abstract checkpointed tree after `done` steps (what `stored` gives then)."""
         raise NotImplementedError
 
-    def step(self, i: int, state, emit: Callable) -> tuple[Any, list[dict], str]:
-        """Run step i: (new state, its metrics rows, a progress note). emit(rows, note) hands rows
-        over before the step ends (a long step's evaluations); they are then not returned again."""
+    def step(self, i: int, state, emit: Callable) -> StepResult:
+        """Run step i: StepResult(new state, its metrics rows, a progress note, the files it writes).
+        emit(rows, note) hands rows over before the step ends (a long step's evaluations); they are
+        then not returned again."""
         raise NotImplementedError
 
     def describe(self, i: int, state) -> str:
@@ -89,19 +103,6 @@ class Job:
     def prepare(self, state, opts: Options) -> None:
         """Before the first step to run (fresh or resumed): compiles started ahead, the folder its
         steps write their own files into (opts.out)."""
-
-    def need(self) -> dict[str, int] | None:
-        """The device bytes its batch needs by part (devices.run_bytes), checked before anything
-        compiles; None: not estimated."""
-        return devices.run_bytes(self.cfg, len(self.labels)) if self.kind == "model" else None
-
-    def batch_meta(self) -> dict | None:
-        """How the batch is stored over processes (devices.Batch.meta), for restore."""
-        return None
-
-    def extra(self, state) -> dict:
-        """The job's own counters, kept in the checkpoint's meta."""
-        return {}
 
     def resumes(self, meta: RunMeta) -> bool:
         """Whether a checkpoint of these runs (besides the config) is this job's to continue."""
@@ -177,19 +178,17 @@ def claim(out, kind: str, resume: bool = False, resumable: bool = True):
 
 def run(job: Job, opts: Options) -> Result:
     """Every step of `job` not done yet, with a checkpoint in opts.out/checkpoints after each."""
-    need = job.need()
-    if need is not None:
-        devices.check_fits(need)
+    if job.kind == "model":  # the device bytes its batch needs, checked before anything compiles
+        devices.check_fits(devices.run_bytes(job.cfg, len(job.labels)))
     with claim(opts.out, job.kind, opts.resume):
         res = _run(job, opts)
         res.output = job.finish(res, opts)
         return res
 
 
-def _meta(job: Job, done: int, rows: list[dict], state, batch: dict | None) -> RunMeta:
+def _meta(job: Job, done: int, rows: list[dict]) -> RunMeta:
     return RunMeta(kind=job.kind, done=done, steps=list(job.steps), rows=rows, runs=len(job.labels),
-                   labels=job.labels, ident=job.ident, robot=job.robot, batch=batch,
-                   extra=job.extra(state))
+                   labels=job.labels, ident=job.ident, robot=job.robot, batch=job.batch_layout)
 
 
 def _run(job: Job, opts: Options) -> Result:
@@ -248,13 +247,12 @@ def _run(job: Job, opts: Options) -> Result:
         for i in range(start, len(job.steps)):
             bar.set_description(job.describe(i, state))
             t0 = time.perf_counter()
-            state, new, note = job.step(i, state, emit)
+            state, new, note, files = StepResult(*job.step(i, state, emit))
             jax.block_until_ready(state)
             t1 = time.perf_counter()
             committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
-            meta = _meta(job, i + 1, rows, state, job.batch_meta())
-            files, job.files = job.files, []
+            meta = _meta(job, i + 1, rows)
             saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced, files)
             pending = (i + 1, new)
             if not saver.background:

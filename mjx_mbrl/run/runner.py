@@ -101,6 +101,7 @@ class LearnJob(host.Job):
         self.steps = loop.phases(cfg)
         self.ident = {"keys": np.asarray(keys).tolist()}  # the runs' keys: another --seed gives other keys
         self.runner = Runner.cached(cfg, len(labels))
+        self.batch_layout = self.runner.batch.meta()["batch"]
         self.figures = False  # at the end: learning curve, Fig. 4b/4c plots and the video (train)
 
     def init(self):
@@ -111,9 +112,6 @@ class LearnJob(host.Job):
 
     def stored(self, rs):
         return self.runner.batch.stored(rs)
-
-    def batch_meta(self) -> dict:
-        return self.runner.batch.meta()["batch"]
 
     def prepare(self, rs, opts: host.Options) -> None:
         self.out = Path(opts.out)  # where the steps' rollout archives go
@@ -133,10 +131,9 @@ class LearnJob(host.Job):
         before = np.asarray(rs.env_steps) - np.asarray(eps.length).sum(1)
         new_rows = results.episode_rows(runner.metrics(eps), eps.length, first, before, kind, self.labels)
         newest = [r for r in new_rows if r["episode"] == new_rows[-1]["episode"]]
-        self.files = [functools.partial(results.save_rollout, self.out, eps, first, self.cfg.robot)]
         note = (f"returns={[r['return'] for r in newest]} "
                 f"speed(m/s)={[round(r['mean_speed_const'], 2) for r in newest]}")
-        return rs, new_rows, note
+        return host.StepResult(rs, new_rows, note, (functools.partial(results.save_rollout, self.out, eps, first, self.cfg.robot),))
 
 
     def finish(self, res: host.Result, opts: host.Options) -> None:

@@ -311,10 +311,11 @@ class PlannerJob(host.Job):
         wall = float(state["wall_s"]) + time.perf_counter() - t0
         rows = results.episode_rows(m, np.asarray(eps.length)[:, None], e, np.zeros(len(labels), int), "planner",
                                     labels)
+        files = ()
         if e == 0:  # runs in order (setting, seed) of the group's settings
-            self.files = [functools.partial(results.save_rollout, self.out, jax.tree.map(lambda x: x[:, None], eps), 0,
-                                            self.groups[g][0].robot, f"rollout_group{g}.npz")]
-        return {"wall_s": np.float32(wall)}, rows, ""
+            files = (functools.partial(results.save_rollout, self.out, jax.tree.map(lambda x: x[:, None], eps), 0,
+                                       self.groups[g][0].robot, f"rollout_group{g}.npz"),)
+        return host.StepResult({"wall_s": np.float32(wall)}, rows, "", files)
 
     def finish(self, res: host.Result, opts: host.Options) -> dict:
         grid, out = self.grid, self.out
