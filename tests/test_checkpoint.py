@@ -13,7 +13,7 @@ import pytest
 
 from mjx_mbrl.model import buffer as B
 from mjx_mbrl.io import checkpoint as C
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network
 from mjx_mbrl.run import runner
 from mjx_mbrl.core.config import ModelConfig
 
@@ -27,15 +27,15 @@ def test_round_trip_in_a_fresh_process(smoke_run, tmp_path):
     cfg, rs, meta = runner.load_run(out)
     h, a, _, _ = B.transitions(jax.tree.map(lambda x: x[1], rs.buffer), cfg.robot.history, jnp.ones(cfg.buffer.capacity, bool))
     params = jax.tree.map(lambda x: x[1], rs.train.best)
-    pred = np.asarray(D.build(cfg).delta(params, h[0], a[0]))
+    pred = np.asarray(network.build(cfg).delta(params, h[0], a[0]))
     np.save(tmp_path / "hist.npy", np.asarray(h[0]))
     np.save(tmp_path / "action.npy", np.asarray(a[0]))
     script = f"""
 import jax, numpy as np
-from mjx_mbrl.model import dynamics
+from mjx_mbrl.model import network
 from mjx_mbrl.run import runner
 cfg, state, meta = runner.load_run({str(out)!r})
-model = dynamics.build(cfg)
+model = network.build(cfg)
 params = jax.tree.map(lambda x: x[1], state.train.best)   # seed 1: weights + normaliser
 history, action = np.load({str(tmp_path / 'hist.npy')!r}), np.load({str(tmp_path / 'action.npy')!r})
 np.save({str(tmp_path / 'pred.npy')!r}, np.asarray(model.delta(params, history, action)))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mjx_mbrl.model import buffer as B
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import losses, network, training
 from mjx_mbrl.core.config import Config, ModelConfig
 
 # -- an independent float64 NumPy version of the Minitaur model and Eq. 2 -----------------------
@@ -75,8 +75,8 @@ def random_data(rng, batch, n):
 @pytest.fixture(scope="module")
 def minitaur_model():
     cfg = Config.smoke()
-    spec = D.MinitaurSpec.from_config(cfg)
-    return D.Dynamics(spec, hidden=(16, 8))
+    spec = network.MinitaurSpec.from_config(cfg)
+    return network.Dynamics(spec, hidden=(16, 8))
 
 
 @pytest.mark.parametrize("n", [1, 3, 20])
@@ -86,21 +86,21 @@ def test_multi_step_loss_matches_float64_numpy(minitaur_model, n):
     hist0, actions, traj = random_data(rng, 3, n)
     mp = model.init(jax.random.PRNGKey(n))
     dx, dy = model.in_dim, model.spec.delta_dim
-    norm = D.Normalizer(jnp.asarray(rng.normal(size=dx) * 0.1), jnp.asarray(rng.uniform(0.5, 2, dx)),
+    norm = network.Normalizer(jnp.asarray(rng.normal(size=dx) * 0.1), jnp.asarray(rng.uniform(0.5, 2, dx)),
                         jnp.asarray(rng.normal(size=dy) * 0.01), jnp.asarray(rng.uniform(0.01, 0.1, dy)))
     mp = mp.replace(norm=norm)
     want = np_multi_step(mp.net, norm, hist0, actions, traj, model.spec)
     with jax.enable_x64(True):
         mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
-        got = D.multi_step_loss(model, mp64, jnp.asarray(hist0), jnp.asarray(actions), jnp.asarray(traj))
+        got = losses.multi_step_loss(model, mp64, jnp.asarray(hist0), jnp.asarray(actions), jnp.asarray(traj))
         assert got.dtype == jnp.float64
         np.testing.assert_allclose(float(got), want, rtol=1e-10)
         if n == 1:  # Eq. 2 with n = 1 is Eq. 1
-            single = D.single_step_loss(model, mp64, jnp.asarray(hist0), jnp.asarray(actions[:, 0]),
+            single = losses.single_step_loss(model, mp64, jnp.asarray(hist0), jnp.asarray(actions[:, 0]),
                                         jnp.asarray(traj[:, 1]))
             np.testing.assert_allclose(float(single), float(got), rtol=1e-12)
     # and in float32 the same to float32 precision
-    got32 = D.multi_step_loss(model, mp, jnp.asarray(hist0, jnp.float32), jnp.asarray(actions, jnp.float32),
+    got32 = losses.multi_step_loss(model, mp, jnp.asarray(hist0, jnp.float32), jnp.asarray(actions, jnp.float32),
                               jnp.asarray(traj, jnp.float32))
     np.testing.assert_allclose(float(got32), want, rtol=2e-3)
 
@@ -117,19 +117,19 @@ def test_unrolled_and_bfloat16_losses_against_float64(minitaur_model):
     want = np_multi_step(mp.net, mp.norm, hist0, actions, traj, model.spec)
     with jax.enable_x64(True):
         mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
-        got = D.multi_step_loss(model, mp64, *(jnp.asarray(x) for x in (hist0, actions, traj)), unroll=4)
+        got = losses.multi_step_loss(model, mp64, *(jnp.asarray(x) for x in (hist0, actions, traj)), unroll=4)
         np.testing.assert_allclose(float(got), want, rtol=1e-10)
     data = [jnp.asarray(x, jnp.float32) for x in (hist0, actions, traj)]
-    err32 = abs(float(D.multi_step_loss(model, mp, *data)) - want)
-    err16 = abs(float(D.multi_step_loss(dataclasses.replace(model, dtype="bfloat16"), mp, *data)) - want)
+    err32 = abs(float(losses.multi_step_loss(model, mp, *data)) - want)
+    err16 = abs(float(losses.multi_step_loss(dataclasses.replace(model, dtype="bfloat16"), mp, *data)) - want)
     assert err32 < err16 < 4 * 2.0**-8 * want
     buf = linear_buffer(rng, 6, 40)
-    plain = D.Dynamics(D.PlainSpec(obs_dim=4, act_dim=2), hidden=(8,))
+    plain = network.Dynamics(network.PlainSpec(obs_dim=4, act_dim=2), hidden=(8,))
     for dtype in ("float32", "bfloat16"):
         mcfg = ModelConfig(hidden=(8,), multi_step=3, batch_size=8, epochs=1, steps_per_epoch=2, val_windows=8,
                            train_dtype=dtype)
-        state = D.init_train_state(plain, mcfg, jax.random.PRNGKey(0))
-        jaxpr = str(jax.make_jaxpr(lambda s: D.train(plain, mcfg, s, buf, jax.random.PRNGKey(1), 3))(state))
+        state = training.init_train_state(plain, mcfg, jax.random.PRNGKey(0))
+        jaxpr = str(jax.make_jaxpr(lambda s: training.train(plain, mcfg, s, buf, jax.random.PRNGKey(1), 3))(state))
         assert ("bf16" in jaxpr) == (dtype == "bfloat16")
 
 
@@ -141,19 +141,19 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
     from mjx_mbrl.model import carried as carried_rollout
 
     cfg = Config.smoke()
-    model = D.Dynamics(D.MinitaurSpec.from_config(cfg), hidden=(16,))
+    model = network.Dynamics(network.MinitaurSpec.from_config(cfg), hidden=(16,))
     rng = np.random.default_rng(3)
     hist0, actions, traj = random_data(rng, 3, 6)
     mp = model.init(jax.random.PRNGKey(3))
     dx, dy = model.in_dim, model.spec.delta_dim
-    mp = mp.replace(norm=D.Normalizer(jnp.asarray(rng.normal(size=dx) * 0.1), jnp.asarray(rng.uniform(0.5, 2, dx)),
+    mp = mp.replace(norm=network.Normalizer(jnp.asarray(rng.normal(size=dx) * 0.1), jnp.asarray(rng.uniform(0.5, 2, dx)),
                                       jnp.asarray(rng.normal(size=dy) * 0.01), jnp.asarray(rng.uniform(0.01, 0.1, dy))))
     want = np_multi_step(mp.net, mp.norm, hist0, actions, traj, model.spec)
     want4 = np_multi_step(mp.net, mp.norm, hist0, actions[:, :4], traj[:, :5], model.spec)
     with jax.enable_x64(True):
         mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
         data = [jnp.asarray(x) for x in (hist0, actions, traj)]
-        loss = lambda net, carried, steps=None: D.multi_step_loss(model, mp64.replace(net=net), *data, steps=steps,
+        loss = lambda net, carried, steps=None: losses.multi_step_loss(model, mp64.replace(net=net), *data, steps=steps,
                                                                   carried=carried)
         np.testing.assert_allclose(float(loss(mp64.net, True)), want, rtol=1e-9)  # the folded normaliser rounds apart
         np.testing.assert_allclose(float(loss(mp64.net, True, 4)), want4, rtol=1e-9)
@@ -172,9 +172,9 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
     for how in ("step", "carried"):
         mcfg = ModelConfig(hidden=(16,), multi_step=4, batch_size=16, epochs=2, steps_per_epoch=5, val_windows=16,
                            loss_rollout=how)
-        state = D.init_train_state(model, mcfg, jax.random.PRNGKey(0))
+        state = training.init_train_state(model, mcfg, jax.random.PRNGKey(0))
         calls.clear()
-        ends[how] = D.train(model, mcfg, state, buf, jax.random.PRNGKey(1), 4)[0].params.net
+        ends[how] = training.train(model, mcfg, state, buf, jax.random.PRNGKey(1), 4)[0].params.net
         assert bool(calls) == (how == "carried")
     for a, b in zip(jax.tree.leaves(ends["step"]), jax.tree.leaves(ends["carried"])):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-3, atol=1e-5)
@@ -187,7 +187,7 @@ def test_multi_step_gradient_flows_through_recursion(minitaur_model):
     rng = np.random.default_rng(0)
     hist0, actions, traj = (jnp.asarray(x, jnp.float32) for x in random_data(rng, 2, 5))
     mp = model.init(jax.random.PRNGKey(0))
-    g = jax.grad(lambda net: D.multi_step_loss(model, mp.replace(net=net), hist0, actions, traj))(mp.net)
+    g = jax.grad(lambda net: losses.multi_step_loss(model, mp.replace(net=net), hist0, actions, traj))(mp.net)
 
     def cut_loss(net):
         m = mp.replace(net=net)
@@ -201,7 +201,7 @@ def test_multi_step_gradient_flows_through_recursion(minitaur_model):
         return jnp.mean(jax.vmap(one)(hist0, actions, traj))
 
     g_cut = jax.grad(cut_loss)(mp.net)
-    assert np.isclose(float(cut_loss(mp.net)), float(D.multi_step_loss(model, mp, hist0, actions, traj)))
+    assert np.isclose(float(cut_loss(mp.net)), float(losses.multi_step_loss(model, mp, hist0, actions, traj)))
     diff = max(float(jnp.max(jnp.abs(a - b))) for a, b in zip(jax.tree.leaves(g), jax.tree.leaves(g_cut)))
     assert diff > 1e-4
 
@@ -229,12 +229,12 @@ def linear_buffer(rng, episodes, steps):
 
 
 def fit(buf, n, hidden, epochs=40, seed=0):
-    spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
-    model = D.Dynamics(spec, hidden=hidden)
+    spec = network.PlainSpec(obs_dim=4, act_dim=2, history=1)
+    model = network.Dynamics(spec, hidden=hidden)
     mcfg = ModelConfig(hidden=hidden, multi_step=n, batch_size=64, epochs=epochs, steps_per_epoch=50,
                        learning_rate=3e-3, val_every=5, val_windows=128)
-    state = D.init_train_state(model, mcfg, jax.random.PRNGKey(seed))
-    state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.PRNGKey(seed + 1))
+    state = training.init_train_state(model, mcfg, jax.random.PRNGKey(seed))
+    state, metrics = jax.jit(lambda s, b, k: training.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.PRNGKey(seed + 1))
     return model, state, metrics
 
 
@@ -244,7 +244,7 @@ def long_horizon_error(model, mp, rng, horizon=50, trials=20):
     for _ in range(trials):
         acts = np.cumsum(rng.normal(size=(horizon, 2)) * 0.3, 0) * 0.3
         xs = simulate(rng.normal(size=4), acts)
-        pred = D.open_loop(model, mp, jnp.asarray(xs[:1], jnp.float32), jnp.asarray(acts, jnp.float32))
+        pred = network.open_loop(model, mp, jnp.asarray(xs[:1], jnp.float32), jnp.asarray(acts, jnp.float32))
         errs.append(np.sqrt(np.mean((np.asarray(pred) - xs[1:]) ** 2)) / np.sqrt(np.mean(xs[1:] ** 2)))
     return float(np.mean(errs))
 
@@ -289,15 +289,15 @@ def test_finetuning_the_last_layer_reaches_the_least_squares_fit_of_the_kept_fea
     (the known optimum of a linear regression) within 1 %; "all" moves the hidden layer."""
     rng = np.random.default_rng(4)
     buf = linear_buffer(rng, 10, 200)
-    spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
-    model = D.Dynamics(spec, hidden=(8,))
+    spec = network.PlainSpec(obs_dim=4, act_dim=2, history=1)
+    model = network.Dynamics(spec, hidden=(8,))
     mcfg = ModelConfig(hidden=(8,), multi_step=1, batch_size=1024, epochs=20, steps_per_epoch=100,
                        learning_rate=1e-2, val_every=5, val_windows=128, finetune="last")
-    state = D.init_train_state(model, mcfg, jax.random.PRNGKey(0))
+    state = training.init_train_state(model, mcfg, jax.random.PRNGKey(0))
     train_mask = B.split_mask(buf, 5, validation=False)
-    norm = D.fit_normalizer(model, buf, train_mask)
+    norm = training.fit_normalizer(model, buf, train_mask)
     prior = state.replace(params=state.params.replace(norm=norm), best=state.best.replace(norm=norm))
-    run = jax.jit(lambda s, c: D.train(model, c, s, buf, jax.random.PRNGKey(1), 1), static_argnums=1)
+    run = jax.jit(lambda s, c: training.train(model, c, s, buf, jax.random.PRNGKey(1), 1), static_argnums=1)
     new, _ = run(prior, mcfg)
     before, after = prior.params.net["params"], new.params.net["params"]
     np.testing.assert_array_equal(np.asarray(after["Dense_0"]["kernel"]), np.asarray(before["Dense_0"]["kernel"]))
@@ -330,20 +330,20 @@ def test_an_ensembles_members_train_as_single_models_and_the_planner_sees_their_
     summed width that the planner runs (Dynamics.merged)."""
     rng = np.random.default_rng(2)
     buf = linear_buffer(rng, 10, 100)
-    spec = D.PlainSpec(obs_dim=4, act_dim=2, history=1)
-    model = D.Dynamics(spec, hidden=(8,), ensemble=3)
+    spec = network.PlainSpec(obs_dim=4, act_dim=2, history=1)
+    model = network.Dynamics(spec, hidden=(8,), ensemble=3)
     mcfg = ModelConfig(hidden=(8,), multi_step=3, batch_size=32, epochs=3, steps_per_epoch=20,
                        learning_rate=3e-3, val_every=5, val_windows=64, ensemble=3)
-    state = D.init_train_state(model, mcfg, jax.random.PRNGKey(0))
+    state = training.init_train_state(model, mcfg, jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(1)
-    new, metrics = jax.jit(lambda s: D.train(model, mcfg, s, buf, key, 3))(state)
+    new, metrics = jax.jit(lambda s: training.train(model, mcfg, s, buf, key, 3))(state)
     single = dataclasses.replace(mcfg, ensemble=1)
     pick = lambda tree, k: jax.tree.map(lambda x: x[k], tree)
     for k, kk in enumerate(jax.random.split(key, 3)):
-        one = D.init_train_state(model.member, single, jax.random.PRNGKey(0))
+        one = training.init_train_state(model.member, single, jax.random.PRNGKey(0))
         one = one.replace(params=one.params.replace(net=pick(state.params.net, k)),
                           best=one.best.replace(net=pick(state.best.net, k)), opt_state=pick(state.opt_state, k))
-        ref, _ = jax.jit(lambda s, kk: D.train(model.member, single, s, buf, kk, 3))(one, kk)
+        ref, _ = jax.jit(lambda s, kk: training.train(model.member, single, s, buf, kk, 3))(one, kk)
         for a, b in zip(jax.tree.leaves(pick(new.best.net, k)), jax.tree.leaves(ref.best.net)):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5)
         for a, b in zip(jax.tree.leaves(new.params.norm), jax.tree.leaves(ref.params.norm)):

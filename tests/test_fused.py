@@ -14,7 +14,7 @@ import pytest
 from mjx_mbrl.plan import cem, controllers
 from mjx_mbrl.model import fused
 from mjx_mbrl.sim import tg
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ConfigError
 
@@ -24,11 +24,11 @@ H, P = 24, 50  # P not a multiple of the block: padding is exercised
 @pytest.fixture(scope="module")
 def problem(cfg):
     """A model with a non-trivial normaliser, a start history whose yaw crosses +-pi, and samples."""
-    model = D.build(cfg)
+    model = network.build(cfg)
     k = jax.random.split(jax.random.PRNGKey(0), 8)
     mp = model.init(k[0])
     dx, dy = model.in_dim, model.spec.delta_dim
-    mp = mp.replace(norm=D.Normalizer(0.3 * jax.random.normal(k[1], (dx,)), jnp.exp(0.3 * jax.random.normal(k[2], (dx,))),
+    mp = mp.replace(norm=network.Normalizer(0.3 * jax.random.normal(k[1], (dx,)), jnp.exp(0.3 * jax.random.normal(k[2], (dx,))),
                                       0.01 * jax.random.normal(k[3], (dy,)), 0.05 * jnp.exp(0.3 * jax.random.normal(k[4], (dy,)))))
     hist = jnp.concatenate([0.5 * jax.random.normal(k[5], (4, 14)), 2 * jnp.pi * jax.random.uniform(k[6], (4, 4))], 1)
     hist = hist.at[:, O.YAW].set(jnp.array([3.13, 3.139, -3.14, -3.135]))
@@ -60,7 +60,7 @@ def test_an_ensemble_rolls_out_as_its_members_mean(problem, cfg, kernel):
     """model.ensemble=3 (the fast preset's): the fused rollout predicts what `Dynamics.step` of the
     ensemble predicts, the mean of its three members' deltas (each member its own weights)."""
     _, mp1, state, samples, _ = problem
-    model = D.build(cfg.override(["model.ensemble=3"]).validate())
+    model = network.build(cfg.override(["model.ensemble=3"]).validate())
     mp = model.init(jax.random.PRNGKey(11)).replace(norm=mp1.norm)
     w = np.asarray(mp.net["params"]["Dense_1"]["kernel"])
     assert np.abs(w[0] - w[1]).max() > 1e-2  # the members differ
@@ -112,7 +112,7 @@ def test_fused_rollout_with_a_longer_state_history(problem):
 def test_model_controller_with_the_fused_rollout_plans_as_the_xla_one(cfg):
     """cem.rollout=fused through controllers.model_controller (the path `train` takes; the scan
     kernel on a CPU): the same plan as cem.rollout=xla from the same key."""
-    model = D.build(cfg)
+    model = network.build(cfg)
     mp = model.init(jax.random.PRNGKey(5))
     low, high = tg.action_bounds(cfg.robot)
     start = controllers.ModelState(jnp.zeros((cfg.state_frames, O.DIM)), jnp.int32(0))

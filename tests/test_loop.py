@@ -58,11 +58,11 @@ def test_a_round_of_training_predicts_unseen_episodes_better(smoke_run):
 
     from mjx_mbrl.io import checkpoint as C
     from mjx_mbrl.model import buffer as B
-    from mjx_mbrl.model import dynamics as D
+    from mjx_mbrl.model import network
 
     out = smoke_run[0]
     cfg, final, _ = runner.load_run(out)
-    template, model = runner.Runner(cfg, 2).template(), D.build(cfg)
+    template, model = runner.Runner(cfg, 2).template(), network.build(cfg)
     before, after = (C.restore(out / "checkpoints", template, s).train.best for s in (1, 2))
     for s in (0, 1):
         buf = jax.tree.map(lambda x: x[s], final.buffer)  # all 4 episodes; 1-3 came after the round

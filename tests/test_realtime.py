@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from flax import struct
 
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network
 from mjx_mbrl.learn import loop
 from mjx_mbrl.plan import cem, controllers, mpc
 from mjx_mbrl.plan.mpc import Schedule
@@ -329,7 +329,7 @@ def test_virtual_clock_on_the_mjx_robot_is_mpc_episode_over_its_first_replan_int
     nominal actions on both clocks). Measured max |difference|, default (AVX-512) / AVX2 / SSE4.2
     (XLA_FLAGS=--xla_cpu_max_isa): actions 2.9e-6 / 2.9e-6 / 0, observations 2.4e-7 / 2.4e-7 /
     1.2e-7."""
-    model = D.build(cfg)
+    model = network.build(cfg)
     params = model.init(jax.random.PRNGKey(3))
     key = jax.random.PRNGKey(11)
     steps = 3 * cfg.mpc.replan_every

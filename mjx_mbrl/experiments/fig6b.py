@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl.model import buffer as B
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network, training
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots
 from mjx_mbrl.core.config import Config, ModelConfig
@@ -65,12 +65,12 @@ def main(argv=None) -> int:
     preds, errors, summary = {}, {}, {}
     for n in args.steps:
         mcfg = ModelConfig(multi_step=n, epochs=args.epochs)
-        model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
-        state = D.init_train_state(model, mcfg, jax.random.fold_in(key, 1))
+        model = network.Dynamics.from_config(network.MinitaurSpec.from_config(cfg), mcfg)
+        state = training.init_train_state(model, mcfg, jax.random.fold_in(key, 1))
         t0 = time.perf_counter()
-        state, metrics = jax.jit(lambda s, b, k: D.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.fold_in(key, 2))
-        pred = jax.vmap(lambda h, a: D.open_loop(model, state.best, h, a))(hist0, acts)
-        err = np.asarray(jax.vmap(lambda p, t: D.open_loop_error(model, p, t))(pred, true)).mean(0)
+        state, metrics = jax.jit(lambda s, b, k: training.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.fold_in(key, 2))
+        pred = jax.vmap(lambda h, a: network.open_loop(model, state.best, h, a))(hist0, acts)
+        err = np.asarray(jax.vmap(lambda p, t: network.open_loop_error(model, p, t))(pred, true)).mean(0)
         preds[f"n = {n}"] = np.asarray(pred[0, :, 0])
         errors[n] = err
         summary[n] = {"train_s": round(time.perf_counter() - t0, 1),

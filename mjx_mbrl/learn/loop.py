@@ -12,11 +12,12 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from mjx_mbrl.model import buffer, training
 from mjx_mbrl.plan import cem, controllers, mpc
 from mjx_mbrl.sim import realism, tg
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.sim.robot import Robot
-from mjx_mbrl.core import streams
+from mjx_mbrl.core import streams, tasks
 from mjx_mbrl.core.rollout import rollout
 
 
@@ -125,7 +126,7 @@ def mpc_episode(robot: Robot, cfg: Config, ctrl: mpc.Controller, key, knobs: Kno
 @struct.dataclass
 class RunState:
     buffer: object  # buffer.Buffer
-    train: object  # dynamics.TrainState
+    train: object  # training.TrainState
     key: jax.Array
     episodes: jax.Array  # () int32 episodes collected
     env_steps: jax.Array  # () int32 valid transitions collected
@@ -168,21 +169,17 @@ def no_prior_data(cfg: Config) -> None:
 
 
 def init_run(cfg: Config, model, key, knobs: Knobs) -> RunState:
-    from mjx_mbrl.model import buffer, dynamics
-
     k_model, k_run = jax.random.split(key)
     spec = model.spec
     return RunState(
         buffer=buffer.empty(cfg.buffer.capacity, cfg.episode_steps, spec.obs_dim, spec.act_dim),
-        train=dynamics.init_train_state(model, cfg.model, k_model), key=k_run,
+        train=training.init_train_state(model, cfg.model, k_model), key=k_run,
         episodes=jnp.zeros((), jnp.int32), env_steps=jnp.zeros((), jnp.int32), knobs=knobs)
 
 
 def add_episodes(rs: RunState, eps: Episode, obs_delay: int = 0) -> RunState:
     """Episodes into the buffer, each observed transition paired with the action that produced
     it when the learner takes its observations to lag by `obs_delay` (model.obs_delay) steps."""
-    from mjx_mbrl.model import buffer
-
     buf = rs.buffer
     for i in range(eps.length.shape[0]):
         buf = buffer.add_episode(buf, eps.obs[i], buffer.pair_actions(eps.actions[i], obs_delay), eps.length[i])
@@ -204,10 +201,8 @@ def explore_phase(robot: Robot, cfg: Config, rs: RunState):
 
 def train_phase(model, cfg: Config, rs: RunState):
     """Retrain the model on everything in the buffer; returns (state, training metrics)."""
-    from mjx_mbrl.model import dynamics
-
     key = jax.random.fold_in(jax.random.fold_in(rs.key, streams.TRAIN), rs.episodes)
-    train, metrics = dynamics.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step,
+    train, metrics = training.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step,
                                     own_episodes=rs.episodes)
     return rs.replace(train=train), metrics
 
@@ -228,9 +223,6 @@ def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
 
 def episode_metrics(cfg: Config, ep: Episode) -> dict:
     """Return, speeds and tracking error of one episode from its observations (true states)."""
-    from mjx_mbrl.model import buffer
-    from mjx_mbrl.core import tasks
-
     T = ep.actions.shape[0]
     dt = cfg.robot.control_dt
     t = jnp.arange(1, T + 1)

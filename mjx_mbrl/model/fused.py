@@ -28,6 +28,7 @@ from flax import struct
 
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.model.carried import fold, matmul, rollout_carried
+from mjx_mbrl.model.network import _ACT, carried_unsupported
 
 WIDTH = 32  # lanes of a frame tile (18 observation components + 4 phase copies + padding)
 ACT = 16  # lanes of an action tile (12)
@@ -250,8 +251,6 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
     state: anything with .history (F, 18) and .t, such as controllers.ModelState). An ensemble of
     one hidden layer runs as its members' mean, one network of their summed width
     (`Dynamics.merged`). `unroll`: the carried rollout's scan unrolling (kernel "scan")."""
-    from mjx_mbrl.model.dynamics import _ACT, carried_unsupported
-
     model, mp = model.merged(mp)  # an ensemble of one hidden layer: its members' mean as one network
     why = carried_unsupported(model)
     if why:
@@ -290,8 +289,6 @@ def model_sampler(model, mp, dtype=jnp.float32, block: int = 64, interpret: bool
     (H, A), u (H, P, A) the iteration's raw draw, gamma, low, high (A,)) -> (the clipped samples
     (P, H, A), the model states after each step, leaves (P, H, ...)), drawn and rolled out in one
     Pallas kernel (`sample_rollout_pallas`). Ensembles of one hidden layer as in `model_rollout`."""
-    from mjx_mbrl.model.dynamics import _ACT, carried_unsupported
-
     model, mp = model.merged(mp)
     why = carried_unsupported(model)
     if why:

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl.io import results
-from mjx_mbrl.model import dynamics
+from mjx_mbrl.model import network
 from mjx_mbrl.learn import loop
 from mjx_mbrl.run import host, realtime
 from mjx_mbrl.core import streams
@@ -102,7 +102,7 @@ class Prior:
     path: str
     run: int
     step: int  # the checkpoint step the model is from
-    train: Any  # dynamics.TrainState
+    train: Any  # training.TrainState
     data: tuple | None = None  # (obs (N, T + 1, 18), actions (N, T, 12), length (N,)), oldest first
 
     def record(self) -> dict:
@@ -120,7 +120,7 @@ def load_prior(path, cfg: Config, run: int = 0, episodes: int = 0) -> Prior:
     prior_cfg, rs, meta = runner.load_run(path)
     if not 0 <= run < meta.runs:
         raise ConfigError(f"--init-run {run}: {path} holds runs 0..{meta.runs - 1}")
-    if dynamics.build(prior_cfg) != dynamics.build(cfg):
+    if network.build(prior_cfg) != network.build(cfg):
         fields = [d for d in prior_cfg.differences(cfg) if d.startswith(("model.", "robot.history"))]
         raise ConfigError(f"--init-from: {path}'s model differs from this run's ({', '.join(fields) or 'its shape'})")
     one = jax.tree.map(lambda x: x[run], rs)
@@ -154,7 +154,7 @@ class HostRobotJob(host.Job):
         if prior is None:
             loop.needs_prior(cfg)
         self.cfg, self.env, self.prior = cfg, env, prior
-        self.model = dynamics.build(cfg)
+        self.model = network.build(cfg)
         self.knobs = loop.knobs(cfg)
         self.key = streams.run_keys(seed, 1)[0]  # run 0's key, as an MJX run's seed 0
         self.steps, self.labels = loop.phases(cfg), [{"seed": 0}]
@@ -226,7 +226,7 @@ def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
     """One MPC episode of a trained model on `env`: on the wall clock (control and planning
     threads, realtime.run_realtime) or on a virtual clock. Returns the episode's metrics and, on the
     wall clock, the plan latencies and deadline counts."""
-    model = dynamics.build(cfg)
+    model = network.build(cfg)
     planner = realtime.Planner(cfg, model, params, key=jax.random.PRNGKey(seed))
     # one plan ahead, so that the first one on the wall clock is not a compile
     planner.replan(np.zeros((cfg.state_frames, 18)), 0, np.zeros((cfg.mpc.latency, 12)))

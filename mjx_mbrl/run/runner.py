@@ -18,7 +18,7 @@ import numpy as np
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.run import host
 from mjx_mbrl.core import devices, streams
-from mjx_mbrl.model import dynamics
+from mjx_mbrl.model import network
 from mjx_mbrl.learn import loop
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core.devices import Batch
@@ -40,7 +40,7 @@ class Runner:
         self.cfg, self.size = cfg, size
         worlds = size * max(cfg.explore.episodes, cfg.loop.episodes_per_round)  # robots a phase steps at once
         self.robot = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames, worlds)
-        self.model = dynamics.build(cfg)
+        self.model = network.build(cfg)
         self.batch = Batch(size)
         r, m = self.robot, self.model
         self.explore = self.batch.jit(_named("explore_phase", lambda rs: loop.explore_phase(r, cfg, rs)))
@@ -198,6 +198,6 @@ def trained_config(path, overrides=()) -> Config:
     _, trained, meta = checkpoint.load_meta(ckpt)
     _refuse_unless_model(ckpt, meta)
     cfg = trained.override(list(overrides)).validate()
-    if dynamics.build(cfg) != dynamics.build(trained):
+    if network.build(cfg) != network.build(trained):
         raise ConfigError("--set: the model's shape must stay as trained (model.* and robot.history are fixed)")
     return cfg

@@ -33,6 +33,8 @@ import numpy as np
 
 from mjx_mbrl.core import devices, streams
 from mjx_mbrl.learn import loop
+from mjx_mbrl.model import buffer, network
+from mjx_mbrl.sim.robot import Robot
 from mjx_mbrl.io import results
 from mjx_mbrl.run import host, runner
 from mjx_mbrl.run.fields import ALIAS_OF, ALIASES, BY_NAME, FIELDS, LEARNING_ONLY, SHAPED, SWEEPABLE  # noqa: F401
@@ -222,7 +224,6 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
     """Fig. 6b: each n's final models predict forward velocity open loop along a trajectory none of
     them trained on (a fresh MPC episode planned through the grid's first setting's seed-0 model:
     the base with --each), from the end of the speed ramp. Returns {n: velocity MAE over seeds}."""
-    from mjx_mbrl.model import buffer, dynamics
     from mjx_mbrl.io import plots
 
     cfg = grid.base
@@ -244,7 +245,7 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
         errors[n] = []
         for s in range(seeds):
             run, mp, _, _ = finals[(i, s)]
-            pred = np.asarray(dynamics.open_loop(run.model, mp, hist0, jnp.asarray(acts[t0: t0 + steps])))[:, 0]
+            pred = np.asarray(network.open_loop(run.model, mp, hist0, jnp.asarray(acts[t0: t0 + steps])))[:, 0]
             errors[n].append(float(np.mean(np.abs(pred - true))))
             if s == 0:
                 preds[f"n = {n} (MAE {errors[n][0]:.3f} m/s)"] = pred
@@ -285,16 +286,13 @@ class PlannerJob(host.Job):
         return {"wall_s": jax.ShapeDtypeStruct((), np.float32)}
 
     def _prepared(self, g: int):
-        from mjx_mbrl.model import dynamics
-        from mjx_mbrl.sim.robot import Robot
-
         if g not in self.prepared:
             static, idx = self.groups[g]
             knobs, _, labels = _batch(self.grid, idx, self.seeds, self.seed0)
             seed_of = jnp.array([lab["seed"] for lab in labels])
             params = jax.tree.map(lambda x: x[seed_of % self.n_train], self.rs.train.best)
             robot = Robot(static.robot, static.tg, static.sim, static.state_frames, len(labels))
-            model = dynamics.build(static)
+            model = network.build(static)
             episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
             self.prepared[g] = (knobs, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl.model import dynamics
+from mjx_mbrl.model import network
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots, results
 from mjx_mbrl.run import host, runner
@@ -26,7 +26,7 @@ def model_source(path, task: str, seeds: int, keys, overrides=()):
     _, rs, meta = runner.load_run(path)
     cfg = runner.trained_config(path, list(overrides) + [f"task.name={task}"])
     n_train = meta.runs
-    robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames, keys.shape[0] * keys.shape[1]), dynamics.build(cfg)
+    robot, model = Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames, keys.shape[0] * keys.shape[1]), network.build(cfg)
     params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], rs.train.best)
     knobs = loop.knobs(cfg)
     episodes_fn = lambda: jax.jit(jax.vmap(lambda p, k: loop.model_episodes(robot, model, cfg, p, k, knobs)[0]))(
