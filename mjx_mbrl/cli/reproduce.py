@@ -93,7 +93,8 @@ def run(args, entry: Callable[[list[str]], int], parser=None) -> int:
             continue
         seeds = args.seeds if args.seeds is not None else claim.seeds[args.scale]
         m = claim.measure(out, args.scale, hardware(), datetime.date.today().isoformat(), seeds,
-                          "; ".join("mjx-mbrl " + shlex.join(a) for _, a in cmds))
+                          # the commands that rerun it (a resumed run records them without --resume)
+                          "; ".join("mjx-mbrl " + shlex.join(a) for _, a in commands(claim, args.scale, out, args.seeds, False)))
         m["result"] = claim.ours(m["values"])
         summary = {"claim": name, "measurements": [m], "notes": [], "files": []}
         if m["files"]:
