@@ -191,20 +191,61 @@ def _meta(job: Job, done: int, rows: list[dict]) -> RunMeta:
                    labels=job.labels, ident=job.ident, robot=job.robot, batch=job.batch_layout)
 
 
+def _start(job: Job, ckpt: Path) -> tuple[Any, list[dict], int, RunMeta | None]:
+    """Where the run continues: the newest intact checkpoint (a damaged newer one set aside), or
+    job.init() where there is none. Returns (state, rows, steps done, meta)."""
+    if checkpoint.latest_step(ckpt) is None:  # claim refused one without --resume
+        return job.init(), [], 0, None
+    step, _, meta, tree = checkpoint.load(ckpt, lambda s, c, m: _template_for(job, ckpt, c, m), job.cfg)
+    checkpoint.set_aside(ckpt, step)
+    if meta.done < len(job.steps):
+        print(f"resuming after {job.unit} {meta.done}/{len(job.steps)} ({job.steps[meta.done - 1]})", file=sys.stderr)
+    return job.restored(tree, meta), list(meta.rows), meta.done, meta
+
+
+class _Saves:
+    """The checkpoint being written. One process: a step's checkpoint and files are written while
+    the next step runs; its rows go to metrics.jsonl (and on_saved is called) once it is complete,
+    so the file runs ahead of the newest checkpoint by no more than emit's rows. Several processes
+    save in line (collective)."""
+
+    def __init__(self, opts: Options, rows: list[dict], board: "_Board | None"):
+        self.saver = checkpoint.Saver(opts.background_saves and jax.process_count() == 1)
+        self.opts, self.rows, self.board = opts, rows, board
+        self.pending: tuple | None = None  # (steps done, its rows) of the checkpoint being written
+
+    def start(self, job: Job, state, meta: RunMeta, files, new: list[dict]) -> None:
+        """The checkpoint after meta.done steps, with the step's files and its rows `new`."""
+        self.saver.start(Path(self.opts.out) / "checkpoints", meta.done, job.stored(state), job.cfg, meta, job.sliced,
+                         files)
+        self.pending = (meta.done, new)
+        if not self.saver.background:
+            self.committed()
+
+    def committed(self) -> None:
+        done, self.pending = self.pending, None  # a failed write drops its rows: the checkpoint's rows are the truth
+        self.saver.wait()
+        if done is not None:
+            results.write_jsonl(Path(self.opts.out) / "metrics.jsonl", self.rows)
+            if self.board:
+                self.board.add(done[1])
+            if self.opts.on_saved is not None:
+                self.opts.on_saved(done[0])
+
+    def abandon(self) -> None:
+        """A step failed or was interrupted: the checkpoint before it is still completed."""
+        if self.pending is not None:
+            try:
+                self.committed()
+            except Exception:
+                pass  # the exception in flight says what went wrong first
+
+
 def _run(job: Job, opts: Options) -> Result:
     t_start = time.perf_counter()
     out = Path(opts.out)
     ckpt = out / "checkpoints"
-    rows: list[dict] = []
-    start, meta = 0, None
-    if checkpoint.latest_step(ckpt) is not None:  # claim refused it without --resume
-        step, _, meta, tree = checkpoint.load(ckpt, lambda s, c, m: _template_for(job, ckpt, c, m), job.cfg)
-        checkpoint.set_aside(ckpt, step)
-        state, rows, start = job.restored(tree, meta), list(meta.rows), meta.done
-        if start < len(job.steps):
-            print(f"resuming after {job.unit} {start}/{len(job.steps)} ({job.steps[start - 1]})", file=sys.stderr)
-    else:
-        state = job.init()
+    state, rows, start, meta = _start(job, ckpt)
     out.mkdir(parents=True, exist_ok=True)
     # the kill may have come between a checkpoint and its rows: the checkpoint's rows are the truth
     results.write_jsonl(out / "metrics.jsonl", rows)
@@ -226,23 +267,7 @@ def _run(job: Job, opts: Options) -> Result:
             bar.set_postfix_str(note)
             bar.refresh()
 
-    # one process: a step's checkpoint and files are written while the next step runs; its rows go to
-    # metrics.jsonl (and on_saved is called) once it is complete, so the file runs ahead of the
-    # newest checkpoint by no more than emit's rows. Several processes save in line (collective).
-    saver = checkpoint.Saver(opts.background_saves and jax.process_count() == 1)
-    pending: tuple | None = None  # (steps done, its rows) of the checkpoint being written
-
-    def committed() -> None:
-        nonlocal pending
-        done, pending = pending, None  # a failed write drops its rows: the checkpoint's rows are the truth
-        saver.wait()
-        if done is not None:
-            results.write_jsonl(out / "metrics.jsonl", rows)
-            if board:
-                board.add(done[1])
-            if opts.on_saved is not None:
-                opts.on_saved(done[0])
-
+    saves = _Saves(opts, rows, board)
     try:
         for i in range(start, len(job.steps)):
             bar.set_description(job.describe(i, state))
@@ -250,26 +275,19 @@ def _run(job: Job, opts: Options) -> Result:
             state, new, note, files = StepResult(*job.step(i, state, emit))
             jax.block_until_ready(state)
             t1 = time.perf_counter()
-            committed()  # the step before's checkpoint, written while this one ran
+            saves.committed()  # the step before's checkpoint, written while this one ran
             rows.extend(new)
             meta = _meta(job, i + 1, rows)
-            saver.start(ckpt, i + 1, job.stored(state), job.cfg, meta, job.sliced, files)
-            pending = (i + 1, new)
-            if not saver.background:
-                committed()
+            saves.start(job, state, meta, files, new)
             timings.append({"step": job.steps[i], "run_s": t1 - t0, "io_s": time.perf_counter() - t1})
             bar.set_postfix_str(f"{t1 - t0:.0f}s {note}".strip())
             bar.update(1)
         t2 = time.perf_counter()
-        committed()  # the last step's
+        saves.committed()  # the last step's
         if timings:
             timings[-1]["io_s"] += time.perf_counter() - t2
     finally:
-        if pending is not None:  # a step failed or was interrupted: the one before it is still kept
-            try:
-                committed()
-            except Exception:
-                pass  # the exception in flight says what went wrong first
+        saves.abandon()
         bar.close()
         if board:
             board.close()
