@@ -242,8 +242,7 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
             eps = types.SimpleNamespace(obs=b.obs[:, slots], true_obs=b.obs[:, slots], actions=b.actions[:, slots],
                                         qpos=np.zeros(b.obs[:, slots].shape[:-1] + (nq,), np.float32),
                                         length=b.length[:, slots])
-            self.files = [lambda: archive(eps)]
-            return state.replace(buffer=b), [], ""
+            return host.StepResult(state.replace(buffer=b), [], "", (lambda: archive(eps),))
     Hold.cfg = cfg
     loop_io, sizes = {}, []
     size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())
