@@ -15,6 +15,7 @@ from mjx_mbrl.core import tasks
 from mjx_mbrl.sim import tg
 from mjx_mbrl.baselines.brax_env import MinitaurEnv
 from mjx_mbrl.core.config import TaskConfig
+from mjx_mbrl.core.metrics import episode_metrics
 
 
 def _scan_env(env, state, us):
@@ -47,7 +48,7 @@ def test_env_matches_the_projects_episode_code(robot, cfg, use_tg):
     both = jax.jit(lambda u, a: (_scan_env(env, env.reset(key), u)[1],  # one compile for the two paths
                                  loop.run_episode(robot, robot.reset(key, use_tg), a)))
     (obs, rew, done, metrics), ep = both(us, jnp.asarray(actions, jnp.float32))
-    m = loop.episode_metrics(cfg, ep)
+    m = episode_metrics(cfg, ep)
     assert not bool(ep.fell) and not np.any(np.asarray(done))
     np.testing.assert_allclose(np.asarray(obs)[:, -19:-1], np.asarray(ep.obs[1:]), atol=2e-4)
     np.testing.assert_allclose(np.asarray(obs)[:, -1], cfg.robot.control_dt * np.arange(1, cfg.episode_steps + 1),

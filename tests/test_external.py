@@ -101,7 +101,7 @@ def test_tg_enabled_false_explores_pybullet_without_the_tg(tmp_path):
     space is the direct one) and the exploration episode's actions hold every phase rate at the
     fixed nominal value, as the in-graph learner's do (with the TG they vary around it)."""
     from mjx_mbrl.core.config import Config
-    from mjx_mbrl.run.hostenv import PyBulletMinitaur
+    from mjx_mbrl.robots.hostenv import PyBulletMinitaur
     from mjx_mbrl.sim import tg
 
     out = tmp_path / "notg"

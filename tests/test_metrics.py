@@ -11,6 +11,7 @@ import pytest
 from mjx_mbrl.core.config import Config, ExploreConfig, TaskConfig
 from mjx_mbrl.learn import loop
 from mjx_mbrl.sim import tg
+from mjx_mbrl.core.metrics import episode_metrics
 
 DT = 0.006
 
@@ -36,7 +37,7 @@ def test_episode_metrics_on_a_known_trajectory(length):
     task = TaskConfig(top_speed=0.5, ramp_time=0.6, episode_time=T * DT)
     cfg = Config.smoke().replace(task=task).validate()
     ep, obs = _episode(T, length, w, yaw0=3.0)
-    got = {k: float(v) for k, v in jax.jit(lambda e: loop.episode_metrics(cfg, e))(ep).items()}
+    got = {k: float(v) for k, v in jax.jit(lambda e: episode_metrics(cfg, e))(ep).items()}
 
     t = np.arange(1, length + 1) * DT  # the valid steps' times
     v = obs[1:length + 1, 0]

@@ -8,6 +8,7 @@ from flax import struct
 
 from mjx_mbrl.plan import cem, mpc
 from mjx_mbrl.core.config import CEMConfig, MPCConfig
+from mjx_mbrl.core.metrics import episode_metrics
 
 DT = 0.05
 
@@ -125,7 +126,7 @@ def test_oracle_planner_on_the_minitaur_follows_each_task_and_async_pays():
         ctrl = mpc.Controller(observe=lambda s: s, planner=cem.CEM(cfg.cem, robot.step, reward, robot.action_low,
                                                                    robot.action_high))
         ep, _ = loop.mpc_episode(robot, cfg, ctrl, key, loop.knobs(cfg).replace(mode=mode))
-        return loop.episode_metrics(cfg, ep)
+        return episode_metrics(cfg, ep)
 
     which = jnp.array([0, 0, 1, 2, 3])
     modes = jnp.array([mpc.ASYNC, mpc.mode_index("sync"), mpc.ASYNC, mpc.ASYNC, mpc.ASYNC])

@@ -14,7 +14,7 @@ import jax.numpy as jnp  # noqa: E402
 from mjx_mbrl.sim import legs, tg  # noqa: E402
 from mjx_mbrl.core import obs as O  # noqa: E402
 from mjx_mbrl.core.config import Config, SimConfig  # noqa: E402
-from mjx_mbrl.run import hostenv  # noqa: E402
+from mjx_mbrl.robots import hostenv  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""The host-side asynchronous controller (mjx_mbrl/run/realtime.py): on a virtual clock it applies
+"""The host-side asynchronous controller (mjx_mbrl/robots/realtime.py): on a virtual clock it applies
 exactly the actions the async scheme prescribes (a fake system and a planner that labels its
 plans); the three clocks (the in-graph mpc.episode, the virtual host clock, the wall clock with a
 planner delay the latency covers) give the same actions and observations on one schedule, exactly
@@ -22,8 +22,9 @@ from mjx_mbrl.learn import loop
 from mjx_mbrl.plan import cem, controllers, mpc
 from mjx_mbrl.plan.mpc import Schedule
 from mjx_mbrl.sim import tg
-from mjx_mbrl.run import external, realtime, runner
-from mjx_mbrl.run.hostenv import MjxMinitaur
+from mjx_mbrl.robots import external, realtime
+from mjx_mbrl.run import runner
+from mjx_mbrl.robots.hostenv import MjxMinitaur
 
 K, L, H = 4, 2, 10
 

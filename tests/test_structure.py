@@ -1,7 +1,9 @@
 """The package's structure: subpackages in layer order, every import pointing down (or within its
 own subpackage), and no import cycles between modules. Function-level imports count; imports under
-`if TYPE_CHECKING:` are for annotations only and are left out. And the scripts no test runs
-(benchmarks/) use only names the package still has."""
+`if TYPE_CHECKING:` are for annotations only and are left out. Project imports sit at the top of
+their module (the CLI's verbs and the modules that need an optional dependency aside), so the
+graph can be read from the heads of the files. And the scripts no test runs (benchmarks/) use only
+names the package still has."""
 
 import ast
 import types
@@ -9,7 +11,9 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parent.parent / "mjx_mbrl"
 # lowest first: a module may import from its own layer and those before it
-LAYERS = ("core", "sim", "model", "plan", "learn", "io", "run", "baselines", "experiments", "cli")
+LAYERS = ("core", "sim", "model", "plan", "io", "learn", "run", "robots", "baselines", "experiments", "cli")
+# project modules that import an optional dependency (brax) at their top: imported where they are used
+OPTIONAL = {"mjx_mbrl.baselines.brax_env"}
 
 
 def _imports(tree: ast.AST) -> set[str]:
@@ -86,6 +90,18 @@ def cycles(g: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
+def function_imports(tree: ast.AST) -> list[str]:
+    """'line: module' for every mjx_mbrl import inside a function, OPTIONAL modules aside."""
+    found = []
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for node in ast.walk(fn):
+                names = ([node.module] if isinstance(node, ast.ImportFrom) and node.module else
+                         [a.name for a in node.names] if isinstance(node, ast.Import) else [])
+                found += [f"{node.lineno}: {n}" for n in names if n.split(".")[0] == "mjx_mbrl" and n not in OPTIONAL]
+    return found
+
+
 def test_cycle_finder_finds_a_planted_cycle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c", "a"]]
     assert cycles({"a": {"b"}, "b": set()}) == []
@@ -102,9 +118,34 @@ def test_layer_check_finds_a_planted_upward_import():
 
 def test_every_module_is_in_a_layer_and_imports_point_down():
     g = graph()
-    assert {"core.config", "core.obs", "sim.robot", "plan.mpc", "run.host", "cli.main"} <= set(g)
+    assert {"core.config", "core.obs", "sim.robot", "plan.mpc", "run.host", "robots.realtime", "cli.main"} <= set(g)
     assert "core.config" in g["sim.robot"]  # the graph sees real imports
     assert upward(g) == []
+
+
+def test_io_needs_no_learning_code():
+    g = graph()
+    assert {"io.results", "io.checkpoint", "core.metrics"} <= set(g)
+    assert {m: sorted(d for d in deps if d.split(".")[0] not in ("core", "sim", "io"))
+            for m, deps in g.items() if m.split(".")[0] == "io"} == {m: [] for m in g if m.split(".")[0] == "io"}
+
+
+def test_external_robots_sit_above_the_host_loop():
+    g = graph()
+    assert {"robots.hostenv", "robots.realtime", "robots.external"} <= set(g)
+    assert "run.host" in g["robots.external"]  # the graph sees the robots' job on the host loop
+    assert [e for e in upward(g) if "robots" in e] == []
+
+
+def test_function_import_check_finds_a_planted_one():
+    tree = ast.parse("import mjx_mbrl.core.obs\n\ndef f():\n    import numpy\n    from mjx_mbrl.plan import cem\n\n"
+                     "def g():\n    from mjx_mbrl.baselines.brax_env import MinitaurEnv\n")
+    assert function_imports(tree) == ["5: mjx_mbrl.plan"]
+
+
+def test_project_imports_sit_at_the_top_outside_the_cli():
+    found = {m: function_imports(ast.parse(p.read_text())) for m, p in modules().items() if m.split(".")[0] != "cli"}
+    assert {m: lines for m, lines in found.items() if lines} == {}
 
 
 def test_no_import_cycles():

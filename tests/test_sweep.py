@@ -20,6 +20,7 @@ from mjx_mbrl.io import results
 from mjx_mbrl.run import runner, sweep
 from mjx_mbrl.run.host import Options
 from mjx_mbrl.core.config import CEMConfig, Config, ConfigError, ModelConfig
+from mjx_mbrl.core.metrics import METRICS
 
 pytestmark = pytest.mark.equality  # every test here compares runs (see conftest --isa)
 
@@ -127,7 +128,7 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
             assert row["cem.gamma"] == setting.cem.gamma and row["cem.iterations"] == setting.cem.iterations
             lane = 2 * i + s  # the sweep's lane of (setting i, seed s): settings-major
             for k in ("return", "tracking_error", "mean_speed", "smoothness"):
-                assert row[k] == round(float(m[k][lane, 0]), results.METRICS[k]), (i, s, k)
+                assert row[k] == round(float(m[k][lane, 0]), METRICS[k]), (i, s, k)
     assert {"results.csv", "summary.csv", "table.md"} <= set(res["files"])
     assert len(_read_csv(tmp_path / "sw" / "results.csv")) == 8
     summary = _read_csv(tmp_path / "sw" / "summary.csv")

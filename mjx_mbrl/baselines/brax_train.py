@@ -23,6 +23,10 @@ from mjx_mbrl.learn import loop
 from mjx_mbrl.core import streams
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core.rollout import rollout
+from mjx_mbrl.core.metrics import episode_metrics, episode_metrics_fn
+from mjx_mbrl.core import tasks
+from mjx_mbrl.io import plots
+from mjx_mbrl.io.render import render_or_warn
 
 ALGOS = ("ppo", "sac")
 
@@ -161,7 +165,7 @@ def eval_row(env_steps: int, metrics: dict) -> dict:
 
 def policy_episode(env, policy, key) -> loop.Episode:
     """One episode of a policy in the (unwrapped) environment, recorded as the learning loop
-    records its episodes (so `loop.episode_metrics` and `render` apply)."""
+    records its episodes (so `episode_metrics` and `render` apply)."""
     k_reset, k_act = jax.random.split(key)
     s0 = env.reset(k_reset)
 
@@ -196,8 +200,6 @@ def _evaluator(cfg: Config, algo: str, env):
 def fall_return(cfg: Config, ret, length, fell):
     """The return with a fall scored as standing still after it (`tasks.fall_penalty`), as the
     environment's reward sums it; arrays of any matching shapes."""
-    from mjx_mbrl.core import tasks
-
     penalty = np.asarray(tasks.fall_penalty(cfg.task, cfg.robot.control_dt, cfg.episode_steps))
     return np.asarray(ret) + np.where(np.asarray(fell), penalty[np.asarray(length)], 0.0)
 
@@ -254,9 +256,6 @@ class BaselineJob(host.Job):
         return done_params + [params], [], ""
 
     def finish(self, res: host.Result, opts: host.Options) -> dict:
-        from mjx_mbrl.io import plots
-        from mjx_mbrl.io.render import render_or_warn
-
         cfg, algo, env, rows, out = self.cfg, self.algo, self.env, res.rows, Path(opts.out)
         seeds = len(self.steps)
         wall = time.perf_counter() - self.t_start
@@ -264,7 +263,7 @@ class BaselineJob(host.Job):
         keys = jax.vmap(lambda s: jax.random.split(streams.stream(self.seed0, streams.BASELINE_EVAL + s),
                                                    self.final_episodes))(jnp.arange(seeds))
         eps = evaluate(cfg, algo, env, stacked, keys)
-        m = jax.tree.map(np.asarray, results.episode_metrics_fn(cfg)(eps))
+        m = jax.tree.map(np.asarray, episode_metrics_fn(cfg)(eps))
         m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
         results.save_rollout(out, eps, 0, cfg.robot)
         plots.plot_baseline_curve(out / "learning_curve.png", rows, title=f"{algo.upper()} on the Minitaur ({cfg.task.name})")

@@ -567,7 +567,7 @@ def _train(args, on_saved=None) -> int:
         print("mjx-mbrl: --prior-episodes must be >= 0", file=sys.stderr)
         return 2
     if args.robot == "pybullet":
-        from mjx_mbrl.run import external, hostenv
+        from mjx_mbrl.robots import external, hostenv
 
         if args.seeds != 1:
             print("mjx-mbrl: --robot pybullet runs one seed", file=sys.stderr)
@@ -601,7 +601,7 @@ def _train(args, on_saved=None) -> int:
 def _drive(args) -> int:
     import jax
 
-    from mjx_mbrl.run import external, hostenv
+    from mjx_mbrl.robots import external, hostenv
     from mjx_mbrl.run.runner import load_run, trained_config
 
     cfg = trained_config(args.checkpoint, args.set)

@@ -14,6 +14,7 @@ import os
 import jax
 import jax.numpy as jnp
 import numpy as np
+from mjx_mbrl.core.errors import ConfigError
 
 ENV = {"coordinator": "MJX_MBRL_COORDINATOR", "num_processes": "MJX_MBRL_NUM_PROCESSES",
        "process_id": "MJX_MBRL_PROCESS_ID"}
@@ -109,8 +110,6 @@ def _size(n: float) -> str:
 def check_fits(need: dict[str, int], runs: str = "the seed count (--seeds)") -> None:
     """Refuse (ConfigError, one line) a batch whose `run_bytes` cannot fit this process's share
     (the batch is split over every process's devices) of its devices' memory, before any compile."""
-    from mjx_mbrl.core.errors import ConfigError
-
     have, what = memory()
     share = sum(need.values()) * jax.local_device_count() // max(jax.device_count(), 1)
     if share > have:

@@ -26,3 +26,9 @@ TWO_PI = 2.0 * math.pi  # the phases' range; angles wrap by it
 def wrap(x):
     """Angles (rad) into [-pi, pi)."""
     return jnp.mod(x + math.pi, TWO_PI) - math.pi
+
+
+def history_at(obs, t, history: int):
+    """obs: (T + 1, D), t: () -> (history, D) observations t - history + 1 .. t, clamped at 0."""
+    idx = jnp.maximum(t - history + 1 + jnp.arange(history), 0)
+    return obs[idx]

@@ -19,6 +19,7 @@ from mjx_mbrl.plan import controllers
 from mjx_mbrl.learn import loop
 from mjx_mbrl.core.config import CEMConfig, Config, MPCConfig
 from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.core.metrics import episode_metrics
 
 
 def main(argv=None) -> int:
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
         jax.random.split(jax.random.PRNGKey(0), args.seeds))
     jax.block_until_ready(eps)
     wall = time.perf_counter() - t0
-    m = jax.tree.map(np.asarray, jax.vmap(lambda e: loop.episode_metrics(cfg, e))(eps))
+    m = jax.tree.map(np.asarray, jax.vmap(lambda e: episode_metrics(cfg, e))(eps))
     summary = {"wall_s_incl_compile": round(wall, 1), "cem": [args.iterations, args.population, args.horizon],
                **{k: np.round(v.astype(float), 4).tolist() for k, v in m.items()}}
     if args.out:

@@ -9,6 +9,7 @@ import json
 from pathlib import Path
 
 from mjx_mbrl.experiments.spec import Claim, primary
+from mjx_mbrl.experiments import claims as all_claims
 
 HEADER = """# Results
 
@@ -85,8 +86,6 @@ def render(claims: dict[str, Claim], summaries: dict[str, dict]) -> str:
 
 def write(docs: Path) -> Path:
     """Rebuild docs/RESULTS.md from docs/results/*/summary.json."""
-    from mjx_mbrl.experiments import claims as all_claims
-
     cs = all_claims()
     path = Path(docs) / "RESULTS.md"
     path.write_text(render(cs, load_summaries(Path(docs) / "results", cs)))
@@ -113,8 +112,6 @@ def readme_table(claims: dict[str, Claim], summaries: dict[str, dict]) -> list[s
 
 def update_readme(path: Path, docs: Path) -> Path:
     """Replace the README's generated table (between its markers) with the current one."""
-    from mjx_mbrl.experiments import claims as all_claims
-
     text = Path(path).read_text()
     head, rest = text.split(README_BEGIN + "\n", 1)
     _, tail = rest.split(README_END, 1)

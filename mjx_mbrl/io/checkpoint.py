@@ -37,6 +37,7 @@ import jax
 import numpy as np
 
 from mjx_mbrl.core.config import Config
+from mjx_mbrl.core import devices
 
 
 class CheckpointError(RuntimeError):
@@ -112,8 +113,6 @@ def _digest_json(obj) -> str:
 
 
 def _digests(tree) -> dict[str, str]:
-    from mjx_mbrl.core import devices
-
     return {_path_str(p): _digest(leaf) for p, leaf in jax.tree_util.tree_leaves_with_path(devices.host(tree))}
 
 
@@ -200,8 +199,6 @@ def save(directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = No
     """Write `tree` (a pytree of arrays), {config, **meta} and their checksums as checkpoint `step`.
     `sliced`: paths of arrays (axis 1 the episode slot) stored as slice files, each written once
     (one process only; with several, everything goes into the step)."""
-    from mjx_mbrl.core import devices
-
     ocp = _ocp()
     payload = json.loads(json.dumps({"config": cfg.to_dict(), **(meta.to_json() if meta else {})}))  # as it reads back
     host_tree = devices.host(tree)
@@ -457,8 +454,6 @@ def set_aside(directory, after: int) -> None:
     """Move the steps newer than `after` (damaged ones that `load` skipped) out of the way, into
     <directory>-damaged/ (kept for a look), so that the run can write those steps again. With
     several processes, every one calls this (listing the steps is collective); process 0 moves."""
-    from mjx_mbrl.core import devices
-
     directory = Path(directory)
     newer = [s for s in _resolve_steps(directory) if s > after]
     for step in newer if devices.is_primary() else []:

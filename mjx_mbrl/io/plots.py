@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjx_mbrl.core import obs as O
+from mjx_mbrl.core import obs as O, tasks
+from mjx_mbrl.core.devices import is_primary
+from mjx_mbrl.sim import legs, tg
 
 LEG_NAMES = ("front left", "back left", "front right", "back right")
 
@@ -19,8 +21,6 @@ def _plt():
 
 
 def _save(fig, path) -> None:
-    from mjx_mbrl.core.devices import is_primary
-
     if is_primary():  # with several processes, process 0 writes the files
         fig.savefig(path, dpi=110)
 
@@ -94,8 +94,6 @@ def plot_gait(path, cfg, obs, seconds: float = 1.5, title="Gait, last episode") 
     `seconds` of an episode. obs: (T + 1, 18)."""
     import jax.numpy as jnp
 
-    from mjx_mbrl.sim import legs, tg
-
     plt = _plt()
     dt = cfg.robot.control_dt
     n = min(obs.shape[0] - 1, int(round(seconds / dt)))
@@ -162,8 +160,6 @@ def plot_sweep_curves(path, rows: list[dict], names: list[str]) -> None:
 
 def plot_speed_profiles(path, cfg, obs_by_label: dict, title="Speed tracking by MPC mode (seed 0)") -> None:
     """Forward speed of rollouts against the desired profile (Fig. 4b, 6c). obs: (T + 1, 18) each."""
-    from mjx_mbrl.core import tasks
-
     plt = _plt()
     fig, ax = plt.subplots(figsize=(8, 3.6))
     t = None
@@ -178,8 +174,6 @@ def plot_swing(path, cfg, obs_by_label: dict, seconds: float = 1.5,
                title="Front-left swing angle during MPC (seed 0, last episode)") -> None:
     """Front-left leg's swing angle over the last `seconds` of several rollouts (Fig. 6d)."""
     import jax.numpy as jnp
-
-    from mjx_mbrl.sim import legs
 
     plt = _plt()
     dt = cfg.robot.control_dt

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from mjx_mbrl.core.config import ASSET, Config
 
 GL_HINT = ("offscreen rendering needs an OpenGL context: install EGL (apt-get install libegl1 "
            "libegl-mesa0 libgl1-mesa-dri) and set MUJOCO_GL=egl, or pass --no-video")
@@ -110,7 +111,6 @@ def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps:
     (run `compare_seed`, default `seed`; `compare` may be `path` itself) side by side."""
     import mujoco
 
-    from mjx_mbrl.core.config import ASSET, Config
 
     data = open_rollout(path)
     model = mujoco.MjModel.from_xml_path(str(data["xml_path"]) if "xml_path" in data else str(ASSET))

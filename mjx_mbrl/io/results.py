@@ -13,14 +13,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from mjx_mbrl.learn import loop
 from mjx_mbrl.io.checkpoint import CheckpointError
 from mjx_mbrl.core.config import Config, RobotConfig
 from mjx_mbrl.core.devices import is_primary
-
-# Metrics of one episode (loop.episode_metrics) as a row stores them: name -> decimals.
-METRICS = {"return": 5, "mean_speed": 5, "mean_speed_const": 5, "tracking_error": 5, "mean_yaw_rate_const": 4,
-           "smoothness": 6}
+from mjx_mbrl.core.metrics import METRICS
 
 
 @contextlib.contextmanager
@@ -61,11 +57,6 @@ def progress_bar(total: int, start: int, enabled: bool, unit: str = "phase"):
     # with several processes, process 0 shows the progress for them all
     return tqdm(total=total, initial=start, disable=not (enabled and is_primary()), unit=unit, file=sys.stderr,
                 dynamic_ncols=True)
-
-
-def episode_metrics_fn(cfg: Config):
-    """Jitted metrics of a (runs, episodes) batch of episodes."""
-    return jax.jit(jax.vmap(jax.vmap(lambda ep: loop.episode_metrics(cfg, ep))))
 
 
 def episode_rows(metrics: dict, lengths, first: int, steps_before, kind: str, labels=None) -> list[dict]:

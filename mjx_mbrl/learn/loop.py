@@ -17,7 +17,7 @@ from mjx_mbrl.plan import cem, controllers, mpc
 from mjx_mbrl.sim import realism, tg
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.sim.robot import Robot
-from mjx_mbrl.core import streams, tasks
+from mjx_mbrl.core import streams
 from mjx_mbrl.core.rollout import rollout
 
 
@@ -219,26 +219,3 @@ def collect_phase(robot: Robot, model, cfg: Config, rs: RunState):
     eps, res = model_episodes(robot, model, cfg, rs.train.best, episode_keys(rs, cfg.loop.episodes_per_round),
                               rs.knobs)
     return add_episodes(rs, eps, cfg.model.obs_delay), eps, res
-
-
-def episode_metrics(cfg: Config, ep: Episode) -> dict:
-    """Return, speeds and tracking error of one episode from its observations (true states)."""
-    T = ep.actions.shape[0]
-    dt = cfg.robot.control_dt
-    t = jnp.arange(1, T + 1)
-    valid = t <= ep.length
-    hist = jax.vmap(lambda k: buffer.history_at(ep.true_obs, k, cfg.state_frames))(t)
-    rewards = jax.vmap(lambda h, a, k: tasks.reward(h, a, k * dt, cfg.task, dt)[0])(hist, ep.actions, t)
-    v = ep.true_obs[1:, 0]
-    v_des = tasks.desired_speed(t * dt, cfg.task)
-    const = valid & (t * dt >= cfg.task.ramp_time)
-    mean = lambda x, m: jnp.sum(jnp.where(m, x, 0.0)) / jnp.maximum(jnp.sum(m), 1)
-    yaw_rate = jax.vmap(lambda h: tasks.yaw_rate_deg(h, dt))(hist)
-    # smoothness (Fig. 6d): mean squared change of the commanded motor angles per control step, rad^2
-    dcmd = jnp.mean(jnp.diff(ep.command, axis=0) ** 2, axis=1)
-    # return: the reward integrated over the episode (sum of r dt, 7.5 s at the paper's sizes), the
-    # scale on which the paper's Table 1 values (about -0.4 for a good gait) read as a tracking error
-    return {"return": jnp.sum(jnp.where(valid, rewards, 0.0)) * dt, "mean_speed": mean(v, valid),
-            "mean_speed_const": mean(v, const), "tracking_error": mean(jnp.abs(v - v_des), valid),
-            "mean_yaw_rate_const": mean(yaw_rate, const), "smoothness": mean(dcmd, valid[1:]),
-            "fell": ep.fell, "length": ep.length}

@@ -14,6 +14,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from mjx_mbrl.core.obs import history_at
+
 
 @struct.dataclass
 class Buffer:
@@ -76,12 +78,6 @@ def split_mask(buf: Buffer, val_every: int, validation: bool):
     ids = episode_ids(buf)
     is_val = jnp.mod(ids + 1, val_every) == 0
     return (ids >= 0) & (is_val if validation else ~is_val)
-
-
-def history_at(obs, t, history: int):
-    """obs: (T + 1, D), t: () -> (history, D) observations t - history + 1 .. t, clamped at 0."""
-    idx = jnp.maximum(t - history + 1 + jnp.arange(history), 0)
-    return obs[idx]
 
 
 def window_counts(buf: Buffer, n, mask):

@@ -31,6 +31,7 @@ from flax import struct
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ModelConfig
 from mjx_mbrl.core.rollout import rollout
+from mjx_mbrl.sim import tg
 
 
 @dataclass(frozen=True)
@@ -47,8 +48,6 @@ class MinitaurSpec:
 
     @classmethod
     def from_config(cls, cfg) -> "MinitaurSpec":
-        from mjx_mbrl.sim import tg
-
         low, high = tg.any_bounds(cfg.robot, cfg.tg)
         return cls(cfg.robot.control_dt, tuple(float(v) for v in low), tuple(float(v) for v in high),
                    cfg.robot.history)

@@ -14,7 +14,7 @@ compiled graph: every cycle keeps a queue of L = mpc.latency actions, and the mo
 start state the plan is made from and which actions execute.
 
 The timing is one value, `Schedule`, that this in-graph episode and both host clocks
-(run/realtime.py: a virtual one and the wall clock) read.
+(robots/realtime.py: a virtual one and the wall clock) read.
 """
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ def plan_start(step: Callable, observed, recent, queue, mode, valid=None):
 
 def plan_cycle(planner: cem.CEM, ps: cem.PlannerState, observed, recent, queue, plan_knobs: cem.Knobs, mode, replan_every: int,
                valid=None):
-    """One MPC cycle's planning, the same in the graph (`episode`) and on the host (run/realtime.py):
+    """One MPC cycle's planning, the same in the graph (`episode`) and on the host (robots/realtime.py):
     the plan's start (`plan_start`), the plan, and the planner state warm-started for the cycle
     `replan_every` steps later. Returns (next planner state, plan (H, A))."""
     start = plan_start(planner.step, observed, recent, queue, mode, valid)

@@ -24,6 +24,8 @@ from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core.devices import Batch
 from mjx_mbrl.io.render import render_or_warn
 from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.core.metrics import episode_metrics_fn
+from mjx_mbrl.io import plots
 
 
 def _named(name: str, fn):
@@ -46,7 +48,7 @@ class Runner:
         self.explore = self.batch.jit(_named("explore_phase", lambda rs: loop.explore_phase(r, cfg, rs)))
         self.train = self.batch.jit(_named("train_phase", lambda rs: loop.train_phase(m, cfg, rs)))
         self.collect = self.batch.jit(_named("collect_phase", lambda rs: loop.collect_phase(r, m, cfg, rs)[:2]))
-        self.metrics = results.episode_metrics_fn(cfg)
+        self.metrics = episode_metrics_fn(cfg)
 
     @staticmethod
     @functools.lru_cache(maxsize=4)
@@ -154,8 +156,6 @@ def learn(job: LearnJob, opts: host.Options) -> host.Result:
 
 
 def _results(cfg: Config, runner: Runner, out: Path, rows: list[dict], video: bool) -> None:
-    from mjx_mbrl.io import plots
-
     plots.plot_learning_curve(out / "learning_curve.png", rows)
     data = np.load(out / "rollout_latest.npz")
     obs, qpos = data["true_obs"][0, -1], data["qpos"][0, -1]

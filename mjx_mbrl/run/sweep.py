@@ -40,6 +40,8 @@ from mjx_mbrl.run import host, runner
 from mjx_mbrl.run.fields import ALIAS_OF, ALIASES, BY_NAME, FIELDS, LEARNING_ONLY, SHAPED, SWEEPABLE  # noqa: F401
 from mjx_mbrl.core.devices import Batch
 from mjx_mbrl.core.config import Config, ConfigError
+from mjx_mbrl.core.metrics import episode_metrics_fn
+from mjx_mbrl.io import plots
 
 KINDS = ("planner", "learning")
 METRICS = ("return", "mean_speed_const", "tracking_error", "smoothness")
@@ -182,8 +184,6 @@ def learning(grid: Grid, seeds: int, opts: host.Options, pad: bool = True) -> di
 
 
 def _learning_figures(grid: Grid, seeds: int, out: Path, rows, finals, seed0) -> dict:
-    from mjx_mbrl.io import plots
-
     plots.plot_sweep_curves(out / "learning_curves.png", rows, [grid.name(i) for i in range(len(grid.settings))])
     rollouts = {}
     for (i, s), (_, _, b, g) in finals.items():
@@ -206,8 +206,6 @@ def _one_factor(grid: Grid, field: str) -> list[int]:
 def _mode_and_tg_figures(grid: Grid, out: Path, rollouts: dict) -> None:
     """Fig. 6c (speed tracking by MPC mode) and Fig. 6d (front-left swing, TG vs no TG) from seed
     0's last episode of each setting, where the grid varies those fields."""
-    from mjx_mbrl.io import plots
-
     cfg = grid.base
     if "mpc.mode" in grid.fields:
         idx = _one_factor(grid, "mpc.mode")
@@ -224,8 +222,6 @@ def _open_loop_figure(grid: Grid, seeds: int, out: Path, finals, seed0: int, ste
     """Fig. 6b: each n's final models predict forward velocity open loop along a trajectory none of
     them trained on (a fresh MPC episode planned through the grid's first setting's seed-0 model:
     the base with --each), from the end of the speed ramp. Returns {n: velocity MAE over seeds}."""
-    from mjx_mbrl.io import plots
-
     cfg = grid.base
     run0, params0, _, _ = finals[(0, 0)]
     key = streams.stream(seed0, streams.OPEN_LOOP)
@@ -295,7 +291,7 @@ class PlannerJob(host.Job):
             model = network.build(static)
             episodes_fn = Batch(len(labels)).jit(lambda p, n, k: jax.tree.map(
                 lambda x: x[0], loop.model_episodes(robot, model, static, p, k[None], n)[0]))
-            self.prepared[g] = (knobs, labels, seed_of, params, episodes_fn, results.episode_metrics_fn(static))
+            self.prepared[g] = (knobs, labels, seed_of, params, episodes_fn, episode_metrics_fn(static))
         return self.prepared[g]
 
     def step(self, i, state, emit):

@@ -18,6 +18,7 @@ from mjx_mbrl.run import host, runner
 from mjx_mbrl.core import devices, streams, tasks
 from mjx_mbrl.io.render import render_or_warn
 from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.core.metrics import episode_metrics_fn
 
 
 def model_source(path, task: str, seeds: int, keys, overrides=()):
@@ -55,7 +56,7 @@ def zero_shot(path, task: str, episodes: int, seeds: int, out: Path, video: bool
         t0 = time.perf_counter()
         eps = jax.block_until_ready(episodes_fn())
         wall = time.perf_counter() - t0
-        rows = results.episode_rows(results.episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
+        rows = results.episode_rows(episode_metrics_fn(cfg)(eps), eps.length, 0, np.zeros(seeds, int), "zero-shot")
         for r in rows:
             r["task"] = task
             r["model_seed"] = r["seed"] % n_train

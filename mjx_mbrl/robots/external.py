@@ -1,7 +1,7 @@
 """Learning on an external robot: the paper's protocol with the robot outside the JAX
 graph, stepped from Python through gymnasium's interface (hostenv.py): PyBullet's Minitaur, or a
 real one. The pure pieces are the in-graph learner's own: loop.exploration_actions, loop's buffer
-update and train_phase, loop.episode_metrics, the episode definitions (loop.explore_start,
+update and train_phase, episode_metrics, the episode definitions (loop.explore_start,
 loop.mpc_keys) and their assembly (loop.assemble_episode); MPC episodes run through
 realtime.run_virtual (exact latency) with the same planner. One run (one seed); a checkpoint after every phase.
 """
@@ -19,11 +19,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_mbrl.io import results
-from mjx_mbrl.model import network
+from mjx_mbrl.model import buffer as B, network
 from mjx_mbrl.learn import loop
-from mjx_mbrl.run import host, realtime
+from mjx_mbrl.robots import realtime
+from mjx_mbrl.run import host, runner
 from mjx_mbrl.core import streams
 from mjx_mbrl.core.config import Config, ConfigError
+from mjx_mbrl.core.metrics import episode_metrics
 
 
 def _frames(obs, true_obs, done=False) -> loop.Frame:
@@ -114,9 +116,6 @@ class Prior:
 def load_prior(path, cfg: Config, run: int = 0, episodes: int = 0) -> Prior:
     """Run `run`'s model of the `train` checkpoint at `path`, and its `episodes` newest episodes
     (0: none), for a host run of `cfg`; a model of another shape is refused in one line."""
-    from mjx_mbrl.model import buffer as B
-    from mjx_mbrl.run import runner
-
     prior_cfg, rs, meta = runner.load_run(path)
     if not 0 <= run < meta.runs:
         raise ConfigError(f"--init-run {run}: {path} holds runs 0..{meta.runs - 1}")
@@ -166,14 +165,13 @@ class HostRobotJob(host.Job):
         self._train = jax.jit(lambda r: loop.train_phase(self.model, cfg, r)[0])
         self._add = jax.jit(lambda r, e: loop.add_episodes(r, e, cfg.model.obs_delay))
         self._keys = jax.jit(loop.episode_keys, static_argnums=1)
-        self._metrics = jax.jit(jax.vmap(lambda e: loop.episode_metrics(cfg, e)))
+        self._metrics = jax.jit(jax.vmap(lambda e: episode_metrics(cfg, e)))
         self.planner = None
 
     def init(self):
         rs = self._init(self.key)
         if self.prior is None:
             return rs
-        from mjx_mbrl.model import buffer as B
 
         buf = rs.buffer
         if self.prior.data is not None:
@@ -237,7 +235,7 @@ def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
     t0 = time.perf_counter()
     log = run(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames, seed=seed, **kw)
     wall = time.perf_counter() - t0
-    m = jax.tree.map(float, loop.episode_metrics(cfg, rec.episode(cfg, log)))
+    m = jax.tree.map(float, episode_metrics(cfg, rec.episode(cfg, log)))
     return {"clock": "wall" if on_wall_clock else "virtual", "wall_s": round(wall, 2),
             "return": round(m["return"], 4), "mean_speed_const": round(m["mean_speed_const"], 4),
             "fell": bool(m["fell"]), "latency_steps_used": sorted(set(log.plan_latency_steps)), **log.summary()}

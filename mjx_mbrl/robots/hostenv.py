@@ -21,6 +21,8 @@ from mjx_mbrl.core import obs as O, tasks
 from mjx_mbrl.sim import tg
 from mjx_mbrl.core.config import Config
 from mjx_mbrl.sim.robot import Robot
+from mjx_mbrl.sim import legs
+from mjx_mbrl.sim.robot import quat_to_rpy
 
 
 class MjxMinitaur(gym.Env):
@@ -112,9 +114,6 @@ def from_pybullet_motors(angles):
 
 def _observation(quat_xyzw, velocity, angles, phase):
     """The 18-D observation from PyBullet's base state and motor angles (jitted once per env)."""
-    from mjx_mbrl.sim import legs
-    from mjx_mbrl.sim.robot import quat_to_rpy
-
     x, y, z, w = quat_xyzw
     rpy = quat_to_rpy(jnp.stack([w, x, y, z]))
     c, s = jnp.cos(rpy[2]), jnp.sin(rpy[2])
