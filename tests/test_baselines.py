@@ -10,11 +10,17 @@ import pytest
 import damage
 
 from mjx_mbrl.baselines import brax_train as baselines
+from mjx_mbrl.baselines.config import learners
 from mjx_mbrl.cli import main as cli
 from mjx_mbrl.core.config import Config
 from mjx_mbrl.run.host import Options
 
 STEPS = {"ppo": 2000, "sac": 400}
+
+
+def hp(algo):
+    """The smoke preset's learner section of `algo`."""
+    return learners("smoke").of(algo)
 
 
 def test_device_put_replicated_shim():
@@ -34,7 +40,7 @@ def trained(request, tmp_path_factory):
     algo = request.param
     out = tmp_path_factory.mktemp(algo) / "run"
     cfg = Config.smoke().validate()
-    summary = baselines.run(cfg, algo, STEPS[algo], 1, Options(out, progress=False))
+    summary = baselines.run(cfg, hp(algo), STEPS[algo], 1, Options(out, progress=False))
     return algo, cfg, out, summary
 
 
@@ -42,7 +48,7 @@ def test_run_writes_curve_metrics_and_video(trained):
     algo, cfg, out, summary = trained
     rows = [json.loads(l) for l in (out / "metrics.jsonl").read_text().splitlines()]
     steps = [r["env_steps"] for r in rows]
-    assert len(rows) == cfg.ppo.num_evals if algo == "ppo" else len(rows) == cfg.sac.num_evals
+    assert len(rows) == hp(algo).num_evals
     assert steps[0] == 0 and steps == sorted(steps) and steps[-1] >= STEPS[algo]
     assert all(r["algo"] == algo and r["fall_rate"] == 0.0 and r["episode_length"] == cfg.episode_steps
                for r in rows)
@@ -54,12 +60,12 @@ def test_run_writes_curve_metrics_and_video(trained):
 def test_policy_checkpoint_round_trip(trained):
     """The restored policy replays the run's final evaluation episodes exactly."""
     algo, cfg, out, _ = trained
-    cfg2, algo2, stacked, meta = baselines.load_policy(out)
-    assert algo2 == algo and meta.done == 1 and cfg2 == cfg
+    cfg2, hp2, stacked, meta = baselines.load_policy(out)
+    assert hp2 == hp(algo) and meta.done == 1 and cfg2 == cfg
     saved = np.load(out / "rollout_latest.npz")
     keys = jax.vmap(lambda s: jax.random.split(jax.random.fold_in(jax.random.PRNGKey(0), 55_555 + s), 4))(
         jnp.arange(1))
-    eps = baselines.evaluate(cfg, algo, baselines.make_env(cfg), stacked, keys)
+    eps = baselines.evaluate(hp(algo), baselines.make_env(cfg), stacked, keys)
     np.testing.assert_array_equal(np.asarray(eps.obs), saved["obs"])
     np.testing.assert_array_equal(np.asarray(eps.actions), saved["actions"])
 
@@ -75,8 +81,8 @@ def test_resume_adds_seeds_and_keeps_the_first(trained, tmp_path):
     shutil.copytree(out, copy)
     before = (out / "metrics.jsonl").read_text().splitlines()
     with pytest.raises(Exception, match="--resume"):
-        baselines.run(cfg, algo, STEPS[algo], 2, Options(copy, progress=False, video=False))
-    baselines.run(cfg, algo, STEPS[algo], 2, Options(copy, resume=True, progress=False, video=False))
+        baselines.run(cfg, hp(algo), STEPS[algo], 2, Options(copy, progress=False, video=False))
+    baselines.run(cfg, hp(algo), STEPS[algo], 2, Options(copy, resume=True, progress=False, video=False))
     after = (copy / "metrics.jsonl").read_text().splitlines()
     assert after[: len(before)] == before and {json.loads(l)["seed"] for l in after} == {0, 1}
     _, _, stacked, meta = baselines.load_policy(copy)
@@ -85,7 +91,7 @@ def test_resume_adds_seeds_and_keeps_the_first(trained, tmp_path):
     for a, b in zip(jax.tree.leaves(first), jax.tree.leaves(stacked)):
         np.testing.assert_array_equal(np.asarray(a)[0], np.asarray(b)[0])
     with pytest.raises(Exception, match="other arguments"):
-        baselines.run(cfg, algo, STEPS[algo] * 2, 2, Options(copy, resume=True, progress=False, video=False))
+        baselines.run(cfg, hp(algo), STEPS[algo] * 2, 2, Options(copy, resume=True, progress=False, video=False))
     # its newest step (the second seed's) damaged: the loader falls back to step 1, the first policy
     damaged = damage.copy_with_newest_truncated(copy, tmp_path / "damaged")
     _, _, stacked, meta = baselines.load_policy(damaged)

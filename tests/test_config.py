@@ -5,8 +5,10 @@ import jax
 import pytest
 
 from mjx_mbrl.cli import main as cli
-from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig, PPOConfig,
-                             RobotConfig, SACConfig, SimConfig, TaskConfig, TGConfig, preset)
+from mjx_mbrl.baselines.config import learners
+from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, ModelConfig, MPCConfig, RobotConfig,
+                                  SimConfig, TaskConfig, TGConfig, preset)
+from mjx_mbrl.io.checkpoint import RunMeta, _with_learner
 
 
 @pytest.mark.parametrize("change, field", [
@@ -32,11 +34,6 @@ from mjx_mbrl.core.config import (CEMConfig, Config, ConfigError, LoopConfig, Mo
     (dict(mpc=MPCConfig(latency=20)), "mpc.latency"),
     (dict(mpc=MPCConfig(mode="fast")), "mpc.mode"),
     (dict(loop=LoopConfig(total_episodes=37)), "loop.total_episodes"),
-    (dict(ppo=PPOConfig(num_envs=3)), "ppo.num_envs"),
-    (dict(ppo=PPOConfig(discounting=1.0)), "ppo.discounting"),
-    (dict(ppo=PPOConfig(policy_hidden=())), "ppo.policy_hidden"),
-    (dict(sac=SACConfig(min_replay_size=10**7)), "sac.min_replay_size"),
-    (dict(sac=SACConfig(learning_rate=float("nan"))), "sac.learning_rate"),
     # upper bounds: against the episode's 1250 steps, half a turn, what the legs can carry
     (dict(sim=SimConfig(obs_delay=1250)), "sim.obs_delay"),
     (dict(model=ModelConfig(obs_delay=1250)), "model.obs_delay"),
@@ -54,10 +51,37 @@ def test_config_errors_name_the_field(change, field):
 
 @pytest.mark.parametrize("assignment, field", [
     ("cem.horizon=abc", "cem.horizon"), ("cem.nope=1", "cem.nope"), ("mpc.mode=fast", "mpc.mode"),
-    ("cem.horizon=0", "cem.horizon"), ("ppo.batch_size=x", "ppo.batch_size")])
+    ("cem.horizon=0", "cem.horizon")])
 def test_overrides_fail_naming_the_field(assignment, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         Config().override([assignment]).validate()
+
+
+@pytest.mark.parametrize("assignment, field", [
+    ("ppo.num_envs=3", "ppo.num_envs"), ("ppo.discounting=1.0", "ppo.discounting"),
+    ("ppo.policy_hidden=", "ppo.policy_hidden"), ("sac.min_replay_size=10000000", "sac.min_replay_size"),
+    ("sac.learning_rate=nan", "sac.learning_rate"), ("ppo.batch_size=x", "ppo.batch_size")])
+def test_learner_errors_name_the_field(assignment, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")) as e:
+        learners("paper", [assignment])
+    assert "\n" not in str(e.value)
+
+
+def test_the_learners_are_the_baselines_own():
+    """A model's config carries no PPO / SAC section (so a resume compares none); an older
+    checkpoint's config JSON that carries them still loads, and a policy saved then finds its
+    learner's section there; the smoke preset's learners are small."""
+    cfg = Config.smoke()
+    assert not {"ppo", "sac"} & set(cfg.to_dict())
+    with pytest.raises(ConfigError, match="ppo"):
+        cfg.override(["ppo.num_envs=2"])
+    old = {**cfg.to_dict(), "ppo": {"num_envs": 4, "policy_hidden": [16]}, "sac": {"hidden": [16]}}
+    assert Config.from_dict(old) == cfg
+    policy = _with_learner(RunMeta(kind="policy", done=1, ident={"algo": "ppo"}), old)
+    assert policy.ident["learner"] == old["ppo"]
+    model = RunMeta(kind="model", done=1)
+    assert _with_learner(model, old) == model
+    assert learners("smoke").ppo.num_envs == 4 and learners("paper").ppo.num_envs == 8192
     assert Config().override(["cem.horizon=50", "model.hidden=64,64"]).validate().model.hidden == (64, 64)
 
 

@@ -2,13 +2,14 @@
 `brax_env.MinitaurEnv`, seeds one after another, with metrics.jsonl, an orbax checkpoint of the
 policies, a learning curve, a rollout file and a video of the final policy.
 
-Hyperparameters are the `ppo` / `sac` sections of the config (config.py says where they come
-from). Brax 0.14.2 calls `jax.device_put_replicated`, which JAX 0.10 removed; `brax_compat`
+Hyperparameters are a learner's section (baselines/config.py: `Learners.ppo` / `.sac`, with
+where their defaults come from). Brax 0.14.2 calls `jax.device_put_replicated`, which JAX 0.10 removed; `brax_compat`
 puts back an equivalent (as brax's main branch does it) until a brax release carries the fix.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from pathlib import Path
@@ -20,7 +21,8 @@ import numpy as np
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.run import host
 from mjx_mbrl.learn import loop
-from mjx_mbrl.core import streams
+from mjx_mbrl.baselines.config import SECTION_OF, SECTIONS, Learner
+from mjx_mbrl.core import overrides, streams
 from mjx_mbrl.core.config import Config, ConfigError
 from mjx_mbrl.core.rollout import rollout
 from mjx_mbrl.core.metrics import episode_metrics, episode_metrics_fn
@@ -28,7 +30,7 @@ from mjx_mbrl.core import tasks
 from mjx_mbrl.io import plots
 from mjx_mbrl.io.render import render_or_warn
 
-ALGOS = ("ppo", "sac")
+ALGOS = SECTIONS
 
 
 def device_put_replicated(x, devices):
@@ -58,62 +60,51 @@ def brax_compat() -> None:
         acting.Evaluator.run_evaluation = one_layout
 
 
-def min_steps(cfg: Config, algo: str) -> int:
-    """Environment steps of one training batch: fewer trains nothing."""
-    if algo == "ppo":
-        return cfg.ppo.steps_per_batch
-    return cfg.sac.min_replay_size + cfg.sac.num_envs
-
-
-def check_args(cfg: Config, algo: str, steps: int, seeds: int) -> None:
-    if algo not in ALGOS:
-        raise ConfigError(f"--algo: unknown {algo!r}; known: {', '.join(ALGOS)}")
+def check_args(hp: Learner, steps: int, seeds: int) -> None:
     if seeds < 1:
         raise ConfigError(f"--seeds must be positive, got {seeds}")
-    need = min_steps(cfg, algo)
-    if steps < need:
-        what = ("ppo.batch_size x ppo.unroll_length x ppo.num_minibatches" if algo == "ppo"
-                else "sac.min_replay_size + sac.num_envs")
-        raise ConfigError(f"--steps ({steps}) is below one {algo.upper()} training batch ({need} env steps = {what})")
+    if steps < hp.min_steps:
+        raise ConfigError(f"--steps ({steps}) is below one {hp.algo.upper()} training batch ({hp.min_steps} env "
+                          f"steps = {hp.one_batch})")
 
 
-def networks(cfg: Config, algo: str):
-    """Brax's network factory for `algo` with the config's layer sizes."""
-    if algo == "ppo":
+def networks(hp: Learner):
+    """Brax's network factory for the learner with its layer sizes."""
+    if hp.algo == "ppo":
         from brax.training.agents.ppo import networks as ppo_networks
 
-        return functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=cfg.ppo.policy_hidden,
-                                 value_hidden_layer_sizes=cfg.ppo.value_hidden)
+        return functools.partial(ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=hp.policy_hidden,
+                                 value_hidden_layer_sizes=hp.value_hidden)
     from brax.training.agents.sac import networks as sac_networks
 
-    return functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=cfg.sac.hidden)
+    return functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=hp.hidden)
 
 
-def _built(cfg: Config, algo: str, env):
+def _built(hp: Learner, env):
     from brax.training.acme import running_statistics
 
-    return networks(cfg, algo)(env.observation_size, env.action_size,
+    return networks(hp)(env.observation_size, env.action_size,
                                preprocess_observations_fn=running_statistics.normalize)
 
 
-def params_template(cfg: Config, algo: str, env):
+def params_template(hp: Learner, env):
     """Abstract policy parameters as the trainer returns them: (normalizer, policy[, value])."""
     from brax.training.acme import running_statistics, specs
 
-    nets = _built(cfg, algo, env)
+    nets = _built(hp, env)
 
     def init(key):
         norm = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")))
-        if algo == "ppo":
+        if hp.algo == "ppo":
             return norm, nets.policy_network.init(key), nets.value_network.init(key)
         return norm, nets.policy_network.init(key)
     return jax.eval_shape(init, jax.random.PRNGKey(0))
 
 
-def make_policy(cfg: Config, algo: str, env, params):
+def make_policy(hp: Learner, env, params):
     """Deterministic policy(obs (O,), key) -> action in [-1, 1]^A for one seed's `params`."""
-    nets = _built(cfg, algo, env)
-    if algo == "ppo":
+    nets = _built(hp, env)
+    if hp.algo == "ppo":
         from brax.training.agents.ppo.networks import make_inference_fn
     else:
         from brax.training.agents.sac.networks import make_inference_fn
@@ -121,16 +112,16 @@ def make_policy(cfg: Config, algo: str, env, params):
     return lambda obs, key: policy(obs, key)[0]
 
 
-def train_seed(cfg: Config, algo: str, env, steps: int, seed: int, on_eval):
+def train_seed(cfg: Config, hp: Learner, env, steps: int, seed: int, on_eval):
     """One Brax training run; on_eval(env_steps, metrics) at each evaluation. Returns the params."""
     brax_compat()
     common = dict(environment=env, num_timesteps=steps, episode_length=cfg.episode_steps, seed=seed,
-                  normalize_observations=True, network_factory=networks(cfg, algo), deterministic_eval=True,
+                  normalize_observations=True, network_factory=networks(hp), deterministic_eval=True,
                   progress_fn=on_eval)
-    if algo == "ppo":
+    if hp.algo == "ppo":
         from brax.training.agents.ppo import train as ppo
 
-        p = cfg.ppo
+        p = hp
         _, params, _ = ppo.train(
             **common, num_envs=p.num_envs, batch_size=p.batch_size, num_minibatches=p.num_minibatches,
             unroll_length=p.unroll_length, num_updates_per_batch=p.num_updates_per_batch,
@@ -140,7 +131,7 @@ def train_seed(cfg: Config, algo: str, env, steps: int, seed: int, on_eval):
     else:
         from brax.training.agents.sac import train as sac
 
-        s = cfg.sac
+        s = hp
         _, params, _ = sac.train(
             **common, num_envs=s.num_envs, batch_size=s.batch_size, grad_updates_per_step=s.grad_updates_per_step,
             discounting=s.discounting, learning_rate=s.learning_rate, tau=s.tau, reward_scaling=s.reward_scaling,
@@ -181,20 +172,20 @@ def policy_episode(env, policy, key) -> loop.Episode:
     return loop.assemble_episode(loop.frame(s0.pipeline_state), steps, actions)
 
 
-def evaluate(cfg: Config, algo: str, env, stacked, keys) -> loop.Episode:
+def evaluate(hp: Learner, env, stacked, keys) -> loop.Episode:
     """Episodes (seeds, E) of each seed's deterministic policy (stacked params, keys (seeds, E, 2)).
     One seed at a time through one compiled function, so that any number of seeds (a resumed run
     with one more) reuses the same compile."""
-    one = _evaluator(cfg, algo, env)
+    one = _evaluator(hp, env)
     eps = [one(jax.tree.map(lambda x, s=s: x[s], stacked), keys[s]) for s in range(keys.shape[0])]
     return jax.tree.map(lambda *x: jnp.stack(x), *eps)
 
 
 @functools.lru_cache(maxsize=8)
-def _evaluator(cfg: Config, algo: str, env):
-    """One seed's deterministic episodes, jitted once per (config, algorithm, environment): a later
+def _evaluator(hp: Learner, env):
+    """One seed's deterministic episodes, jitted once per (learner, environment): a later
     evaluation in the same process (a restored policy, zero-shot) reuses the trace and compile."""
-    return jax.jit(jax.vmap(lambda p, k: policy_episode(env, make_policy(cfg, algo, env, p), k), in_axes=(None, 0)))
+    return jax.jit(jax.vmap(lambda p, k: policy_episode(env, make_policy(hp, env, p), k), in_axes=(None, 0)))
 
 
 def fall_return(cfg: Config, ret, length, fell):
@@ -221,13 +212,15 @@ class BaselineJob(host.Job):
 
     kind, unit = "policy", "seed"
 
-    def __init__(self, cfg: Config, algo: str, steps: int, seeds: int, seed0: int, final_episodes: int = 4):
-        check_args(cfg, algo, steps, seeds)
-        self.cfg, self.algo, self.total, self.seed0, self.final_episodes = cfg, algo, steps, seed0, final_episodes
+    def __init__(self, cfg: Config, hp: Learner, steps: int, seeds: int, seed0: int, final_episodes: int = 4):
+        check_args(hp, steps, seeds)
+        algo = hp.algo
+        self.cfg, self.hp, self.algo, self.total, self.seed0 = cfg, hp, algo, steps, seed0
+        self.final_episodes = final_episodes
         self.env = make_env(cfg)
         self.steps = [f"{algo} seed {s}" for s in range(seeds)]
         self.labels = [{"algo": algo, "seed": s} for s in range(seeds)]
-        self.ident = {"algo": algo, "steps": steps, "seed0": seed0}
+        self.ident = {"algo": algo, "steps": steps, "seed0": seed0, "learner": dataclasses.asdict(hp)}
         self.t_start = time.perf_counter()
 
     def init(self):
@@ -237,7 +230,7 @@ class BaselineJob(host.Job):
         return meta.steps == self.steps[: len(meta.steps)] and meta.done <= len(self.steps)
 
     def template(self, done, meta):
-        return _stack_template(params_template(self.cfg, self.algo, self.env), done)
+        return _stack_template(params_template(self.hp, self.env), done)
 
     def stored(self, done_params):
         return jax.tree.map(lambda *x: jnp.stack(x), *done_params)
@@ -252,7 +245,7 @@ class BaselineJob(host.Job):
             row = {"algo": self.algo, "seed": s, **eval_row(n, metrics), "wall_s": round(time.perf_counter() - t0, 1)}
             emit([row], f"return={row['return']:.3f} speed={row['mean_speed_const']} falls={row['fall_rate']}")
 
-        params = train_seed(self.cfg, self.algo, self.env, self.total, self.seed0 + s, on_eval)
+        params = train_seed(self.cfg, self.hp, self.env, self.total, self.seed0 + s, on_eval)
         return done_params + [params], [], ""
 
     def finish(self, res: host.Result, opts: host.Options) -> dict:
@@ -262,7 +255,7 @@ class BaselineJob(host.Job):
         stacked = self.stored(res.state)
         keys = jax.vmap(lambda s: jax.random.split(streams.stream(self.seed0, streams.BASELINE_EVAL + s),
                                                    self.final_episodes))(jnp.arange(seeds))
-        eps = evaluate(cfg, algo, env, stacked, keys)
+        eps = evaluate(self.hp, env, stacked, keys)
         m = jax.tree.map(np.asarray, episode_metrics_fn(cfg)(eps))
         m["fall_return"] = fall_return(cfg, m["return"], m["length"], m["fell"])
         results.save_rollout(out, eps, 0, cfg.robot)
@@ -283,11 +276,12 @@ class BaselineJob(host.Job):
         return summary
 
 
-def run(cfg: Config, algo: str, steps: int, seeds: int, opts: host.Options, final_episodes: int = 4) -> dict:
-    """Train `seeds` policies one after another through the host loop. Writes metrics.jsonl (one row
+def run(cfg: Config, hp: Learner, steps: int, seeds: int, opts: host.Options, final_episodes: int = 4) -> dict:
+    """Train `seeds` policies of learner `hp` (a section of baselines.config.Learners) one after
+    another through the host loop. Writes metrics.jsonl (one row
     per evaluation), checkpoints/, learning_curve.png, rollout_latest.npz, final_policy.mp4 and
     summary.json into opts.out; returns the summary."""
-    return host.run(BaselineJob(cfg, algo, steps, seeds, opts.seed, final_episodes), opts).output
+    return host.run(BaselineJob(cfg, hp, steps, seeds, opts.seed, final_episodes), opts).output
 
 
 def _round(x) -> float:
@@ -314,28 +308,33 @@ def _refuse_unless_policy(ckpt: Path, meta) -> None:
 def policy_source(path, task: str, seeds: int, keys, overrides=()):
     """A `baseline` policy checkpoint for `run.zeroshot.zero_shot`: each evaluation seed k runs
     training seed k mod N's policy on `task`."""
-    cfg, algo, stacked, meta = load_policy(path, list(overrides) + [f"task.name={task}"])
+    cfg, hp, stacked, meta = load_policy(path, list(overrides) + [f"task.name={task}"])
     n_train = meta.done
     params = jax.tree.map(lambda x: x[jnp.arange(seeds) % n_train], stacked)
     env = make_env(cfg)
-    return cfg, lambda: evaluate(cfg, algo, env, params, keys), env.robot.mj_model, f"the {algo.upper()} policy", n_train
+    return cfg, lambda: evaluate(hp, env, params, keys), env.robot.mj_model, f"the {hp.algo.upper()} policy", n_train
 
 
 def load_policy(path, overrides=()):
-    """(config, algo, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone (its newest
+    """(config, learner, stacked params (seeds, ...), meta) from a `baseline` checkpoint alone (its newest
     intact step); the config with `overrides` applied (validated; they may not change the policy's
     input or output)."""
     ckpt = checkpoint.checkpoint_dir(path)
 
     def template_for(step, trained, meta):
         _refuse_unless_policy(ckpt, meta)
-        return _stack_template(params_template(trained, meta.ident["algo"], make_env(trained)), meta.done)
+        return _stack_template(params_template(saved_learner(meta), make_env(trained)), meta.done)
 
     _, trained, meta, params = checkpoint.load(ckpt, template_for)
-    algo = meta.ident["algo"]
     cfg = trained.override(list(overrides)).validate()
     env, env0 = make_env(cfg), make_env(trained)
     if (env.observation_size, env.action_size) != (env0.observation_size, env0.action_size):
         raise ConfigError("--set: the policy's inputs and outputs must stay as trained (robot.history and "
                           "tg.enabled are fixed)")
-    return cfg, algo, params, meta
+    return cfg, saved_learner(meta), params, meta
+
+
+def saved_learner(meta) -> Learner:
+    """The learner's section a policy checkpoint was trained with (in its ident)."""
+    section = SECTION_OF[meta.ident["algo"]]
+    return overrides.from_dict(section, meta.ident["learner"])

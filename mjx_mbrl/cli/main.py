@@ -520,11 +520,14 @@ def _sweep(args, on_saved=None) -> int:
 
 def _baseline(args, on_saved=None) -> int:
     from mjx_mbrl.baselines import brax_train as baselines
+    from mjx_mbrl.baselines.config import learners, split_sets
     from mjx_mbrl.core.config import preset
 
-    cfg = preset(args.preset).override(args.set + ([f"task.name={args.task}"] if args.task else [])).validate()
+    sets, learner_sets = split_sets(args.set)
+    cfg = preset(args.preset).override(sets + ([f"task.name={args.task}"] if args.task else [])).validate()
+    hp = learners(args.preset, learner_sets).of(args.algo)
     out = args.out or Path(f"runs/baseline_{args.algo}")
-    summary = baselines.run(cfg, args.algo, args.steps, args.seeds, _options(args, on_saved, out))
+    summary = baselines.run(cfg, hp, args.steps, args.seeds, _options(args, on_saved, out))
     print(_dumps({"out": str(out), **summary}))
     return 0
 

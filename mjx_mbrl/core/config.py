@@ -1,4 +1,5 @@
-"""Frozen configuration with presets: `paper()` carries the paper's numbers, `smoke()` is for tests.
+"""Frozen configuration: the defaults are the paper's numbers; the presets (`paper()`, `smoke()` for
+tests, ...) are their changes to them, in presets.py.
 
 Every field that can be wrong is checked by `validate()` (each section's `check()`, then the
 ranges across sections), which raises `ConfigError` with a one-line message naming the field,
@@ -14,7 +15,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from mjx_mbrl.core import overrides, tasks
+from mjx_mbrl.core import overrides, presets, tasks
 from mjx_mbrl.core.errors import ConfigError  # noqa: F401  (re-exported: callers import it from here)
 
 
@@ -324,66 +325,6 @@ class BufferConfig:
 
 
 @dataclass(frozen=True)
-class PPOConfig:
-    """Brax PPO (brax.training.agents.ppo), the paper's Fig. 7 baseline. Defaults: MuJoCo
-    Playground's locomotion settings, but discounting 0.99 so that the discount horizon
-    (~100 steps = 0.6 s at 6 ms) matches theirs (0.97 at 20 ms)."""
-
-    num_envs: int = 8192
-    batch_size: int = 256
-    num_minibatches: int = 32
-    unroll_length: int = 20
-    num_updates_per_batch: int = 4
-    discounting: float = 0.99
-    learning_rate: float = 3e-4
-    entropy_cost: float = 1e-2
-    clipping_epsilon: float = 0.2
-    gae_lambda: float = 0.95
-    max_grad_norm: float = 1.0
-    reward_scaling: float = 1.0
-    policy_hidden: tuple[int, ...] = (128, 128, 128, 128)
-    value_hidden: tuple[int, ...] = (256, 256, 256, 256, 256)
-    num_evals: int = 20  # evaluations over the run (one metrics row each)
-    num_eval_envs: int = 128  # episodes per evaluation
-
-    @property
-    def steps_per_batch(self) -> int:
-        """Environment steps of one PPO training step."""
-        return self.batch_size * self.unroll_length * self.num_minibatches
-
-    def check(self) -> None:
-        _check_learner("ppo", self)
-        if (self.batch_size * self.num_minibatches) % self.num_envs:
-            raise ConfigError(f"ppo.batch_size x ppo.num_minibatches ({self.batch_size * self.num_minibatches}) "
-                              f"must be a multiple of ppo.num_envs ({self.num_envs})")
-
-
-@dataclass(frozen=True)
-class SACConfig:
-    """Brax SAC (brax.training.agents.sac), the paper's other Fig. 7 baseline. Defaults close to
-    MuJoCo Playground's DM Control settings, discounting as for PPO."""
-
-    num_envs: int = 128
-    batch_size: int = 512
-    grad_updates_per_step: int = 16  # per actor step of num_envs env steps (1/8 update per env step)
-    discounting: float = 0.99
-    learning_rate: float = 1e-3
-    tau: float = 0.005
-    reward_scaling: float = 1.0
-    min_replay_size: int = 8192
-    max_replay_size: int = 1_000_000
-    hidden: tuple[int, ...] = (256, 256)
-    num_evals: int = 20
-    num_eval_envs: int = 128
-
-    def check(self) -> None:
-        _check_learner("sac", self)
-        if self.min_replay_size >= self.max_replay_size:
-            raise ConfigError(f"sac.min_replay_size ({self.min_replay_size}) must be below "
-                              f"sac.max_replay_size ({self.max_replay_size})")
-
-
-@dataclass(frozen=True)
 class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     tg: TGConfig = field(default_factory=TGConfig)
@@ -394,8 +335,6 @@ class Config:
     cem: CEMConfig = field(default_factory=CEMConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
-    ppo: PPOConfig = field(default_factory=PPOConfig)
-    sac: SACConfig = field(default_factory=SACConfig)
     sim: SimConfig = field(default_factory=SimConfig)
 
     @property
@@ -408,87 +347,40 @@ class Config:
     def episode_steps(self) -> int:
         return int(round(self.task.episode_time / self.robot.control_dt))
 
+    # the presets: core/presets.py (each one's changes to these defaults, the paper's numbers)
+    @classmethod
+    def from_changes(cls, changes: dict) -> "Config":
+        """The defaults with `changes` (section -> field -> value) made."""
+        base = cls()
+        return base.replace(**{s: dataclasses.replace(getattr(base, s), **f) for s, f in changes.items()})
+
     @classmethod
     def paper(cls) -> "Config":
-        return cls()
+        return cls.from_changes(presets.PAPER)
 
     @classmethod
     def laptop(cls) -> "Config":
-        """The paper protocol (36 episodes) sized for a 2-core CPU: a CEM of 3 x 200 x 50 (1/5 of
-        the paper's model steps per plan, the planner being most of the CPU time) and shorter
-        training (n = 10, 500 updates of 128 windows per round); robot, TG, task, model, control
-        timing and latency as in the paper. Walks at ~0.55 m/s in ~4 minutes (docs/RESULTS.md)."""
-        return cls(model=ModelConfig(multi_step=10, batch_size=128, epochs=10, steps_per_epoch=50),
-                   cem=CEMConfig(iterations=3, population=200, elites=20, horizon=50))
+        return cls.from_changes(presets.LAPTOP)
 
     @classmethod
     def laptop_fast(cls) -> "Config":
-        """The laptop preset with the data-saving levers, `train`'s default: one exploration episode, a
-        retrain after every MPC episode, an ensemble of 3 members of 86 units (together about one
-        256-unit network's products), the carried rollout in the planner (cem.rollout=fused off a GPU)
-        and in the multi-step loss (model.loss_rollout=carried), a
-        CEM of 5 x 120 x 50 (about the laptop's 3 x 200 x 50 in CPU time: more iterations, fewer
-        samples) and 18 episodes (22,500 control steps, half the paper's). Measured on 10 seeds
-        (docs/RESULTS.md, "Walking from less data"): every seed at >= 0.5 m/s without a fall from
-        its 13th episode on."""
-        base = cls.laptop()
-        return base.replace(model=dataclasses.replace(base.model, ensemble=3, hidden=(86,), loss_rollout="carried"),
-                            explore=dataclasses.replace(base.explore, episodes=1),
-                            loop=dataclasses.replace(base.loop, total_episodes=18, episodes_per_round=1),
-                            cem=dataclasses.replace(base.cem, iterations=5, population=120, elites=12, rollout="fused"))
+        return cls.from_changes(presets.LAPTOP_FAST)
 
     @classmethod
     def paper_sim(cls) -> "Config":
-        """The paper preset on a simulator as rough as PyBullet's Minitaur envs of the paper's group
-        (minitaur_reactive_env / minitaur_trotting_env defaults, and minitaur_env_randomizer):
-        their 20 ms control latency as 3 control steps (18 ms), their accurate motor model (the DC
-        motor's torque-speed limits), friction 0.8-1.5x, base mass 0.8-1.2x (inertia with it), and
-        motor strength 0.92-1.05x (their battery 14.8-16.8 V against the 16 V nominal). PyBullet
-        adds no sensor noise by default; the small noise here (2 cm/s, 0.005 rad, 0.002 rad) stands
-        for motion capture, IMU and encoders. The learner knows its sensor delay
-        (model.obs_delay = 3): transitions are paired with the action that produced them and the
-        planner catches the late observation up through the actions executed since."""
-        return cls(model=ModelConfig(obs_delay=3),
-                   sim=SimConfig(noise_vel=0.02, noise_rpy=0.005, noise_motor=0.002, obs_delay=3, motor_model=True,
-                                 friction=(0.8, 1.5), base_mass=(0.8, 1.2), base_inertia=(0.8, 1.2),
-                                 motor_strength=(0.92, 1.05)))
+        return cls.from_changes(presets.PAPER_SIM)
 
     @classmethod
     def fast(cls) -> "Config":
-        """The paper preset with the levers that cut the data (docs/RESULTS.md, "Walking from
-        less data"): one exploration episode instead of 3, a retrain after every MPC episode
-        instead of every 3 (35 rounds of 1), and an ensemble of 3 models planned through their mean.
-        Measured at paper sizes over 64 seeds (H200): the median seed first walks at 15,000 control
-        steps against the paper preset's 27,500, 63 of 64 seeds walk at 22,500 steps (episode 18)
-        and at the end of the 36 episodes, no fall; one seed never walks."""
-        return cls(model=ModelConfig(ensemble=3), explore=ExploreConfig(episodes=1),
-                   loop=LoopConfig(episodes_per_round=1))
+        return cls.from_changes(presets.FAST)
 
     @classmethod
     def fast_sim(cls) -> "Config":
-        """`fast`'s levers (every field where it differs from `paper`) on `paper_sim`'s rough robot
-        and delay-aware learner: the data-saving levers on the rough simulator."""
-        fast, rough, levers = cls.fast(), cls.paper_sim(), {}
-        for dotted in fast.differences(cls.paper()):
-            section, field = dotted.split(".")
-            levers.setdefault(section, {})[field] = getattr(getattr(fast, section), field)
-        return rough.replace(**{s: dataclasses.replace(getattr(rough, s), **f) for s, f in levers.items()})
+        return cls.from_changes(presets.FAST_SIM)
 
     @classmethod
     def smoke(cls) -> "Config":
-        return cls(task=TaskConfig(episode_time=0.6),
-                   model=ModelConfig(hidden=(32,), multi_step=3, batch_size=16, epochs=2,
-                                     steps_per_epoch=5, val_every=2, val_windows=16),
-                   buffer=BufferConfig(capacity=4),
-                   explore=ExploreConfig(episodes=1),
-                   loop=LoopConfig(total_episodes=4, episodes_per_round=3),
-                   cem=CEMConfig(iterations=2, population=16, elites=4, horizon=24),
-                   mpc=MPCConfig(replan_every=12, latency=4),
-                   ppo=PPOConfig(num_envs=4, batch_size=4, num_minibatches=2, unroll_length=5,
-                                 num_updates_per_batch=1, policy_hidden=(16,), value_hidden=(16,),
-                                 num_evals=2, num_eval_envs=2),
-                   sac=SACConfig(num_envs=4, batch_size=8, grad_updates_per_step=1, min_replay_size=16,
-                                 max_replay_size=4096, hidden=(16,), num_evals=2, num_eval_envs=2))
+        return cls.from_changes(presets.SMOKE)
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -519,10 +411,13 @@ class Config:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Config":
-        """Inverse of to_dict (JSON round trip: lists become tuples again)."""
-        return overrides.from_dict(cls, d)
+        """Inverse of to_dict (JSON round trip: lists become tuples again). The sections a config
+        no longer carries (RETIRED, in older checkpoints) are left out."""
+        return overrides.from_dict(cls, {k: v for k, v in d.items() if k not in RETIRED})
 
 
+# sections older checkpoints' configs carry and this one does not: the Brax learners' (baselines/config.py)
+RETIRED = ("ppo", "sac")
 ACTIVATIONS = ("tanh", "relu", "swish")
 TRAIN_DTYPES = ("float32", "bfloat16")
 LOSS_ROLLOUTS = ("step", "carried")
@@ -595,19 +490,6 @@ def _check_across(cfg: Config) -> None:
                           f"({lp.total_episodes})")
 
 
-def _check_learner(section: str, sub) -> None:
-    """A Brax learner's section: positive sizes and rates, discounting in (0, 1)."""
-    for f in dataclasses.fields(sub):
-        value = getattr(sub, f.name)
-        if isinstance(value, tuple):
-            if not value or not all(isinstance(h, int) and h > 0 for h in value):
-                raise ConfigError(f"{section}.{f.name} must be positive integers, got {value}")
-        elif f.name != "min_replay_size" or value < 0:
-            _positive(f"{section}.{f.name}", value)
-    if not sub.discounting < 1.0:
-        raise ConfigError(f"{section}.discounting must lie in (0, 1), got {sub.discounting}")
-
-
 def _finite(cfg: "Config") -> None:
     """Every number in every section is finite (NaN and inf pass comparisons like `x < 0` unseen)."""
     for sec in dataclasses.fields(cfg):
@@ -624,8 +506,7 @@ def _positive(name: str, value) -> None:
         raise ConfigError(f"{name} must be positive, got {value}")
 
 
-PRESETS = {"paper": Config.paper, "paper_sim": Config.paper_sim, "laptop": Config.laptop,
-           "laptop_fast": Config.laptop_fast, "fast": Config.fast, "fast_sim": Config.fast_sim, "smoke": Config.smoke}
+PRESETS = {name: (lambda changes=changes: Config.from_changes(changes)) for name, changes in presets.CHANGES.items()}
 
 
 def preset(name: str) -> Config:

@@ -21,6 +21,7 @@ run writes it again.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -36,7 +37,7 @@ from typing import Any, Callable, NamedTuple
 import jax
 import numpy as np
 
-from mjx_mbrl.core.config import Config
+from mjx_mbrl.core.config import RETIRED, Config
 from mjx_mbrl.core import devices
 
 
@@ -319,10 +320,20 @@ def load_meta(directory, step: int | None = None) -> tuple[int, Config, RunMeta]
             raise Damaged(f"checkpoint {directory} step {step}: unreadable metadata ({_brief(e)})") from None
         if integrity is not None and _digest_json(meta) != integrity.get("meta"):
             raise Damaged(f"checkpoint {directory} step {step}: its metadata does not match its checksum")
-        cfg = Config.from_dict(meta.pop("config"))
+        saved = meta.pop("config")
+        cfg = Config.from_dict(saved)
     finally:
         mngr.close()
-    return step, cfg, RunMeta.from_json(meta) if meta else None
+    return step, cfg, _with_learner(RunMeta.from_json(meta), saved) if meta else None
+
+
+def _with_learner(meta: RunMeta, saved_config: dict) -> RunMeta:
+    """A policy saved when the config carried the Brax learners' sections (RETIRED) records its
+    learner's section there; a newer one in its ident: the ident holds it either way."""
+    algo = meta.ident.get("algo")
+    if meta.kind != "policy" or "learner" in meta.ident or algo not in RETIRED or algo not in saved_config:
+        return meta
+    return dataclasses.replace(meta, ident={**meta.ident, "learner": saved_config[algo]})
 
 
 def restore(directory, template: Any, step: int | None = None, cfg: Config | None = None) -> Any:
