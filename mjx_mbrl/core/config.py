@@ -347,40 +347,13 @@ class Config:
     def episode_steps(self) -> int:
         return int(round(self.task.episode_time / self.robot.control_dt))
 
-    # the presets: core/presets.py (each one's changes to these defaults, the paper's numbers)
+    # the presets (Config.paper(), Config.smoke(), ...: set below from core/presets.py, each one's
+    # changes to these defaults, the paper's numbers)
     @classmethod
     def from_changes(cls, changes: dict) -> "Config":
         """The defaults with `changes` (section -> field -> value) made."""
         base = cls()
         return base.replace(**{s: dataclasses.replace(getattr(base, s), **f) for s, f in changes.items()})
-
-    @classmethod
-    def paper(cls) -> "Config":
-        return cls.from_changes(presets.PAPER)
-
-    @classmethod
-    def laptop(cls) -> "Config":
-        return cls.from_changes(presets.LAPTOP)
-
-    @classmethod
-    def laptop_fast(cls) -> "Config":
-        return cls.from_changes(presets.LAPTOP_FAST)
-
-    @classmethod
-    def paper_sim(cls) -> "Config":
-        return cls.from_changes(presets.PAPER_SIM)
-
-    @classmethod
-    def fast(cls) -> "Config":
-        return cls.from_changes(presets.FAST)
-
-    @classmethod
-    def fast_sim(cls) -> "Config":
-        return cls.from_changes(presets.FAST_SIM)
-
-    @classmethod
-    def smoke(cls) -> "Config":
-        return cls.from_changes(presets.SMOKE)
 
     def replace(self, **changes) -> "Config":
         return dataclasses.replace(self, **changes)
@@ -506,7 +479,9 @@ def _positive(name: str, value) -> None:
         raise ConfigError(f"{name} must be positive, got {value}")
 
 
-PRESETS = {name: (lambda changes=changes: Config.from_changes(changes)) for name, changes in presets.CHANGES.items()}
+for _name, _changes in presets.CHANGES.items():  # Config.paper(), Config.laptop(), ..., Config.smoke()
+    setattr(Config, _name, classmethod(lambda cls, changes=_changes: cls.from_changes(changes)))
+PRESETS = {name: getattr(Config, name) for name in presets.CHANGES}
 
 
 def preset(name: str) -> Config:
