@@ -162,3 +162,35 @@ def test_every_benchmark_case_runs_at_smoke_size(smoke_run, tmp_path, capsys):
             assert rows[0]["last_episode"] == {"speed": [r["mean_speed_const"] for r in last],
                                                "fell": [r["fell"] for r in last]}
     assert not any(tmp_path.iterdir())  # the scratch folders are removed
+
+
+def _flag_definitions(tree) -> list[tuple[int, str]]:
+    """(line, flag) of every add_argument call in `tree` that defines a flag of the shared table."""
+    import ast
+
+    from mjx_mbrl.cli import flags
+
+    return [(n.lineno, n.args[0].value) for n in ast.walk(tree)
+            if isinstance(n, ast.Call) and getattr(n.func, "attr", "") == "add_argument" and n.args
+            and isinstance(n.args[0], ast.Constant) and n.args[0].value in flags.FLAGS
+            # a comma-separated list of counts (bench's --seeds) is another flag under the same name
+            and not any(k.arg == "type" and ast.unparse(k.value) == "int_list" for k in n.keywords)]
+
+
+def test_shared_flags_are_defined_once():
+    """--seed, --out, --set, --preset, ... are written once, in the table of cli/flags.py: no verb's
+    parser adds one itself (a copy would drift in its type or action), and a change meant for a flag
+    that was not added is refused."""
+    import ast
+
+    from mjx_mbrl.cli import flags
+
+    planted = ast.parse('p.add_argument("--seed", type=int, default=0, help="x")\n'
+                        'p.add_argument("--seeds", type=int_list, default=[1])')
+    assert _flag_definitions(planted) == [(1, "--seed")]
+    copies = {p.name: _flag_definitions(ast.parse(p.read_text())) for p in (ROOT / "mjx_mbrl" / "cli").glob("*.py")}
+    assert {name: c for name, c in copies.items() if c} == {}
+    import argparse
+
+    with pytest.raises(TypeError, match="seed"):
+        flags.add(argparse.ArgumentParser(), "--out", seed="a typo'd help")

@@ -184,14 +184,10 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     from a step's end to the next step's start, and the bytes a step wrote."""
     import shutil
     import statistics
-    import types
     from pathlib import Path
 
     import numpy as np
 
-    from mjx_mbrl.io import checkpoint, results
-    from mjx_mbrl.learn import loop
-    from mjx_mbrl.run import host
     from mjx_mbrl.run.runner import Runner
 
     runner = Runner(cfg, seeds)
@@ -200,8 +196,27 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     tree = jax.tree.map(lambda t: jnp.asarray(rng.normal(size=t.shape).astype(t.dtype)), template)
     directory = Path(directory)
     nbytes = sum(x.nbytes for x in jax.tree.leaves(tree))
+    s, rs, d = _save_restore(cfg, directory, tree, template, repeats)
+    job = _hold_job(runner, tree, directory, rng, repeats, step_s)
+    loop_io, written = _loop_io(job, directory)
+    shutil.rmtree(directory, ignore_errors=True)
+    return {"bench": "checkpoint", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
+            "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
+            "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
+            "checksum_share_of_restore": round(d / rs, 3), "step_s": step_s,
+            "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3),
+            "rollout_archive_s": round(statistics.median(job.archive_s), 3), "new_episodes_per_step": job.new,
+            "mbytes_written_per_step": round(written / 2**20, 1)}
+
+
+def _save_restore(cfg: Config, directory, tree, template, repeats: int) -> tuple[float, float, float]:
+    """The best of `repeats` (save s, restore s, checksums s) of `tree`."""
+    import shutil
+
+    from mjx_mbrl.io import checkpoint
+
     save, restore, digest = [], [], []
-    for r in range(repeats):
+    for _ in range(repeats):
         shutil.rmtree(directory, ignore_errors=True)
         t0 = time.perf_counter()
         checkpoint.save(directory, 1, tree, cfg)
@@ -212,24 +227,53 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
         t0 = time.perf_counter()
         checkpoint._digests(tree)
         digest.append(time.perf_counter() - t0)
+    return min(save), min(restore), min(digest)
 
-    new = cfg.loop.episodes_per_round
-    capacity = tree.buffer.obs.shape[1]
 
-    nq = runner.robot.mj_model.nq
-    archive_s = []
+def _loop_io(job, directory) -> tuple[dict, float]:
+    """The host loop over `job`, saving in line then in the background: {background: median I/O s
+    a step after the first}, and the median bytes a step wrote."""
+    import shutil
+    import statistics
 
-    def archive(eps):
-        t0 = time.perf_counter()
-        results.save_rollout(directory, eps, 0, cfg.robot)
-        archive_s.append(time.perf_counter() - t0)
+    from mjx_mbrl.run import host
 
-    class Hold(host.Job):  # the loop over this state, each step waiting and adding `new` episodes
+    loop_io, sizes = {}, []
+    size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())
+    for background in (False, True):
+        shutil.rmtree(directory, ignore_errors=True)
+        res = host.run(job, host.Options(directory, progress=False, video=False, background_saves=background,
+                                         on_saved=None if background else lambda done: sizes.append(size())))
+        loop_io[background] = statistics.median(t["io_s"] for t in res.timings[1:])
+    return loop_io, statistics.median(b - a for a, b in zip(sizes, sizes[1:]))  # a step after the first
+
+
+def _hold_job(runner, tree, directory, rng, repeats: int, step_s: float):
+    """The host loop's job over `tree` (`runner`'s seeds and robot): 1 + `repeats` steps, each
+    waiting `step_s` and adding loop.episodes_per_round random episodes, with their rollout archive
+    (timed in .archive_s)."""
+    import types
+
+    import numpy as np
+
+    from mjx_mbrl.io import results
+    from mjx_mbrl.learn import loop
+    from mjx_mbrl.run import host
+
+    cfg, seeds, nq = runner.cfg, runner.size, runner.robot.mj_model.nq
+    new, capacity = cfg.loop.episodes_per_round, tree.buffer.obs.shape[1]
+
+    class Hold(host.Job):
         kind, labels, ident, sliced = "model", [{"seed": s} for s in range(seeds)], {}, loop.EPISODE_ARRAYS
         steps = [f"wait {i}" for i in range(1 + repeats)]
 
         def init(self):
             return tree
+
+        def archive(self, eps):
+            t0 = time.perf_counter()
+            results.save_rollout(directory, eps, 0, cfg.robot)
+            self.archive_s.append(time.perf_counter() - t0)
 
         def step(self, i, state, emit):
             time.sleep(step_s)
@@ -242,25 +286,11 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
             eps = types.SimpleNamespace(obs=b.obs[:, slots], true_obs=b.obs[:, slots], actions=b.actions[:, slots],
                                         qpos=np.zeros(b.obs[:, slots].shape[:-1] + (nq,), np.float32),
                                         length=b.length[:, slots])
-            return host.StepResult(state.replace(buffer=b), [], "", (lambda: archive(eps),))
+            return host.StepResult(state.replace(buffer=b), [], "", (lambda: self.archive(eps),))
     Hold.cfg = cfg
-    loop_io, sizes = {}, []
-    size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())
-    for background in (False, True):
-        shutil.rmtree(directory, ignore_errors=True)
-        res = host.run(Hold(), host.Options(directory, progress=False, video=False, background_saves=background,
-                                            on_saved=None if background else lambda done: sizes.append(size())))
-        loop_io[background] = statistics.median(t["io_s"] for t in res.timings[1:])
-    written = statistics.median(b - a for a, b in zip(sizes, sizes[1:]))  # a step after the first
-    shutil.rmtree(directory, ignore_errors=True)
-    s, rs, d = min(save), min(restore), min(digest)
-    return {"bench": "checkpoint", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
-            "seeds": seeds, "mbytes": round(nbytes / 2**20, 1), "save_s": round(s, 3), "restore_s": round(rs, 3),
-            "checksum_s": round(d, 3), "checksum_share_of_save": round(d / s, 3),
-            "checksum_share_of_restore": round(d / rs, 3), "step_s": step_s,
-            "loop_io_inline_s": round(loop_io[False], 3), "loop_io_background_s": round(loop_io[True], 3),
-            "rollout_archive_s": round(statistics.median(archive_s), 3), "new_episodes_per_step": new,
-            "mbytes_written_per_step": round(written / 2**20, 1)}
+    job = Hold()
+    job.new, job.archive_s = new, []
+    return job
 
 
 @contextlib.contextmanager

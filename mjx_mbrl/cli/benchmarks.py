@@ -19,6 +19,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from mjx_mbrl.cli.flags import add
+
 
 @dataclasses.dataclass(frozen=True)
 class Case:
@@ -81,9 +83,8 @@ def add_args(bsub) -> None:
                     + ", ".join(BY_NAME) + ".")
     bc.add_argument("names", nargs="*", metavar="CASE", help="case names (none: list them)")
     bc.add_argument("--smoke", action="store_true", help="each case at its smallest size")
-    bc.add_argument("--dir", type=Path, default=Path("runs/bench"),
-                    help="scratch folder for the cases that write files (default: runs/bench)")
-    bc.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    add(bc, "--dir", "--dry-run",
+        dir=dict(default=Path("runs/bench"), help="scratch folder for the cases that write files (default: runs/bench)"))
 
 
 def commands(case: Case, smoke: bool, scratch: Path) -> list[list[str]]:

@@ -16,6 +16,7 @@ from typing import Callable
 
 from mjx_mbrl import experiments
 from mjx_mbrl.cli import benchmarks, clidoc
+from mjx_mbrl.cli.flags import add, output
 from mjx_mbrl.experiments import report, spec
 
 
@@ -29,10 +30,9 @@ def add_args(sub) -> None:
     r.add_argument("name", nargs="?", help="a claim's name, or all")
     r.add_argument("--scale", choices=spec.SCALES, default="laptop",
                    help="smoke (seconds, tests), laptop (a 2-core CPU) or paper (a GPU); default: laptop")
-    r.add_argument("--seeds", type=int, default=None, help="seeds per run (default: the claim's for the scale)")
-    r.add_argument("--out", type=Path, default=Path("runs/reproduce"), help="output folder (default: runs/reproduce)")
-    r.add_argument("--resume", action="store_true", help="continue killed runs; finished ones are kept")
-    r.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
+    add(r, "--seeds", "--out", "--resume", "--dry-run",
+        seeds=dict(default=None, help="seeds per run (default: the claim's for the scale)"),
+        out=dict(output("runs/reproduce"), type=Path), resume="continue killed runs; finished ones are kept")
     r.add_argument("--report", action="store_true", help="rebuild DOCS/RESULTS.md, DOCS/BENCHMARKS.md, DOCS/CLI.md and the README's claims table")
     r.add_argument("--docs", type=Path, default=Path("docs"), help="the docs folder for --report (default: docs)")
 
