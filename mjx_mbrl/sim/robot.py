@@ -58,9 +58,11 @@ def _put_model(mj_model, impl: str):
     """The MJX model of `mj_model` on the first local device, for MJX's JAX path or MuJoCo Warp."""
     if impl == "jax":
         return mjx.put_model(mj_model, device=jax.local_devices()[0])
+    import warp  # optional: MuJoCo Warp is bundled with mujoco-mjx, its warp-lang runtime is not
     from mujoco.mjx.third_party.mujoco_warp._src.types import OverflowType
 
-    with contextlib.redirect_stdout(io.StringIO()):  # warp prints its banner and kernel builds
+    warp.config.log_level = warp.LOG_WARNING  # else every kernel module's load goes to stdout (JSON rows)
+    with contextlib.redirect_stdout(io.StringIO()):
         model = mjx.put_model(mj_model, impl="warp")
     # The MJCF caps the solver at 4 iterations on purpose (MJX speed): Warp would print a warning
     # whenever that cap is reached. Its buffer overflows (contacts, constraints) still warn.
