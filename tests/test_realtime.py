@@ -216,6 +216,7 @@ def reference(delay):
     return np.stack(acts[delay:]), np.stack([x[s + 1 - delay] for s in range(STEPS)])
 
 
+@pytest.mark.equality
 @pytest.mark.parametrize("delay", [0, 3])
 def test_three_clocks_give_the_same_actions_and_observations_on_one_schedule(delay):
     """The in-graph episode (mpc.episode, async), the virtual host clock and the wall clock (a plan
@@ -290,6 +291,7 @@ class Recording:
         return out
 
 
+@pytest.mark.equality
 def test_drive_on_the_mjx_robot_is_the_in_graph_episode_over_its_first_replan_interval(smoke_run, capsys):
     """`drive --robot mjx --virtual --seed 5 --run 1` (the checkpoint's second model; the drive plans
     once ahead, then restarts the planner) reports the episode of external.drive on that model
@@ -322,6 +324,7 @@ def test_drive_on_the_mjx_robot_is_the_in_graph_episode_over_its_first_replan_in
     assert "\n" not in err and "runs 0..1" in err
 
 
+@pytest.mark.equality
 @pytest.mark.parametrize("delay", [3])
 def test_virtual_clock_on_the_mjx_robot_is_mpc_episode_over_its_first_replan_interval(cfg, delay):
     """Same model, keys and timing, observations 3 steps late (the rough simulator's delay, a
