@@ -10,8 +10,9 @@ PAPER_RETURN, TOL, WALK = -0.44, 0.2, 0.55
 
 def summarize(folder: Path) -> dict:
     rs = sorted(rows(Path(folder) / "train"), key=lambda r: r["episode"])
-    return {"last_speed": rs[-1]["mean_speed_const"], "last5_return": sum(r["return"] for r in rs[-5:]) / 5,
-            "falls_last5": sum(bool(r["fell"]) for r in rs[-5:])}
+    last5 = rs[-5:]  # fewer where the run has fewer episodes (smoke)
+    return {"last_speed": rs[-1]["mean_speed_const"], "last5_return": sum(r["return"] for r in last5) / len(last5),
+            "falls_last5": sum(bool(r["fell"]) for r in last5)}
 
 
 def status(v: dict) -> str:

@@ -69,7 +69,7 @@ CLAIM = Claim(
     criterion="per row: every setting the paper finds worse than its chosen one by > 0.1 is worse here by more than "
               "one std (holds); the paper's worst is our worst and the chosen one within one std of our best (holds in "
               "kind); the weakest row sets the claim's status",
-    runs={"smoke": _runs("smoke", "smoke", ("iterations=1,2", "gamma=0,0.9", "horizon=4,6"), 1),
+    runs={"smoke": _runs("smoke", "smoke", ("iterations=1,2", "gamma=0,0.9", "horizon=16,32"), 1),
           "laptop": _runs("laptop", "laptop_fast", ("iterations=1,3,5,10", "gamma=0,0.3,0.5,0.9", "horizon=25,50,75,100"), 2),
           "paper": _runs("paper", "paper", ("iterations=1,3,5,10", "gamma=0,0.3,0.5,0.9", "horizon=25,50,75,100"), 5)},
     seeds={"smoke": 2, "laptop": 2, "paper": 5},
