@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_mbrl.model import dynamics, fused
+from mjx_mbrl.model import fused, network
 from mjx_mbrl.run import runner
 from mjx_mbrl.plan.controllers import ModelState
 
@@ -25,7 +25,7 @@ from mjx_mbrl.plan.controllers import ModelState
 def main(path: str, steps: int = 75) -> dict:
     _, rs, meta = runner.load_run(path)
     cfg = runner.trained_config(path)
-    model = dynamics.build(cfg)
+    model = network.build(cfg)
     kernel = "pallas" if jax.default_backend() == "gpu" else "scan"
     hist = model.spec.history
     errs = {k: [] for k in ("reference", "float32", "bfloat16")}
@@ -42,7 +42,7 @@ def main(path: str, steps: int = 75) -> dict:
             h0 = jnp.asarray(obs[t0 - hist + 1: t0 + 1])
             a = jnp.asarray(acts[t0: t0 + steps])
             true = obs[t0 + 1: t0 + 1 + steps, 0]
-            ref = np.asarray(dynamics.open_loop(model, mp, h0, a))[:, 0]
+            ref = np.asarray(network.open_loop(model, mp, h0, a))[:, 0]
             errs["reference"].append(np.mean(np.abs(ref - true)))
             for name, roll in rolls.items():
                 pred = roll(ModelState(h0, jnp.zeros((), jnp.int32)), a[None])

@@ -26,7 +26,7 @@ import numpy as np
 
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import preset
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network
 from mjx_mbrl.model import fused
 from mjx_mbrl.plan import cem
 from mjx_mbrl.sim import tg
@@ -61,9 +61,9 @@ def main():
     a = p.parse_args()
     cfg = preset(a.preset).validate()
     c = cfg.cem
-    model = D.build(cfg)
+    model = network.build(cfg)
     mp = model.init(jax.random.PRNGKey(0))
-    act = D._ACT[model.activation]
+    act = network._ACT[model.activation]
     spec = model.spec
     low, high = tg.action_bounds(cfg.robot)
     h, pop = c.horizon, c.population

@@ -2,7 +2,7 @@
 for `--seeds` models vmapped, side by side in one process at the preset's sizes (paper: n = 20,
 256 windows, MLP 256 tanh), on random windows:
 
-- step: `dynamics.multi_step_loss` as training runs it (each recursion step computes its true
+- step: `losses.multi_step_loss` as training runs it (each recursion step computes its true
   target and its squared error inside the loop);
 - light: a candidate, the same sums with the targets computed for all n steps before the loop and
   the errors after it, so the loop carries the model's steps alone (fewer kernels a step on a GPU,
@@ -25,7 +25,7 @@ import jax.numpy as jnp
 
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import preset
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import losses, network
 
 
 def light_loss(model, mp, hist0, actions, obs, steps):
@@ -49,7 +49,7 @@ def main():
     p.add_argument("--repeats", type=int, default=20)
     args = p.parse_args()
     cfg = preset(args.preset)
-    model = D.build(cfg)
+    model = network.build(cfg)
     S, B, n, H = args.seeds, cfg.model.batch_size, cfg.model.multi_step, cfg.robot.history
     keys = jax.random.split(jax.random.PRNGKey(0), 4)
     nets = jax.vmap(lambda k: model.init(k).net)(jax.random.split(keys[0], S))
@@ -58,13 +58,13 @@ def main():
     acts = jax.random.normal(keys[2], (S, B, n, 12))
     obs = jax.random.normal(keys[3], (S, B, n + 1, O.DIM))
     forms = {
-        "step": lambda mp, h, a, o: D.multi_step_loss(model, mp, h, a, o, steps=n),
+        "step": lambda mp, h, a, o: losses.multi_step_loss(model, mp, h, a, o, steps=n),
         "light": lambda mp, h, a, o: light_loss(model, mp, h, a, o, n),
-        "carried": lambda mp, h, a, o: D.multi_step_loss(model, mp, h, a, o, steps=n, carried=True),
+        "carried": lambda mp, h, a, o: losses.multi_step_loss(model, mp, h, a, o, steps=n, carried=True),
     }
     fns, ref = {}, None
     for name, loss in forms.items():
-        f = jax.jit(jax.vmap(jax.value_and_grad(lambda net, h, a, o, loss=loss: loss(D.ModelParams(net, norm), h, a, o))))
+        f = jax.jit(jax.vmap(jax.value_and_grad(lambda net, h, a, o, loss=loss: loss(network.ModelParams(net, norm), h, a, o))))
         t0 = time.perf_counter()
         value = jax.block_until_ready(f(nets, hist0, acts, obs))[0]
         ref = value if ref is None else ref

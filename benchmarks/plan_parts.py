@@ -19,7 +19,7 @@ import jax.numpy as jnp
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import preset
 from mjx_mbrl.core.rollout import rollout
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network
 from mjx_mbrl.model import carried
 from mjx_mbrl.plan import cem, controllers
 from mjx_mbrl.sim import tg
@@ -32,7 +32,7 @@ def main():
     a = p.parse_args()
     cfg = preset(a.preset).validate()
     c = cfg.cem
-    model = D.build(cfg)
+    model = network.build(cfg)
     mp = model.init(jax.random.PRNGKey(0))
     low, high = tg.action_bounds(cfg.robot)
     start = controllers.ModelState(jnp.zeros((cfg.robot.history, O.DIM)), jnp.zeros((), jnp.int32))
@@ -68,9 +68,9 @@ def main():
         "plan, fused, unroll 5": plan(["cem.rollout=fused", "cem.unroll=5"]),
         "MLP chain alone": chain, "sampling noise": noise,
         "rollouts, xla": iterations(xla_roll),
-        "rollouts, carried": iterations(lambda s: carried.rollout_carried(fd, model.spec, start.history, s, jnp.tanh)[..., 0]),
+        "rollouts, carried": iterations(lambda s: carried.rollout_carried(fd, carried.Recursion(model.spec, jnp.tanh), start.history, s)[..., 0]),
         "rollouts, carried, unroll 5": iterations(
-            lambda s: carried.rollout_carried(fd, model.spec, start.history, s, jnp.tanh, unroll=5)[..., 0]),
+            lambda s: carried.rollout_carried(fd, carried.Recursion(model.spec, jnp.tanh, unroll=5), start.history, s)[..., 0]),
     }
     key = jax.random.PRNGKey(1)
     compiled = {n: jax.jit(f).lower(key).compile() for n, f in parts.items()}

@@ -34,7 +34,7 @@ _API = {
     "ConfigError": ("mjx_mbrl.core.errors", "ConfigError"),
     "Robot": ("mjx_mbrl.sim.robot", "Robot"),
     "nominal_action": ("mjx_mbrl.sim.tg", "nominal_action"),
-    "build_model": ("mjx_mbrl.model.dynamics", "build"),
+    "build_model": ("mjx_mbrl.model.network", "build"),
     "brax_compat": ("mjx_mbrl.baselines.brax_train", "brax_compat"),
     "Options": ("mjx_mbrl.run.host", "Options"),
     "train": ("mjx_mbrl.run.runner", "run"),

@@ -129,7 +129,7 @@ def test_unrolled_and_bfloat16_losses_against_float64(minitaur_model):
         mcfg = ModelConfig(hidden=(8,), multi_step=3, batch_size=8, epochs=1, steps_per_epoch=2, val_windows=8,
                            train_dtype=dtype)
         state = training.init_train_state(plain, mcfg, jax.random.PRNGKey(0))
-        jaxpr = str(jax.make_jaxpr(lambda s: training.train(plain, mcfg, s, buf, jax.random.PRNGKey(1), 3))(state))
+        jaxpr = str(jax.make_jaxpr(lambda s: training.train(plain, mcfg, s, buf, jax.random.PRNGKey(1), training.Phase(3)))(state))
         assert ("bf16" in jaxpr) == (dtype == "bfloat16")
 
 
@@ -174,7 +174,7 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
                            loss_rollout=how)
         state = training.init_train_state(model, mcfg, jax.random.PRNGKey(0))
         calls.clear()
-        ends[how] = training.train(model, mcfg, state, buf, jax.random.PRNGKey(1), 4)[0].params.net
+        ends[how] = training.train(model, mcfg, state, buf, jax.random.PRNGKey(1), training.Phase(4))[0].params.net
         assert bool(calls) == (how == "carried")
     for a, b in zip(jax.tree.leaves(ends["step"]), jax.tree.leaves(ends["carried"])):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-3, atol=1e-5)
@@ -234,7 +234,7 @@ def fit(buf, n, hidden, epochs=40, seed=0):
     mcfg = ModelConfig(hidden=hidden, multi_step=n, batch_size=64, epochs=epochs, steps_per_epoch=50,
                        learning_rate=3e-3, val_every=5, val_windows=128)
     state = training.init_train_state(model, mcfg, jax.random.PRNGKey(seed))
-    state, metrics = jax.jit(lambda s, b, k: training.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.PRNGKey(seed + 1))
+    state, metrics = jax.jit(lambda s, b, k: training.train(model, mcfg, s, b, k, training.Phase(mcfg.multi_step)))(state, buf, jax.random.PRNGKey(seed + 1))
     return model, state, metrics
 
 
@@ -297,7 +297,7 @@ def test_finetuning_the_last_layer_reaches_the_least_squares_fit_of_the_kept_fea
     train_mask = B.split_mask(buf, 5, validation=False)
     norm = training.fit_normalizer(model, buf, train_mask)
     prior = state.replace(params=state.params.replace(norm=norm), best=state.best.replace(norm=norm))
-    run = jax.jit(lambda s, c: training.train(model, c, s, buf, jax.random.PRNGKey(1), 1), static_argnums=1)
+    run = jax.jit(lambda s, c: training.train(model, c, s, buf, jax.random.PRNGKey(1), training.Phase(1)), static_argnums=1)
     new, _ = run(prior, mcfg)
     before, after = prior.params.net["params"], new.params.net["params"]
     np.testing.assert_array_equal(np.asarray(after["Dense_0"]["kernel"]), np.asarray(before["Dense_0"]["kernel"]))
@@ -336,14 +336,14 @@ def test_an_ensembles_members_train_as_single_models_and_the_planner_sees_their_
                        learning_rate=3e-3, val_every=5, val_windows=64, ensemble=3)
     state = training.init_train_state(model, mcfg, jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(1)
-    new, metrics = jax.jit(lambda s: training.train(model, mcfg, s, buf, key, 3))(state)
+    new, metrics = jax.jit(lambda s: training.train(model, mcfg, s, buf, key, training.Phase(3)))(state)
     single = dataclasses.replace(mcfg, ensemble=1)
     pick = lambda tree, k: jax.tree.map(lambda x: x[k], tree)
     for k, kk in enumerate(jax.random.split(key, 3)):
         one = training.init_train_state(model.member, single, jax.random.PRNGKey(0))
         one = one.replace(params=one.params.replace(net=pick(state.params.net, k)),
                           best=one.best.replace(net=pick(state.best.net, k)), opt_state=pick(state.opt_state, k))
-        ref, _ = jax.jit(lambda s, kk: training.train(model.member, single, s, buf, kk, 3))(one, kk)
+        ref, _ = jax.jit(lambda s, kk: training.train(model.member, single, s, buf, kk, training.Phase(3)))(one, kk)
         for a, b in zip(jax.tree.leaves(pick(new.best.net, k)), jax.tree.leaves(ref.best.net)):
             np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-5)
         for a, b in zip(jax.tree.leaves(new.params.norm), jax.tree.leaves(ref.params.norm)):

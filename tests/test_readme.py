@@ -109,10 +109,10 @@ def _model_example(ns, smoke_run):
 
     _, rs, _ = runner.load_run(smoke_run[0])
     cfg = runner.trained_config(smoke_run[0])
-    from mjx_mbrl.model import dynamics
+    from mjx_mbrl.model import network
 
     p0 = jax.tree.map(lambda x: x[0], rs.train.best)
-    want = dynamics.build(cfg).delta(p0, jnp.zeros((4, 18)), jnp.zeros(12))
+    want = network.build(cfg).delta(p0, jnp.zeros((4, 18)), jnp.zeros(12))
     np.testing.assert_array_equal(np.asarray(ns["delta"]), np.asarray(want))
     assert ns["delta"].shape == (14,) and ns["meta"].runs == 2
     rows = [json.loads(l) for l in Path("runs/backward/metrics.jsonl").read_text().splitlines()]

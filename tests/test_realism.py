@@ -123,12 +123,12 @@ def test_motor_limits_follow_pybullets_dc_motor():
     np.testing.assert_allclose(low, np.clip(lo, -sat, sat), atol=1e-4)
     assert float(realism.torque_limits(jnp.float32(pb.MOTOR_SPEED_LIMIT), c, sat)[1]) == pytest.approx(0.0, abs=1e-4)
     # a demand beyond the curve gets the curve; a small one passes; without the model only the saturation
-    kp, kv = jnp.float32(8.0), jnp.float32(0.3)
-    big = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), kp, kv, 1.0, c, sat, True)
+    on = realism.Motors(jnp.float32(8.0), jnp.float32(0.3), None, None, 1.0, True, sat, c)
+    big = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), on)
     assert abs(float(big) - motor.convert_to_torque(1.0, 0.0, 120.0)[0]) < 1e-4
-    small = realism.motor_torque(jnp.float32(0.1), jnp.float32(0.0), jnp.float32(1.0), kp, kv, 1.0, c, sat, True)
+    small = realism.motor_torque(jnp.float32(0.1), jnp.float32(0.0), jnp.float32(1.0), on)
     assert abs(float(small) - (8.0 * 0.1 - 0.3)) < 1e-6
-    free = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), kp, kv, 1.0, c, sat, False)
+    free = realism.motor_torque(jnp.float32(10.0), jnp.float32(0.0), jnp.float32(120.0), on.replace(motor_model=False))
     assert abs(float(free) - sat) < 1e-6
 
 

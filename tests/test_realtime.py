@@ -237,7 +237,9 @@ def test_three_clocks_give_the_same_actions_and_observations_on_one_schedule(del
 
     dt, planner = 0.04, HostFixedPlanner(delay, sleep=0.3 * 0.04)
     planner.replan(np.zeros((2, 18), np.float32), 0, np.zeros((delay + CL, 12)))  # compiled before the clock starts
-    wall = realtime.run_realtime(CounterEnv(delay), planner, schedule, STEPS, frames=2, dt=dt)
+    env = CounterEnv(delay)
+    env.dt = dt  # the wall clock's control step
+    wall = realtime.run_realtime(env, planner, schedule, STEPS, frames=2)
     assert (wall.late_entries, wall.steps_without_plan, set(wall.plan_latency_steps)) == (0, 0, {CL}), wall.summary()
     np.testing.assert_array_equal(np.asarray(wall.actions), want_actions)
     np.testing.assert_array_equal(np.asarray(wall.obs), want_obs)
@@ -384,7 +386,8 @@ def test_wall_clock_with_an_injected_planner_delay(delay_steps, latency, late):
     dt = 0.05
     env, planner = FakeEnv(), LabelPlanner(delay=delay_steps * dt)
     planner.max_latency = 6
-    log = realtime.run_realtime(env, planner, Schedule(5, latency), 30, frames=4, dt=dt)
+    env.dt = dt  # the wall clock's control step
+    log = realtime.run_realtime(env, planner, Schedule(5, latency), 30, frames=4)
     assert len(env.applied) == 30
     applied, n_late, repeats = replay(log, -1.0, latency, 30)
     np.testing.assert_array_equal(np.asarray(env.applied)[:, 0], applied)

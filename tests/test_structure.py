@@ -198,3 +198,35 @@ def test_benchmark_and_experiment_scripts_use_only_names_the_package_has():
     assert len(SCRIPTS) >= 5 and any(p.name == "kernels.py" for p in SCRIPTS)
     found = {p.name: missing_names(p.read_text()) for p in SCRIPTS}
     assert {name: names for name, names in found.items() if names} == {}
+
+
+# the Pallas kernels and their wrappers take many arrays by design
+KERNELS = {"model/fused.py"}
+MOST_PARAMETERS, MOST_LINES, MANY_PARAMETER_FUNCTIONS = 6, 60, 5
+
+
+def function_sizes(tree: ast.AST) -> list[tuple[str, int, int]]:
+    """(name, parameters (self / cls not counted), lines) of every function in `tree`."""
+    out = []
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            a = fn.args
+            n = len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs) + bool(a.vararg) + bool(a.kwarg)
+            n -= bool(a.args) and a.args[0].arg in ("self", "cls")
+            out.append((fn.name, n, fn.end_lineno - fn.lineno + 1))
+    return out
+
+
+def test_size_check_counts_a_planted_function():
+    src = "class A:\n    def f(self, a, b, *c, d=1, **e):\n        pass\n" + "\n".join(["def g():"] + ["    x = 1"] * 61)
+    assert sorted(function_sizes(ast.parse(src))) == [("f", 5, 2), ("g", 0, 62)]
+
+
+def test_functions_are_short_and_take_few_parameters():
+    """Outside the kernels: no function over 60 lines, and at most 5 that take more than 6
+    parameters (the rest group theirs into the typed configs or a small dataclass)."""
+    sizes = [(f"{p.relative_to(PKG)}:{name}", n, lines) for p in sorted(PKG.rglob("*.py"))
+             if str(p.relative_to(PKG)) not in KERNELS for name, n, lines in function_sizes(ast.parse(p.read_text()))]
+    assert [(k, lines) for k, _, lines in sizes if lines > MOST_LINES] == []
+    many = [k for k, n, _ in sizes if n > MOST_PARAMETERS]
+    assert len(many) <= MANY_PARAMETER_FUNCTIONS, many

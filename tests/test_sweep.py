@@ -13,7 +13,7 @@ from cli_driver import spawn
 from mjx_mbrl.model import buffer as B
 from mjx_mbrl.plan import cem
 from mjx_mbrl.cli import main as cli
-from mjx_mbrl.model import dynamics as D
+from mjx_mbrl.model import network, training
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import checkpoint as C
 from mjx_mbrl.io import results
@@ -71,13 +71,13 @@ def test_padded_multi_step_training_equals_unpadded():
     """n = 3 trained inside windows padded to 8 steps equals training with n = 3 (same draws, the
     padding masked out of the loss and its gradients)."""
     buf = _linear_buffer()
-    model = D.Dynamics(D.PlainSpec(obs_dim=3, act_dim=1, history=2), hidden=(16,))
+    model = network.Dynamics(network.PlainSpec(obs_dim=3, act_dim=1, history=2), hidden=(16,))
     kw = dict(hidden=(16,), batch_size=32, epochs=3, steps_per_epoch=10, val_every=3, val_windows=32)
     m3, m8 = ModelConfig(multi_step=3, **kw), ModelConfig(multi_step=8, **kw)
-    state = D.init_train_state(model, m3, jax.random.PRNGKey(0))
+    state = training.init_train_state(model, m3, jax.random.PRNGKey(0))
     key = jax.random.PRNGKey(1)
-    ref, mref = jax.jit(lambda s: D.train(model, m3, s, buf, key, 3))(state)
-    pad, mpad = jax.jit(lambda s, n: D.train(model, m8, s, buf, key, n))(state, jnp.int32(3))
+    ref, mref = jax.jit(lambda s: training.train(model, m3, s, buf, key, training.Phase(3)))(state)
+    pad, mpad = jax.jit(lambda s, n: training.train(model, m8, s, buf, key, training.Phase(n)))(state, jnp.int32(3))
     np.testing.assert_allclose(np.asarray(mpad["val_loss"]), np.asarray(mref["val_loss"]), rtol=1e-5)
     for a, b in zip(jax.tree.leaves(pad.best), jax.tree.leaves(ref.best)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
@@ -114,7 +114,7 @@ def test_planner_grid_equals_runs_one_at_a_time(smoke_run, tmp_path):
     rows = [json.loads(l) for l in (tmp_path / "sw" / "metrics.jsonl").read_text().splitlines()]
     (static, idx), = sweep.groups(grid)
     assert idx == [0, 1, 2, 3] and static.cem.iterations == 2
-    job = sweep.PlannerJob(grid, out_run, 2, 1, tmp_path / "ref", True, 0)
+    job = sweep.PlannerJob(grid, out_run, 2, 1, Options(tmp_path / "ref", seed=0), True)
     episodes_fn, metrics_fn = job._prepared(0)[4:]
     seeds = jnp.array([0, 1] * 4)
     params = jax.tree.map(lambda x: x[seeds], rs.train.best)
@@ -211,7 +211,7 @@ def test_sharded_learning_phases_equal_unsharded(learning_sweep, tmp_path):
     # up to the learning rate, and the best epoch can flip between near-equal validation losses, so
     # compare what the models predict on the run's own data (normalised deltas): the sharded and
     # unsharded models must agree at least 10 times better than two seeds' models do
-    model = D.build(grid.base)
+    model = network.build(grid.base)
 
     def predictions(state, b, b_model):
         h, a, _, valid = B.transitions(jax.tree.map(lambda x: x[b], state.buffer), 4, jnp.ones(4, bool))

@@ -3,17 +3,31 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
+import math
+import shutil
+import statistics
 import time
+import types
+from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from mjx_mbrl.core import obs as O
-from mjx_mbrl.sim import tg
 from mjx_mbrl.core.config import Config
-from mjx_mbrl.sim.robot import Robot
 from mjx_mbrl.core.rollout import rollout
+from mjx_mbrl.io import checkpoint, results
+from mjx_mbrl.learn import loop
+from mjx_mbrl.model import buffer as B
+from mjx_mbrl.model import network, training
+from mjx_mbrl.plan import cem, controllers
+from mjx_mbrl.run import host
+from mjx_mbrl.run.runner import LearnJob, Runner, seed_keys, seed_knobs
+from mjx_mbrl.sim import tg
+from mjx_mbrl.sim.robot import Robot
 
 
 def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
@@ -57,20 +71,14 @@ def print_table(rows: list[dict], as_json: bool) -> None:
               f"per control step")
 
 
-def bench_train(cfg: Config, variants: list[dict], seeds: int = 1, updates: int = 50, epochs: int = 1,
-                repeats: int = 3, trace=None) -> list[dict]:
-    """Multi-step-loss training throughput: training phases of `epochs` x `updates` Adam updates
+def bench_train(cfg: Config, variants: list[dict], seeds: int = 1, repeats: int = 3, trace=None) -> list[dict]:
+    """Multi-step-loss training throughput: training phases of epochs x steps_per_epoch Adam updates
     (the normaliser fit and each epoch's validation pass included) on n-step windows drawn from a
     buffer of random data the size of the paper protocol (36 episodes of 1250 steps), `seeds`
     models vmapped (each with its own buffer), as the learning loop trains them. `variants`: dicts
-    of model config fields (e.g. multi_step, batch_size, train_dtype, loss_unroll), each compiled
-    first, then timed in interleaved rounds (best of `repeats`). `trace`: a folder for one
-    jax.profiler trace of the first variant's phase."""
-    import dataclasses
-
-    from mjx_mbrl.model import buffer as B
-    from mjx_mbrl.model import dynamics as D
-
+    of model config fields (e.g. multi_step, batch_size, train_dtype, loss_unroll, epochs,
+    steps_per_epoch), each compiled first, then timed in interleaved rounds (best of `repeats`).
+    `trace`: a folder for one jax.profiler trace of the first variant's phase."""
     key = jax.random.PRNGKey(0)
     steps = cfg.episode_steps
     one = B.Buffer(obs=jax.random.normal(key, (36, steps + 1, O.DIM)), actions=jax.random.normal(key, (36, steps, 12)),
@@ -79,11 +87,11 @@ def bench_train(cfg: Config, variants: list[dict], seeds: int = 1, updates: int 
     keys = jax.random.split(key, seeds)
     runs = []
     for v in variants:
-        mcfg = dataclasses.replace(cfg.model, **{**v, "epochs": epochs, "steps_per_epoch": updates})
-        model = D.Dynamics.from_config(D.MinitaurSpec.from_config(cfg), mcfg)
-        state = jax.vmap(lambda k: D.init_train_state(model, mcfg, k))(keys)
+        mcfg = dataclasses.replace(cfg.model, **v)
+        model = network.Dynamics.from_config(network.MinitaurSpec.from_config(cfg), mcfg)
+        state = jax.vmap(lambda k: training.init_train_state(model, mcfg, k))(keys)
         fn = jax.jit(jax.vmap(lambda s, b, k, model=model, mcfg=mcfg:
-                              D.train(model, mcfg, s, b, k, mcfg.multi_step)[0].params.net))
+                              training.train(model, mcfg, s, b, k, training.Phase(mcfg.multi_step))[0].params.net))
         t0 = time.perf_counter()
         compiled = fn.lower(state, buf, keys).compile()
         compile_s = time.perf_counter() - t0
@@ -102,11 +110,11 @@ def bench_train(cfg: Config, variants: list[dict], seeds: int = 1, updates: int 
     rows = []
     for v, mcfg, _, _, compile_s, times in runs:
         best = min(times)
-        n = epochs * updates
+        n = mcfg.epochs * mcfg.steps_per_epoch
         rows.append({"bench": "train", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
                      "seeds": seeds, "multi_step": mcfg.multi_step, "batch": mcfg.batch_size, "hidden": list(mcfg.hidden),
                      "train_dtype": mcfg.train_dtype, "loss_unroll": mcfg.loss_unroll,
-                     "loss_rollout": mcfg.loss_rollout, "epochs": epochs,
+                     "loss_rollout": mcfg.loss_rollout, "epochs": mcfg.epochs,
                      "updates": n, "compile_s": round(compile_s, 2), "run_s": round(best, 4),
                      "windows_per_s": round(seeds * n * mcfg.batch_size / best),
                      "updates_per_s": round(n / best, 1)})
@@ -117,12 +125,7 @@ def bench_plan(cfg: Config, seeds: int, repeats: int = 30, chain: bool = True) -
     """Wall time of one CEM plan through the learned model (random weights; the arithmetic does
     not depend on their values), `seeds` plans vmapped; median over `repeats` after warm-up; and
     (chain) beside it, in the same process, the plan's MLP chain alone."""
-    import statistics
-
-    from mjx_mbrl.plan import cem, controllers
-    from mjx_mbrl.model import dynamics as D
-
-    model = D.build(cfg)
+    model = network.build(cfg)
     mp = model.init(jax.random.PRNGKey(0))
     robot_low, robot_high = tg.action_bounds(cfg.robot)
     ctrl = controllers.model_controller(cfg, model, mp, robot_low, robot_high)
@@ -182,14 +185,6 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
     the new episodes' rollout archive written just before it as a collect phase's is (rollout_latest.npz),
     with saves in line and in the background; the median over the steps after the first of the time
     from a step's end to the next step's start, and the bytes a step wrote."""
-    import shutil
-    import statistics
-    from pathlib import Path
-
-    import numpy as np
-
-    from mjx_mbrl.run.runner import Runner
-
     runner = Runner(cfg, seeds)
     template = runner.template()
     rng = np.random.default_rng(0)
@@ -211,10 +206,6 @@ def bench_checkpoint(cfg: Config, seeds: int, directory, repeats: int = 3, step_
 
 def _save_restore(cfg: Config, directory, tree, template, repeats: int) -> tuple[float, float, float]:
     """The best of `repeats` (save s, restore s, checksums s) of `tree`."""
-    import shutil
-
-    from mjx_mbrl.io import checkpoint
-
     save, restore, digest = [], [], []
     for _ in range(repeats):
         shutil.rmtree(directory, ignore_errors=True)
@@ -233,11 +224,6 @@ def _save_restore(cfg: Config, directory, tree, template, repeats: int) -> tuple
 def _loop_io(job, directory) -> tuple[dict, float]:
     """The host loop over `job`, saving in line then in the background: {background: median I/O s
     a step after the first}, and the median bytes a step wrote."""
-    import shutil
-    import statistics
-
-    from mjx_mbrl.run import host
-
     loop_io, sizes = {}, []
     size = lambda: sum(f.stat().st_size for f in (directory / "checkpoints").rglob("*") if f.is_file())
     for background in (False, True):
@@ -252,14 +238,6 @@ def _hold_job(runner, tree, directory, rng, repeats: int, step_s: float):
     """The host loop's job over `tree` (`runner`'s seeds and robot): 1 + `repeats` steps, each
     waiting `step_s` and adding loop.episodes_per_round random episodes, with their rollout archive
     (timed in .archive_s)."""
-    import types
-
-    import numpy as np
-
-    from mjx_mbrl.io import results
-    from mjx_mbrl.learn import loop
-    from mjx_mbrl.run import host
-
     cfg, seeds, nq = runner.cfg, runner.size, runner.robot.mj_model.nq
     new, capacity = cfg.loop.episodes_per_round, tree.buffer.obs.shape[1]
 
@@ -335,15 +313,6 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     is timed once per phase. Inside a collect phase, the planner's and the simulator's shares are
     measured alone at the same batch (seeds x episodes per round) and scaled to the phase's cycles.
     ahead: compile the train and collect phases during exploration, as `train` does."""
-    import math
-    import shutil
-    import statistics
-    from pathlib import Path
-
-    from mjx_mbrl.learn import loop
-    from mjx_mbrl.run import host
-    from mjx_mbrl.run.runner import LearnJob, seed_keys, seed_knobs
-
     directory = Path(directory)
     shutil.rmtree(directory, ignore_errors=True)
     t0 = time.perf_counter()

@@ -182,14 +182,15 @@ def _train(cfg, args, dumps) -> int:
 
     if min(args.updates, args.epochs, args.repeats) < 1:
         return _refuse("--updates, --epochs and --repeats must be positive")
-    variants = [{"multi_step": n, "batch_size": b, "train_dtype": d, "loss_unroll": u, "loss_rollout": r}
+    variants = [{"multi_step": n, "batch_size": b, "train_dtype": d, "loss_unroll": u, "loss_rollout": r,
+                 "epochs": args.epochs, "steps_per_epoch": args.updates}
                 for n in args.multi_step for b in args.batch for d in args.dtype for u in args.unroll
                 for r in (args.loss_rollout or [cfg.model.loss_rollout])]
     for v in variants:  # each variant's model section checked before anything compiles
         cfg.replace(model=dataclasses.replace(cfg.model, **v)).validate()
     for i, seeds in enumerate(args.seeds):
         trace = args.trace / f"seeds{seeds}" if args.trace is not None and i == 0 else None
-        for row in bench_train(cfg, variants, seeds, args.updates, args.epochs, args.repeats, trace):
+        for row in bench_train(cfg, variants, seeds, args.repeats, trace):
             print(dumps(row) if args.json else
                   f"{seeds} model(s), n={row['multi_step']} batch={row['batch']} {row['train_dtype']} "
                   f"unroll={row['loss_unroll']} {row['loss_rollout']}: {row['run_s']} s for {row['updates']} updates "

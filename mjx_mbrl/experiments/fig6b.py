@@ -68,7 +68,7 @@ def main(argv=None) -> int:
         model = network.Dynamics.from_config(network.MinitaurSpec.from_config(cfg), mcfg)
         state = training.init_train_state(model, mcfg, jax.random.fold_in(key, 1))
         t0 = time.perf_counter()
-        state, metrics = jax.jit(lambda s, b, k: training.train(model, mcfg, s, b, k, mcfg.multi_step))(state, buf, jax.random.fold_in(key, 2))
+        state, metrics = jax.jit(lambda s, b, k: training.train(model, mcfg, s, b, k, training.Phase(mcfg.multi_step)))(state, buf, jax.random.fold_in(key, 2))
         pred = jax.vmap(lambda h, a: network.open_loop(model, state.best, h, a))(hist0, acts)
         err = np.asarray(jax.vmap(lambda p, t: network.open_loop_error(model, p, t))(pred, true)).mean(0)
         preds[f"n = {n}"] = np.asarray(pred[0, :, 0])

@@ -229,16 +229,16 @@ class Saver:
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
 
-    def start(self, directory, step: int, tree: Any, cfg: Config, meta: RunMeta | None = None, sliced=(),
-              files=()) -> None:
-        """Make the calls in `files` (the step's other files), then save `step`: a kill between the
-        two leaves the step to be run again, and its files with it."""
+    def start(self, step: int, saving: Callable[[], None], files=()) -> None:
+        """Make the calls in `files` (the step's other files), then `saving()` (step `step`'s save,
+        e.g. a functools.partial of `save`): a kill between the two leaves the step to be run again,
+        and its files with it."""
         self.wait()
 
         def write():
             for f in files:
                 f()
-            save(directory, step, tree, cfg, meta, sliced)
+            saving()
         if not self.background:
             write()
             return

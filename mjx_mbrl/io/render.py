@@ -104,8 +104,10 @@ def saved_episode(path, seed: int = 0, episode: int = -1):
     return qpos[seed, episode, : int(length[seed, episode]) + 1]
 
 
-def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps: int = 30,
-                 compare_seed: int | None = None) -> int:
+SAVED_FPS = 30  # a saved rollout's video: at most this many frames a second, at real-time speed
+
+
+def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, compare_seed: int | None = None) -> int:
     """Render one episode of a saved rollout (`rollout_latest.npz` of train or zero-shot, a sweep's
     rollout files) to MP4 at real-time speed; with `compare`, the same episode of a second rollout
     (run `compare_seed`, default `seed`; `compare` may be `path` itself) side by side."""
@@ -115,7 +117,7 @@ def render_saved(path, out, seed: int = 0, episode: int = -1, compare=None, fps:
     data = open_rollout(path)
     model = mujoco.MjModel.from_xml_path(str(data["xml_path"]) if "xml_path" in data else str(ASSET))
     dt = float(data["control_dt"]) if "control_dt" in data else Config().robot.control_dt
-    every = max(1, int(round(1.0 / (fps * dt))))
+    every = max(1, int(round(1.0 / (SAVED_FPS * dt))))
     videos = []
     picks = [(path, seed)] + ([(compare, seed if compare_seed is None else compare_seed)] if compare else [])
     for p, s in picks:

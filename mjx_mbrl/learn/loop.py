@@ -202,8 +202,8 @@ def explore_phase(robot: Robot, cfg: Config, rs: RunState):
 def train_phase(model, cfg: Config, rs: RunState):
     """Retrain the model on everything in the buffer; returns (state, training metrics)."""
     key = jax.random.fold_in(jax.random.fold_in(rs.key, streams.TRAIN), rs.episodes)
-    train, metrics = training.train(model, cfg.model, rs.train, rs.buffer, key, rs.knobs.multi_step,
-                                    own_episodes=rs.episodes)
+    train, metrics = training.train(model, cfg.model, rs.train, rs.buffer, key,
+                                    training.Phase(rs.knobs.multi_step, own_episodes=rs.episodes))
     return rs.replace(train=train), metrics
 
 

@@ -11,6 +11,9 @@ and tests/test_dynamics.py check both against the step-by-step reference.
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any, Callable
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -46,19 +49,31 @@ def fold(mp, dtype=jnp.float32) -> Folded:
                   d1["bias"] * mp.norm.y_std + mp.norm.y_mean)
 
 
-def rollout_carried(fd: Folded, spec, history0, samples, activation, dtype=jnp.float32, unroll: int = 1):
+@dataclasses.dataclass(frozen=True)
+class Recursion:
+    """How a carried rollout runs (static): the model's spec (MinitaurSpec), its activation, the
+    products' number type and the scan's unroll."""
+
+    spec: Any
+    activation: Callable
+    dtype: Any = jnp.float32
+    unroll: int = 1
+
+
+def rollout_carried(fd: Folded, rec: Recursion, history0, samples):
     """The planner's rollout: one history0 (F, 18) for all samples (P, H, A) -> the new
     observations (H, P, 18). A step is one product per layer on (P, F * 14) plus the passes that
     write the next frame (the yaws relative to the newest, the wrap); benchmarks/plan_parts.py times it."""
     p = samples.shape[0]
-    phys, _, ph = carried(fd, spec, jnp.broadcast_to(history0, (p,) + history0.shape), samples, activation, dtype, unroll)
+    phys, _, ph = carried(fd, rec, jnp.broadcast_to(history0, (p,) + history0.shape), samples)
     return jnp.concatenate([phys, ph], -1)
 
 
-def carried(fd: Folded, spec, history0, actions, activation, dtype=jnp.float32, unroll: int = 1):
+def carried(fd: Folded, rec: Recursion, history0, actions):
     """`rollout_carried` from one history per sequence: history0 (P, F, 18), actions (P, H, A) ->
     (the predicted physical components (H, P, 14), the predicted differences that made them
     (H, P, 14), before the yaw's wrap, and the phases (H, P, 4)): the multi-step loss's rollout."""
+    spec, activation, dtype, unroll = rec.spec, rec.activation, rec.dtype, rec.unroll
     (p, f, _), horizon = history0.shape, actions.shape[1]
     n_phys = O.PHYSICAL.stop
     dot = matmul(dtype)

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from mjx_mbrl.core import obs as O
-from mjx_mbrl.model.carried import fold, matmul, rollout_carried
+from mjx_mbrl.model.carried import Recursion, fold, matmul, rollout_carried
 from mjx_mbrl.model.network import _ACT, carried_unsupported
 
 WIDTH = 32  # lanes of a frame tile (18 observation components + 4 phase copies + padding)
@@ -258,7 +258,7 @@ def model_rollout(model, mp, kernel: str = "pallas", dtype=jnp.float32, block: i
     act = _ACT[model.activation]
     if kernel == "scan":
         fd = fold(mp, dtype)
-        run = lambda h, samples: rollout_carried(fd, model.spec, h, samples, act, dtype, unroll)
+        run = lambda h, samples: rollout_carried(fd, Recursion(model.spec, act, dtype, unroll), h, samples)
     else:
         pk = pack(model, mp, dtype)
 

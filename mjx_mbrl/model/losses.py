@@ -58,7 +58,8 @@ def _carried_errors(model: Dynamics, mp: ModelParams, hist0, actions, obs, unrol
     # float32 models multiply in their weights' own type (float64 under jax_enable_x64)
     dtype = jnp.dtype(model.dtype) if model.dtype != "float32" else mp.net["params"]["Dense_0"]["kernel"].dtype
     fd = carried_rollout.fold(mp, dtype)
-    pred = carried_rollout.carried(fd, model.spec, hist0, actions, _ACT[model.activation], dtype, unroll)[1]
+    rec = carried_rollout.Recursion(model.spec, _ACT[model.activation], dtype, unroll)
+    pred = carried_rollout.carried(fd, rec, hist0, actions)[1]
     true = jax.vmap(jax.vmap(model.spec.delta))(obs[:, :-1], obs[:, 1:])  # (B, n, 14)
     return jnp.sum(((true - jnp.swapaxes(pred, 0, 1)) / mp.norm.y_std) ** 2, -1)
 

@@ -67,14 +67,37 @@ def _last_layer_only(updates):
     return {"params": {name: u if name == last else jax.tree.map(jnp.zeros_like, u) for name, u in layers.items()}}
 
 
-def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, multi_step,
-          own_episodes=None):
+@struct.dataclass
+class Phase:
+    """A training phase's traced inputs beside the buffer: the loss's n (`multi_step`, a knob,
+    <= mcfg.multi_step) and how many of the newest episodes the run collected itself
+    (`own_episodes`; None: all)."""
+
+    multi_step: Any
+    own_episodes: Any = None
+
+
+def _phase_data(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, m, own_episodes):
+    """A phase's data: the windows' weights (None: uniform), the training and validation episode
+    masks (validation falls back to training while no `m`-step window is held out), whether one
+    is, and the normaliser (refit on the training episodes unless only the last layer trains)."""
+    weights = None if own_episodes is None or mcfg.prior_weight == 1.0 else \
+        buf_lib.own_weights(buf, own_episodes, mcfg.prior_weight)
+    train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
+    val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
+    has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0
+    val_mask = jnp.where(has_val, val_mask, train_mask)
+    norm = state.params.norm if mcfg.finetune == "last" else fit_normalizer(model, buf, train_mask)
+    return weights, train_mask, val_mask, has_val, norm
+
+
+def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Buffer, key, phase: Phase):
     """One training phase on everything in the buffer: refit the normaliser, then `epochs` epochs
     of `steps_per_epoch` Adam updates on uniformly drawn n-step windows; keep the epoch with the
     lowest loss on the held-out episodes (the training loss if none is held out yet).
-    `multi_step` (a knob, traced, <= mcfg.multi_step) is the loss's n, computed
+    `phase.multi_step` (a knob, traced, <= mcfg.multi_step) is the loss's n, computed
     inside windows padded to mcfg.multi_step so that one compile serves several n.
-    `own_episodes` (traced; default all): how many of the newest episodes the run collected itself;
+    `phase.own_episodes` (traced; default all): how many of the newest episodes the run collected itself;
     the older ones' windows are drawn with weight mcfg.prior_weight. mcfg.finetune "last" keeps the
     normaliser and every layer but the last. mcfg.train_dtype sets the number type of the training
     loss's products (the validation loss stays float32); mcfg.loss_unroll the loss recursion's unroll;
@@ -84,23 +107,15 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     their means.
     Pure in (state, buf, key), so it vmaps over seeds. Returns (state, metrics)."""
     if model.ensemble > 1:
-        return _train_ensemble(model, mcfg, state, buf, key, multi_step, own_episodes)
+        return _train_ensemble(model, mcfg, state, buf, key, phase)
     opt = make_optimizer(mcfg)
-    hist_len = model.spec.history
     n = mcfg.multi_step  # the windows' (padded) length
-    m = multi_step  # the loss's n
-    weights = None if own_episodes is None or mcfg.prior_weight == 1.0 else \
-        buf_lib.own_weights(buf, own_episodes, mcfg.prior_weight)
+    m = phase.multi_step  # the loss's n
+    weights, train_mask, val_mask, has_val, norm = _phase_data(model, mcfg, state, buf, m, phase.own_episodes)
     last_only = mcfg.finetune == "last"
-    train_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=False)
-    val_mask = buf_lib.split_mask(buf, mcfg.val_every, validation=True)
-    has_val = jnp.sum(buf_lib.window_counts(buf, m, val_mask)) > 0
-    val_mask = jnp.where(has_val, val_mask, train_mask)
-    norm = state.params.norm if last_only else fit_normalizer(model, buf, train_mask)
     params = state.params.replace(norm=norm)
     k_val, k_train = jax.random.split(key)
-    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, hist_len, val_mask, m, weights)
-
+    val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, model.spec.history, val_mask, m, weights)
     carried = mcfg.loss_rollout == "carried"
 
     def val_loss(mp):
@@ -110,7 +125,7 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
 
     def update(carry, k):
         net, opt_state = carry
-        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, hist_len, train_mask, m, weights)
+        batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, model.spec.history, train_mask, m, weights)
         loss, grads = jax.value_and_grad(lambda w: multi_step_loss(
             fit_model, ModelParams(w, norm), *batch, steps=m, unroll=mcfg.loss_unroll, carried=carried))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
@@ -137,12 +152,12 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     return new, metrics
 
 
-def _train_ensemble(model, mcfg, state, buf, key, multi_step, own_episodes):
+def _train_ensemble(model, mcfg, state, buf, key, phase: Phase):
     one = model.member
 
     def member(net, best, opt_state, k):
         st = TrainState(state.params.replace(net=net), state.best.replace(net=best), opt_state, state.updates)
-        return train(one, mcfg, st, buf, k, multi_step, own_episodes)
+        return train(one, mcfg, st, buf, k, phase)
 
     new, metrics = jax.vmap(member)(state.params.net, state.best.net, state.opt_state,
                                     jax.random.split(key, model.ensemble))

@@ -71,6 +71,10 @@ class _Recorder:
     def __init__(self, env):
         self.env, self.true, self.first = env, [], None
 
+    @property
+    def dt(self) -> float:
+        return self.env.dt
+
     def reset(self, **kw):
         obs, info = self.env.reset(**kw)
         self.true, self.first = [], (obs, info["true_obs"])
@@ -231,9 +235,8 @@ def drive(cfg: Config, env, params, on_wall_clock: bool, seed: int = 0) -> dict:
     planner.restart(jax.random.PRNGKey(seed))
     rec = _Recorder(env)
     run = realtime.run_realtime if on_wall_clock else realtime.run_virtual
-    kw = {"dt": cfg.robot.control_dt} if on_wall_clock else {}
     t0 = time.perf_counter()
-    log = run(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames, seed=seed, **kw)
+    log = run(rec, planner, planner.schedule, cfg.episode_steps, cfg.state_frames, seed=seed)
     wall = time.perf_counter() - t0
     m = jax.tree.map(float, episode_metrics(cfg, rec.episode(cfg, log)))
     return {"clock": "wall" if on_wall_clock else "virtual", "wall_s": round(wall, 2),

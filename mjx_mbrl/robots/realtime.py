@@ -12,7 +12,7 @@ a plan lands:
 - `run_virtual`: a virtual clock. The environment waits while the planner works and the latency
   is exactly L steps, so a run is reproducible and equals `mpc.episode`'s async mode step for step.
 - `run_realtime`: two threads on the wall clock. The control thread steps the environment every
-  `dt` seconds; the planning thread plans from the newest observation with L set from the plan
+  `env.dt` seconds (its control step); the planning thread plans from the newest observation with L set from the plan
   latencies it has measured so far (their maximum, rounded up to whole steps, at least the
   schedule's latency). A plan that lands after the step it was meant to start at has missed
   its deadline: its first entries are already past and are dropped (counted), and until a plan
@@ -198,10 +198,11 @@ class _Shared:
         self.new_obs = threading.Condition(self.lock)
 
 
-def run_realtime(env, planner, schedule: Schedule, steps: int, frames: int, dt: float, **reset) -> Log:
-    """One episode on the wall clock: the control thread steps `env` every `dt` s; the planning
+def run_realtime(env, planner, schedule: Schedule, steps: int, frames: int, **reset) -> Log:
+    """One episode on the wall clock: the control thread steps `env` every env.dt s; the planning
     thread plans whenever a cycle starts (schedule.replans), for the latency it has measured (at
     least schedule.latency steps); the delay and `reset` as in run_virtual."""
+    dt = env.dt
     obs, _ = env.reset(**reset)
     sh = _Shared(frames, obs, _Actions(schedule, planner.nominal))
     log = Log()

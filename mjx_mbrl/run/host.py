@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import sys
 import time
@@ -216,8 +217,9 @@ class _Saves:
 
     def start(self, job: Job, state, meta: RunMeta, files, new: list[dict]) -> None:
         """The checkpoint after meta.done steps, with the step's files and its rows `new`."""
-        self.saver.start(Path(self.opts.out) / "checkpoints", meta.done, job.stored(state), job.cfg, meta, job.sliced,
-                         files)
+        saving = functools.partial(checkpoint.save, Path(self.opts.out) / "checkpoints", meta.done, job.stored(state),
+                                   job.cfg, meta, job.sliced)
+        self.saver.start(meta.done, saving, files)
         self.pending = (meta.done, new)
         if not self.saver.background:
             self.committed()

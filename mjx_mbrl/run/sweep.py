@@ -261,8 +261,10 @@ class PlannerJob(host.Job):
 
     kind, unit, x_axis = "planner-sweep", "episode batch", "episode"
 
-    def __init__(self, grid: Grid, checkpoint_path, seeds: int, episodes: int, out: Path, pad: bool, seed0: int):
-        self.grid, self.seeds, self.out, self.seed0 = grid, seeds, Path(out), seed0
+    def __init__(self, grid: Grid, checkpoint_path, seeds: int, episodes: int, opts: host.Options, pad: bool):
+        """opts: the run's folder (out) and key stream (seed)."""
+        seed0 = opts.seed
+        self.grid, self.seeds, self.out, self.seed0 = grid, seeds, Path(opts.out), seed0
         _, self.rs, meta = runner.load_run(checkpoint_path)
         self.n_train, self.model_step = meta.runs, meta.done  # the newest intact step's model
         self.groups = groups(grid, pad)
@@ -327,7 +329,7 @@ class PlannerJob(host.Job):
 def planner(grid: Grid, checkpoint_path, seeds: int, episodes: int, opts: host.Options, pad: bool = True) -> dict:
     """`episodes` evaluation episodes per setting and seed through a trained model, a checkpoint
     after every episode batch (then opts.on_saved(batches done)); resumable."""
-    job = PlannerJob(grid, checkpoint_path, seeds, episodes, opts.out, pad, opts.seed)
+    job = PlannerJob(grid, checkpoint_path, seeds, episodes, opts, pad)
     return host.run(job, opts).output
 
 

@@ -102,13 +102,30 @@ def torque_limits(speed, c: SimConfig, saturation: float):
             jnp.clip(kt * (v - kt * speed) / r, -saturation, saturation))
 
 
-def motor_torque(target, q, qd, kp, kv, strength, c: SimConfig, saturation: float, motor_model):
+@struct.dataclass
+class Motors:
+    """The rough robot's motors in one episode: PD gains kp, kv (8,), where they sit (qpos, qvel:
+    the motor joints' addresses), their strength scale and whether the motor model (torque-speed
+    limits) is on (traced), and the torque saturation and the motor constants (static)."""
+
+    kp: jax.Array
+    kv: jax.Array
+    qpos: jax.Array
+    qvel: jax.Array
+    strength: jax.Array | float = 1.0
+    motor_model: jax.Array | bool = True
+    saturation: float = struct.field(pytree_node=False, default=0.0)
+    sim: SimConfig = struct.field(pytree_node=False, default=SimConfig())
+
+
+def motor_torque(target, q, qd, motors: Motors):
     """The motors' torque (8,) at one physics step: PD scaled by strength, clipped to the
     saturation, and with the motor model also to the torque-speed limits."""
-    tau = strength * (kp * (target - q) - kv * qd)
-    low, high = torque_limits(qd, c, saturation)
-    low = jnp.where(motor_model, low, -saturation)
-    high = jnp.where(motor_model, high, saturation)
+    saturation = motors.saturation
+    tau = motors.strength * (motors.kp * (target - q) - motors.kv * qd)
+    low, high = torque_limits(qd, motors.sim, saturation)
+    low = jnp.where(motors.motor_model, low, -saturation)
+    high = jnp.where(motors.motor_model, high, saturation)
     return jnp.clip(tau, low, high)
 
 

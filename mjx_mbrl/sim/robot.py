@@ -119,14 +119,13 @@ def _torque_model(xml_path: str):
     return mjx.put_model(mj, device=jax.local_devices()[0]), jnp.asarray(kp), jnp.asarray(kv), saturation
 
 
-@functools.partial(jax.jit, static_argnames=("cfg", "saturation", "substeps"))
-def _rough_physics(model, data, target, strength, motor_model, kp, kv, qpos_idx, qvel_idx, cfg, saturation, substeps):
+@functools.partial(jax.jit, static_argnames=("substeps",))
+def _rough_physics(model, data, target, motors: realism.Motors, substeps: int):
     """One control step of the rough robot: at every physics step the PD torque towards `target`
     (8,), scaled and limited (realism.motor_torque), drives the torque-input model. ctrl is left
     holding the targets, as on the ideal robot."""
     def sub(_, d):
-        tau = realism.motor_torque(target, d.qpos[qpos_idx], d.qvel[qvel_idx], kp, kv, strength, cfg, saturation,
-                                   motor_model)
+        tau = realism.motor_torque(target, d.qpos[motors.qpos], d.qvel[motors.qvel], motors)
         return mjx.step(model, d.replace(ctrl=tau))
     return jax.lax.fori_loop(0, substeps, sub, data).replace(ctrl=target)
 
@@ -155,7 +154,8 @@ class Robot:
         self._data0 = _make_data(m, self.mjx_model, sim_cfg.impl, worlds)
         if sim_cfg.enabled:
             self.base_body = m.body("base").id
-            tm, self.kp, self.kv, self.saturation = _torque_model(robot_cfg.xml_path)
+            tm, kp, kv, saturation = _torque_model(robot_cfg.xml_path)
+            self.motors = realism.Motors(kp, kv, self.motor_qpos, self.motor_qvel, saturation=saturation, sim=sim_cfg)
             self._torque_model = tm
             self._nominal = (tm.pair_friction, tm.body_mass, tm.body_inertia)
 
@@ -225,8 +225,8 @@ class Robot:
         if self.sim_cfg.enabled:
             ph = state.rough.physics
             model = realism.model_for(self._torque_model, ph, self.base_body, self._nominal)
-            data = _rough_physics(model, state.data, ctrl, ph.motor_strength, state.rough.knobs.motor_model, self.kp, self.kv,
-                                  self.motor_qpos, self.motor_qvel, self.sim_cfg, self.saturation, self.substeps)
+            motors = self.motors.replace(strength=ph.motor_strength, motor_model=state.rough.knobs.motor_model)
+            data = _rough_physics(model, state.data, ctrl, motors, self.substeps)
         else:
             data = self._physics(state.data.replace(ctrl=ctrl))
         phase = tg.advance(state.phase, action[8:12], self.robot_cfg.control_dt)
