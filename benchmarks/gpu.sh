@@ -13,6 +13,10 @@
 #                    when the next call does not carry it; checked against its sha256 and installed
 #                    into /tmp/site, where later calls on the same machine find it (step-warp,
 #                    protocol-warp, --set sim.impl=warp).
+#   scale:K          a 64-seed paper-preset learning sweep on K GPUs of this host, one process over
+#                    all K and one process per GPU (jax.distributed), timed per phase, its rows
+#                    compared with the 1-GPU run's (scale:1 first, on the same machine):
+#                    benchmarks/scaling.sh, into $OUT/scale-K/; its log in $OUT/scale-K.log.
 # Each case's stderr goes to $OUT/CASE.err; each runs under `timeout $LIMIT` (default 560 s); a table
 # of the cases' exit codes and wall times comes last.
 set -uo pipefail
@@ -53,10 +57,15 @@ for c in "$@"; do
         > "$out/$name.log" 2> "$out/$name.err"
       rc=$?; mkdir -p "$out/$name"; cp /tmp/reproduce/$name/{summary.json,report.md,figure.png} "$out/$name/" 2>/dev/null
       (exit $rc) ;;
+    scale:*)
+      name=scale-${c#scale:}
+      OUT=$out LIMIT=${LIMIT:-560} bash benchmarks/scaling.sh "${c#scale:}" > "$out/$name.log" 2> "$out/$name.err"
+      rc=$?; cat "$out/$name.log"; (exit $rc) ;;
     *) timeout ${LIMIT:-560} $cli bench case "$c" --dir /tmp/bench > "$out/$c.jsonl" 2> "$out/$c.err" ;;
   esac
   rc=$?
   summary+=("$(printf '%-24s rc %3d  wall %5d s' "$c" $rc $(( $(date +%s) - s )))")
-  tail -n 3 "$out/${c#reproduce:}.err" 2>/dev/null | cut -c1-300
+  c=${c#reproduce:}
+  tail -n 3 "$out/${c/scale:/scale-}.err" 2>/dev/null | cut -c1-300
 done
 printf '%s\n' "${summary[@]}"
