@@ -85,29 +85,3 @@ def test_data_efficiency_reads_first_walks_and_counts_off_known_rows(tmp_path):
     _write(tmp_path / "run2", rows)
     res = de.main([f"lever={tmp_path / 'run2'}", "--out", str(tmp_path / "out2")])["lever"]
     assert res["most_walking_from"] == 16250
-
-
-def test_transfer_reads_the_goal_off_known_runs(tmp_path):
-    """From scratch: 36 episodes, last return -0.84. Two adapted seeds of 9 episodes: seed 0 at
-    0.6 m/s from episode 4 with returns rising to -0.8 (meets the goal), seed 1 the same but a fall
-    at episode 2 (does not). Zero-shot drives: 0.5 and 0.4 m/s on the virtual clock, unnamed and named."""
-    tr = _load("transfer")
-    _write(tmp_path / "scratch", [{"episode": e, "mean_speed_const": 0.55, "return": -0.84 if e == 35 else -2.0,
-                                   "fell": e == 3} for e in range(36)])
-    for s in range(2):
-        _write(tmp_path / f"a_{s}", [{"episode": e, "mean_speed_const": 0.6 if e >= 3 else 0.4,
-                                      "return": -0.8 if e == 8 else -1.5, "fell": s == 1 and e == 1}
-                                     for e in range(9)])
-    (tmp_path / "z.jsonl").write_text("".join(json.dumps({"clock": "virtual", "mean_speed_const": v, "return": -1.2,
-                                                          "fell": False}) + "\n" for v in (0.5, 0.4)))
-    res = tr.main(["--zeroshot", str(tmp_path / "z.jsonl"), "--zeroshot", f"dr={tmp_path / 'z.jsonl'}",
-                   "--adapt", f"p={tmp_path / 'a_*'}",
-                   "--scratch", str(tmp_path / "scratch"), "--out", str(tmp_path / "out")])
-    assert res["scratch"] == {"episodes": 36, "last_speed": 0.55, "last_return": -0.84, "falls": 1}
-    assert (res["p"]["seeds"], res["p"]["falls"], res["p"]["goal_met"]) == (2, 1, 1)
-    assert res["zero-shot virtual"]["speed"] == res["zero-shot dr virtual"]["speed"] == [0.5, 0.4]
-    table = (tmp_path / "out" / "transfer.md").read_text()
-    assert "| p | 2 | 9 | 0.400 +- 0.000 / 0.600 +- 0.000 / 0.600 +- 0.000 | 1 | -0.800 | 1/2 |" in table
-    assert "| zero-shot, virtual clock | 2 | 1 | 0.450 +- 0.050 | 0 | -1.200 (ep. 1) | - |" in table
-    assert "| zero-shot, dr, virtual clock | 2 | 1 | 0.450 +- 0.050 | 0 | -1.200 (ep. 1) | - |" in table
-    assert (tmp_path / "out" / "transfer.png").read_bytes()[:4] == b"\x89PNG"

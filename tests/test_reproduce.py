@@ -69,12 +69,11 @@ def test_smoke_run_summaries_equal_their_rows(smoke_run, tmp_path):
 # smoke run (its rows, figures and rollout, with chosen speeds, returns and falls written into the
 # rows) and from the verbs' own writers fed chosen numbers: the row writer (`results.episode_rows`),
 # the sweep's tables (`sweep._final_rows`, `sweep._write_outputs`) and figures, the zero-shot verb
-# (its episodes taken from the smoke run's rollout), the baselines' evaluation row (`eval_row`).
+# (its episodes taken from the smoke run's rollout), the baselines' evaluation row (`eval_row`), a
+# drive's printed record (kept by `reproduce.run_one`).
 # The expected values are computed here from the chosen numbers, not by the writers.
 
 SMOKE_EPISODES = Config.smoke().loop.total_episodes  # 4: episode 0 explores, 1-3 are the last round
-NO_SMOKE = {"transfer": "its runs need PyBullet episodes of a trained MJX model and a from-scratch PyBullet run; "
-                        "it has no summarize"}
 
 
 def _smoke_rows(smoke_run, **per_seed_episode):
@@ -296,6 +295,46 @@ def _case_table1(d, smoke_run):
             "horizon_return": {"144": -0.5, "96": -2.5, "192": -0.8}, "horizon_std": {"144": 0.1, "96": 0.5, "192": 0.1}}
 
 
+def _case_transfer(d, smoke_run):
+    """The MJX prior (the smoke run), five zero-shot drives kept by `reproduce` from what `drive`
+    prints, five adapted runs of 9 PyBullet episodes (rows as the host robot's job writes them: 3
+    rounds of 3 MPC episodes) and PyBullet from scratch (4 episodes, last return -0.5). Seeds 0 and 4
+    meet the goal (seed 4's 9th return equals scratch's last); seed 1 is at 0.54 m/s at the 6th
+    episode alone, seed 2 falls at the 2nd, seed 3's 9th return is below scratch's (its 8th above)."""
+    from mjx_mbrl.cli.main import _dumps
+    from mjx_mbrl.core.metrics import METRICS
+
+    _train(d / "mjx", smoke_run, _smoke_rows(smoke_run, mean_speed_const=_grid_table(SPEEDS)))
+    for k, (v, ret, fell) in enumerate(((0.5, -1.2, False), (0.4, -1.4, True), (0.45, -1.0, False),
+                                        (0.3, -2.0, True), (0.6, -0.9, False))):
+        record = {"clock": "virtual", "wall_s": 1.5, "return": ret, "mean_speed_const": v, "fell": fell,
+                  "latency_steps_used": [4], "steps": 100, "plans": 9, "late_entries": 0, "steps_without_plan": 0,
+                  "overruns": 0, "plan_ms_median": None, "plan_ms_p95": None, "plan_ms_max": None}
+        argv = ["drive", "--robot", "pybullet", "--virtual", "--run", str(k)]
+        assert reproduce.run_one(spec.Run(f"zeroshot_{k}", "drive"), argv, d,
+                                 lambda a: print("pybullet build time: ...") or print(_dumps(record)) or 0) == 0
+    speed = {k: [0.4, 0.5, 0.5, 0.6, 0.6, 0.6, 0.6, 0.6, 0.6] for k in range(5)}
+    speed[1] = [0.4, 0.5, 0.5, 0.6, 0.6, 0.54, 0.6, 0.6, 0.6]
+    ret = {k: [-1.5] * 8 + [-0.4] for k in range(5)}
+    ret[3], ret[4] = [-1.5] * 7 + [-0.3, -0.6], [-1.5] * 8 + [-0.5]
+    for k in range(5):
+        m = {key: np.zeros((1, 9)) for key in METRICS}
+        m["mean_speed_const"][0], m["return"][0] = speed[k], ret[k]
+        m["fell"], m["length"] = np.array([[k == 2 and e == 1 for e in range(9)]]), np.full((1, 9), 100)
+        rows = [r for first in (0, 3, 6) for r in results.episode_rows(
+            {key: x[:, first:first + 3] for key, x in m.items()}, m["length"][:, first:first + 3], first,
+            np.array([100 * first]), "mpc")]
+        (d / f"adapt_{k}").mkdir(parents=True)
+        results.write_jsonl(d / f"adapt_{k}" / "metrics.jsonl", rows[::-1])  # read in episode order
+    _train(d / "scratch", smoke_run, [r for r in _smoke_rows(
+        smoke_run, mean_speed_const=_grid_table(SPEEDS), **{"return": _grid_table(RETURNS)},
+        fell={**NO_FALL, (0, 1): True}) if r["seed"] == 0])
+    return {"goal_met": 2, "met": [True, False, False, False, True], "speed": list(speed.values()),
+            "return": list(ret.values()), "falls": [0, 0, 1, 0, 0],
+            "zero_shot": {"speed": [0.5, 0.4, 0.45, 0.3, 0.6], "return": [-1.2, -1.4, -1.0, -2.0, -0.9], "falls": 2},
+            "scratch": {"episodes": 4, "last_speed": 0.6, "last_return": -0.5, "falls": 1}, "mjx_speed": [0.6, 0.7]}
+
+
 CASES = {n[len("_case_"):]: f for n, f in list(globals().items()) if n.startswith("_case_")}
 
 
@@ -313,9 +352,6 @@ def test_every_claim_summarises_and_draws_its_smoke_runs(name, smoke_run, tmp_pa
     the known answer of their rows, its status and table cell are computed from it, and its figure
     is a PNG. A claim added to the registry without a case here fails."""
     claim = experiments.get(name)
-    if name in NO_SMOKE:
-        assert "smoke" not in claim.runs and claim.summarize is None, f"{name} runs at smoke scale now: give it a case"
-        pytest.skip(NO_SMOKE[name])
     assert "smoke" in claim.runs and claim.summarize is not None, f"{name}: no smoke runs or no summarize"
     assert name in CASES, f"no smoke case for the claim {name}: add _case_{name}"
     out = tmp_path / name

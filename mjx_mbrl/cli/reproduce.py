@@ -5,7 +5,9 @@ summaries."""
 
 from __future__ import annotations
 
+import contextlib
 import datetime
+import io
 import json
 import os
 import shlex
@@ -49,6 +51,22 @@ def _done(folder: Path) -> bool:
     return (folder / "summary.json").exists() or (folder / "drive.json").exists()
 
 
+def run_one(run: spec.Run, argv: list[str], out: Path, entry: Callable[[list[str]], int]) -> int:
+    """One run of a claim; a drive prints its record and writes nothing, so it is kept here as
+    OUT/FOLDER/drive.json (its last printed line) for the claim's summary."""
+    if run.verb != "drive":
+        return entry(argv)
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = entry(argv)
+    text = buf.getvalue()
+    sys.stdout.write(text)
+    if not rc:
+        (out / run.folder).mkdir(parents=True, exist_ok=True)
+        (out / run.folder / "drive.json").write_text(text.strip().splitlines()[-1] + "\n")
+    return rc
+
+
 def commands(claim: spec.Claim, scale: str, out: Path, seeds: int | None, resume: bool) -> list[tuple[spec.Run, list[str]]]:
     k = seeds if seeds is not None else claim.seeds[scale]
     return [(r, r.argv(out, k, resume and (out / r.folder).exists())) for r in claim.runs[scale]]
@@ -86,7 +104,7 @@ def run(args, entry: Callable[[list[str]], int], parser=None) -> int:
             if args.resume and r.verb in ("zero-shot", "drive") and _done(out / r.folder):
                 continue
             print(f"{name}: {line}", file=sys.stderr)
-            rc = entry(argv)
+            rc = run_one(r, argv, out, entry)
             if rc:
                 return rc
         if args.dry_run or claim.summarize is None:

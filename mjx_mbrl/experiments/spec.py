@@ -36,7 +36,7 @@ class Run:
             a += ["--checkpoint", str(out / self.after)]
         if self.seeds and seeds is not None:
             a += ["--seeds", str(seeds)]
-        a += ["--out", str(out / self.folder)] if self.verb != "drive" else []  # drive prints, writes nothing
+        a += ["--out", str(out / self.folder)] if self.verb != "drive" else []  # drive prints (reproduce keeps it)
         a += ["--no-progress"] if self.verb in ("train", "sweep", "baseline") else []
         a += ["--no-video"] if self.verb in ("train", "zero-shot", "baseline") else []
         return a + (["--resume"] if resume and self.verb in ("train", "sweep", "baseline") else [])
