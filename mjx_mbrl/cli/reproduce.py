@@ -20,6 +20,7 @@ from mjx_mbrl import experiments
 from mjx_mbrl.cli import benchmarks, clidoc
 from mjx_mbrl.cli.flags import add, output
 from mjx_mbrl.experiments import report, spec
+from mjx_mbrl.io import results
 
 
 def add_args(sub) -> None:
@@ -63,7 +64,7 @@ def run_one(run: spec.Run, argv: list[str], out: Path, entry: Callable[[list[str
     sys.stdout.write(text)
     if not rc:
         (out / run.folder).mkdir(parents=True, exist_ok=True)
-        (out / run.folder / "drive.json").write_text(text.strip().splitlines()[-1] + "\n")
+        results.write_text(out / run.folder / "drive.json", text.strip().splitlines()[-1] + "\n")
     return rc
 
 
@@ -118,7 +119,7 @@ def run(args, entry: Callable[[list[str]], int], parser=None) -> int:
         if m["files"]:
             shutil.copyfile(m["files"][0], out / "figure.png")
             summary["figure"] = f"{name}/figure.png"
-        (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
-        (out / "report.md").write_text("\n".join(report.section(claim, summary, results_link="..")) + "\n")
+        results.write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+        results.write_text(out / "report.md", "\n".join(report.section(claim, summary, results_link="..")) + "\n")
         print(f"{name}: {m['status']} ({m['result']}); {out / 'summary.json'}")
     return 0

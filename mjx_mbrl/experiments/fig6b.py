@@ -28,6 +28,7 @@ from mjx_mbrl.model import buffer as B
 from mjx_mbrl.model import network, training
 from mjx_mbrl.learn import loop
 from mjx_mbrl.io import plots
+from mjx_mbrl.io import results
 from mjx_mbrl.core.config import Config, ModelConfig
 from mjx_mbrl.sim.robot import Robot
 
@@ -86,7 +87,7 @@ def main(argv=None) -> int:
         for n, err in errors.items():
             for k, row in enumerate(err):
                 w.writerow([n, k + 1] + [f"{v:.6g}" for v in row])
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=1))
+    results.write_text(args.out / "summary.json", json.dumps(summary, indent=1))
     print(json.dumps(summary, indent=1))
     return 0
 

@@ -31,9 +31,8 @@ CLAIM = Claim(
     paper="Fig. 6c: without asynchronous control the speed saturates at about 0.4 m/s; with it the robot tracks 0.66 m/s",
     criterion=f"the last round's speed after the ramp with async control exceeds sync control's by more than {MARGIN} m/s "
               "(holds), by less (holds in kind), or not at all (not reproduced)",
-    runs={"smoke": (Run("sweep", "sweep", ("--kind", "learning", "--preset", "smoke", "--each", "--grid", "mode=sync")),),
-          "laptop": (Run("sweep", "sweep", ("--kind", "learning", "--preset", "laptop", "--each", "--grid", "mode=sync")),),
-          "paper": (Run("sweep", "sweep", ("--kind", "learning", "--preset", "paper", "--each", "--grid", "mode=sync")),)},
+    runs={s: (Run("sweep", "sweep", ("--kind", "learning", "--preset", s, "--each", "--grid", "mode=sync")),)
+          for s in ("smoke", "laptop", "paper")},
     seeds={"smoke": 2, "laptop": 2, "paper": 5},
     status=status, ours=lambda v: f"{v['async_speed']:.3f} vs {v['sync_speed']:.3f} m/s (async vs sync)",
     summarize=summarize, figure=figure)

@@ -21,6 +21,7 @@ import numpy as np
 
 from mjx_mbrl.baselines import brax_train as baselines
 from mjx_mbrl.io import plots
+from mjx_mbrl.io import results
 from mjx_mbrl.core.config import preset
 
 SPEED = 0.55
@@ -125,9 +126,9 @@ def main(argv=None) -> dict:
                      f"{fmt(r['steps_to_mb_final_return'], r['reached_mb_final_return'], r['seeds'])} | "
                      f"{r['ratio_mb_final_return'] or '-'} | "
                      f"{fmt(r['steps_to_speed'], r['reached_speed'], r['seeds'])} | {r['ratio_speed'] or '-'} |")
-    (args.out / "fig7_table.md").write_text("\n".join(lines) + "\n")
+    results.write_text(args.out / "fig7_table.md", "\n".join(lines) + "\n")
     result = {"target_return": round(target, 4), "speed_threshold": SPEED, "methods": table}
-    (args.out / "fig7.json").write_text(json.dumps(result, indent=1))
+    results.write_text(args.out / "fig7.json", json.dumps(result, indent=1))
     print("\n".join(lines))
     return result
 
