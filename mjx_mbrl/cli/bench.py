@@ -351,4 +351,17 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
             "collect_split": {"plans_per_episode": cycles, "batch": batch, "plan_ms": plan["median_ms"],
                               "planning_s": round(plan_s, 2), "simulation_s": sim["run_s"],
                               "other_s": None if collect_later is None else round(collect_later - plan_s - sim["run_s"], 2)},
-            "last_episode": {"speed": [r["mean_speed_const"] for r in last], "fell": [r["fell"] for r in last]}}
+            "last_episode": {"speed": [r["mean_speed_const"] for r in last], "fell": [r["fell"] for r in last]},
+            "curve": _curve(rows)}
+
+
+def _curve(rows: list[dict]) -> dict:
+    """The learning curve over seeds: each episode's median, lowest and highest speed and its falls."""
+    by_ep: dict[int, list[dict]] = {}
+    for r in rows:
+        by_ep.setdefault(int(r["episode"]), []).append(r)
+    eps = sorted(by_ep)
+    speeds = [[float(r["mean_speed_const"]) for r in by_ep[e]] for e in eps]
+    return {"episode": eps, "median_speed": [round(statistics.median(v), 3) for v in speeds],
+            "min_speed": [round(min(v), 3) for v in speeds], "max_speed": [round(max(v), 3) for v in speeds],
+            "falls": [int(sum(bool(r["fell"]) for r in by_ep[e])) for e in eps]}

@@ -54,6 +54,11 @@ CASES = (
     Case("train", "a training phase of the multi-step loss, 64 and 5 models vmapped (2 of a round's 20 epochs)",
          ("bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --loss-rollout step,carried --json",),
          "bench train --preset smoke --multi-step 2 --batch 8 --updates 1 --epochs 1 --repeats 1 --json"),
+    Case("train-levers", "a training phase's update at 64 and 5 models: the loss recursion unrolled, and fewer "
+         "updates of larger batches (the paper's 256 x 100 an epoch against 1024 x 25)",
+         ("bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --unroll 1,4,20 --json",
+          "bench train --preset paper --seeds 64,5 --epochs 2 --updates 25 --batch 1024 --json"),
+         "bench train --preset smoke --multi-step 2 --batch 8 --updates 1 --epochs 1 --unroll 1,2 --repeats 1 --json"),
     Case("checkpoint", "checkpoint save / restore and the host loop's I/O a step, in line and in the background",
          ("bench checkpoint --preset paper --seeds 5,64 --step-s 10 --dir {dir}/checkpoint --json",),
          "bench checkpoint --preset smoke --seeds 1 --step-s 0 --dir {dir}/checkpoint --json"),
@@ -65,6 +70,15 @@ CASES = (
           "bench protocol --preset paper --seeds 64 --set cem.rollout=fused_sample --set cem.fused_dtype=bfloat16 "
           "--set model.train_dtype=bfloat16 --dir {dir}/protocol"),
          "bench protocol --preset smoke --seeds 2 --dir {dir}/protocol"),
+    Case("protocol-batch", "the paper protocol at 5 seeds, then with 4x larger batches and 4x fewer updates a round "
+         "(the same windows a round), at the paper's learning rate and at twice it",
+         ("bench protocol --preset paper --seeds 5 --dir {dir}/protocol",
+          "bench protocol --preset paper --seeds 5 --set model.batch_size=1024 --set model.steps_per_epoch=25 "
+          "--dir {dir}/protocol",
+          "bench protocol --preset paper --seeds 5 --set model.batch_size=1024 --set model.steps_per_epoch=25 "
+          "--set model.learning_rate=0.002 --dir {dir}/protocol"),
+         "bench protocol --preset smoke --seeds 2 --set model.batch_size=32 --set model.steps_per_epoch=2 "
+         "--dir {dir}/protocol"),
     Case("protocol-warp", "the paper protocol at 5 seeds through MJX's JAX physics, then MuJoCo Warp's",
          ("bench protocol --preset paper --seeds 5 --set sim.impl=jax --dir {dir}/protocol",
           "bench protocol --preset paper --seeds 5 --set sim.impl=warp --dir {dir}/protocol"),
