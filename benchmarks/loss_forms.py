@@ -7,7 +7,9 @@ for `--seeds` models vmapped, side by side in one process at the preset's sizes 
 - light: a candidate, the same sums with the targets computed for all n steps before the loop and
   the errors after it, so the loop carries the model's steps alone (fewer kernels a step on a GPU,
   where a 64-model round is 4,000 dependent steps of ~20 kernels each: docs/BENCHMARKS.md);
-- carried: `model.loss_rollout=carried` (carried.carried).
+- carried: `model.loss_rollout=carried` (carried.carried);
+- fused: `model.loss_rollout=fused` (fused_loss.py: the recursion as a forward and a backward Pallas
+  kernel; on a CPU interpreted, slowly).
 
 Each form's loss is compared with step's first (printed as max_abs_diff). Median wall time over
 --repeats after a warm-up.
@@ -60,7 +62,8 @@ def main():
     forms = {
         "step": lambda mp, h, a, o: losses.multi_step_loss(model, mp, h, a, o, steps=n),
         "light": lambda mp, h, a, o: light_loss(model, mp, h, a, o, n),
-        "carried": lambda mp, h, a, o: losses.multi_step_loss(model, mp, h, a, o, steps=n, carried=True),
+        "carried": lambda mp, h, a, o: losses.multi_step_loss(model, mp, h, a, o, steps=n, rollout="carried"),
+        "fused": lambda mp, h, a, o: losses.multi_step_loss(model, mp, h, a, o, steps=n, rollout="fused"),
     }
     fns, ref = {}, None
     for name, loss in forms.items():

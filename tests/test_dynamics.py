@@ -154,7 +154,7 @@ def test_carried_loss_matches_float64_numpy_and_train_uses_it(monkeypatch):
         mp64 = jax.tree.map(lambda x: jnp.asarray(np.asarray(x, np.float64)), mp)
         data = [jnp.asarray(x) for x in (hist0, actions, traj)]
         loss = lambda net, carried, steps=None: losses.multi_step_loss(model, mp64.replace(net=net), *data, steps=steps,
-                                                                  carried=carried)
+                                                                  rollout="carried" if carried else "step")
         np.testing.assert_allclose(float(loss(mp64.net, True)), want, rtol=1e-9)  # the folded normaliser rounds apart
         np.testing.assert_allclose(float(loss(mp64.net, True, 4)), want4, rtol=1e-9)
         for a, b in zip(jax.tree.leaves(jax.grad(loss)(mp64.net, True)), jax.tree.leaves(jax.grad(loss)(mp64.net, False))):

@@ -201,7 +201,7 @@ def test_benchmark_and_experiment_scripts_use_only_names_the_package_has():
 
 
 # the Pallas kernels and their wrappers take many arrays by design
-KERNELS = {"model/fused.py"}
+KERNELS = {"model/fused.py", "model/fused_loss.py"}
 MOST_PARAMETERS, MOST_LINES, MANY_PARAMETER_FUNCTIONS = 6, 60, 5
 
 

@@ -51,8 +51,13 @@ CASES = (
          ("bench plan --preset paper --seeds 1,15,192 --repeats 20 --rollout fused_sample,fused_sample-bf16 "
           "--block 16 --json",),
          "bench plan --preset smoke --seeds 1 --repeats 1 --rollout fused_sample --json"),
+    Case("plan-fused_plan", "the same with the whole plan in one kernel (a program a plan), float32 and bfloat16, "
+         "16 to 64 samples a block",
+         ("bench plan --preset paper --seeds 1,15,192 --repeats 20 --rollout fused_plan,fused_plan-bf16 "
+          "--block 16,32,64 --json",),
+         "bench plan --preset smoke --seeds 1 --repeats 1 --rollout fused_plan --json"),
     Case("train", "a training phase of the multi-step loss, 64 and 5 models vmapped (2 of a round's 20 epochs)",
-         ("bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --loss-rollout step,carried --json",),
+         ("bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --loss-rollout step,carried,fused --json",),
          "bench train --preset smoke --multi-step 2 --batch 8 --updates 1 --epochs 1 --repeats 1 --json"),
     Case("train-levers", "a training phase's update at 64 and 5 models: the loss recursion unrolled, and fewer "
          "updates of larger batches (the paper's 256 x 100 an epoch against 1024 x 25)",

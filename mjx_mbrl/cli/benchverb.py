@@ -12,7 +12,7 @@ from mjx_mbrl.cli import benchmarks
 from mjx_mbrl.cli.flags import add, choice_list, int_list
 from mjx_mbrl.core.config import LOSS_ROLLOUTS, TRAIN_DTYPES, preset
 
-ROLLOUTS = ("xla", "fused", "fused-bf16", "fused_sample", "fused_sample-bf16")
+ROLLOUTS = ("xla", "fused", "fused-bf16", "fused_sample", "fused_sample-bf16", "fused_plan", "fused_plan-bf16")
 
 
 def add_args(sub) -> None:
@@ -58,7 +58,8 @@ def _train_args(bsub) -> None:
                     help="model.train_dtype values: float32, bfloat16 (default: float32)")
     bt.add_argument("--unroll", type=int_list, default=[1], help="model.loss_unroll values (default: 1)")
     bt.add_argument("--loss-rollout", type=choice_list(*LOSS_ROLLOUTS), default=None,
-                    help="model.loss_rollout values: step, carried (default: the preset's)")
+                    help=f"model.loss_rollout values: {', '.join(LOSS_ROLLOUTS)} (default: the preset's; "
+                         "fused is meant for a GPU: elsewhere its kernels run interpreted, slowly)")
     bt.add_argument("--repeats", type=int, default=3, help="timed runs of each setting, interleaved (default: 3)")
     bt.add_argument("--trace", type=Path, default=None, metavar="DIR",
                     help="write a jax.profiler trace of the first setting at the first --seeds to DIR")
@@ -78,7 +79,8 @@ def _plan_args(bsub) -> None:
     bp.add_argument("--unroll", type=int_list, default=[1], help="scan unroll values to try (default: 1)")
     bp.add_argument("--rollout", type=choice_list(*ROLLOUTS), default=["xla", "fused"],
                     help="planner rollouts to time side by side: xla, fused, fused_sample (the sampling in the "
-                         "kernel too), -bf16 (with bfloat16 products) (default: xla,fused)")
+                         "kernel too), fused_plan (the whole plan in one kernel), -bf16 (with bfloat16 products) "
+                         "(default: xla,fused)")
     bp.add_argument("--block", type=int_list, default=None,
                     help="samples per kernel program to try for the fused rollouts (default: cem.fused_block)")
     add(bp, "--json", json="print one JSON object per setting")

@@ -155,7 +155,9 @@ class ModelConfig:
     loss_unroll: int = 1
     # how the multi-step loss rolls the model out: "step" runs Dynamics.step each step (the
     # reference); "carried" the planner's carried rollout (model/carried.py: the phases' and actions'
-    # share of the first layer for all steps at once; one hidden layer), the same sums within rounding
+    # share of the first layer for all steps at once; one hidden layer); "fused" the carried
+    # recursion as two Pallas kernels, forward and backward (model/fused_loss.py; meant for a GPU:
+    # off one they run in Pallas' interpreter, slowly); the same sums within rounding
     loss_rollout: str = "step"
 
     def check(self) -> None:
@@ -163,8 +165,9 @@ class ModelConfig:
             raise ConfigError(f"model.train_dtype: unknown {self.train_dtype!r}; known: {', '.join(TRAIN_DTYPES)}")
         if self.loss_rollout not in LOSS_ROLLOUTS:
             raise ConfigError(f"model.loss_rollout: unknown {self.loss_rollout!r}; known: {', '.join(LOSS_ROLLOUTS)}")
-        if self.loss_rollout == "carried" and len(self.hidden) != 1:
-            raise ConfigError(f"model.loss_rollout=carried runs models of one hidden layer; model.hidden is {self.hidden}")
+        if self.loss_rollout in ("carried", "fused") and len(self.hidden) != 1:
+            raise ConfigError(f"model.loss_rollout={self.loss_rollout} runs models of one hidden layer; "
+                              f"model.hidden is {self.hidden}")
         if self.finetune not in FINETUNE:
             raise ConfigError(f"model.finetune: unknown {self.finetune!r}; known: {', '.join(FINETUNE)}")
         if not 0.0 < self.prior_weight <= 1.0:
@@ -264,7 +267,9 @@ class CEMConfig:
     # "xla": the model's step scanned per sample; "fused": mjx_mbrl.fused, one Pallas kernel per
     # block of samples on a GPU (the same packed step as an XLA scan elsewhere); "fused_sample": on
     # a GPU an iteration's sampling too in that kernel, the weights loaded once (elsewhere
-    # as "fused"); all equal up to rounding
+    # as "fused"); "fused_plan": on a GPU the whole plan (every iteration's sampling, rollout,
+    # rewards and elites) in one kernel a plan (plan/fused_plan.py; the tracking tasks only;
+    # elsewhere as "fused"); all equal up to rounding
     rollout: str = "xla"
     fused_dtype: str = "float32"  # matrix products of the fused rollout: float32 or bfloat16
     fused_block: int = 16  # samples per kernel program (a power of 2 >= 16; 16 measured fastest on an H100)
@@ -273,8 +278,8 @@ class CEMConfig:
         for name in ("iterations", "population", "elites", "horizon", "init_std", "min_std", "unroll",
                      "fused_block"):
             _positive(f"cem.{name}", getattr(self, name))
-        if self.rollout not in ("xla", "fused", "fused_sample"):
-            raise ConfigError(f"cem.rollout must be xla, fused or fused_sample, got {self.rollout!r}")
+        if self.rollout not in CEM_ROLLOUTS:
+            raise ConfigError(f"cem.rollout must be one of {', '.join(CEM_ROLLOUTS)}, got {self.rollout!r}")
         if self.fused_dtype not in ("float32", "bfloat16"):
             raise ConfigError(f"cem.fused_dtype must be float32 or bfloat16, got {self.fused_dtype!r}")
         if self.fused_block < 16 or self.fused_block & (self.fused_block - 1):
@@ -393,9 +398,10 @@ class Config:
 RETIRED = ("ppo", "sac")
 ACTIVATIONS = ("tanh", "relu", "swish")
 TRAIN_DTYPES = ("float32", "bfloat16")
-LOSS_ROLLOUTS = ("step", "carried")
+LOSS_ROLLOUTS = ("step", "carried", "fused")
 FINETUNE = ("all", "last")
 MPC_MODES = ("ideal", "sync", "async")
+CEM_ROLLOUTS = ("xla", "fused", "fused_sample", "fused_plan")
 
 
 # the longest reach of a leg, hip to toe (m): its upper link and the long lower link (sim/legs.py)
@@ -458,6 +464,9 @@ def _check_across(cfg: Config) -> None:
             f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
     if c.rollout != "xla" and len(cfg.model.hidden) != 1:
         raise ConfigError(f"cem.rollout={c.rollout} runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
+    if c.rollout == "fused_plan" and not tasks.tracking(cfg.task.name):
+        raise ConfigError(f"cem.rollout=fused_plan rewards the tracking tasks only ({', '.join(tasks.TRACKING)}), "
+                          f"not task.name={cfg.task.name!r}")
     if cfg.buffer.capacity < lp.total_episodes:
         raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
                           f"({lp.total_episodes})")

@@ -73,6 +73,16 @@ def get(name: str) -> Task:
     return _REGISTRY[name]
 
 
+# the tasks whose reward is tracking_terms with a desired speed of time alone (what the fused plan
+# kernel, plan/fused_plan.py, computes in place of `reward`)
+TRACKING = ("forward", "backward", "speed:<v>")
+
+
+def tracking(name: str) -> bool:
+    """Whether task `name` is rewarded by tracking_terms with v_des = its speed(t)."""
+    return name in TRACKING[:2] or name.startswith("speed:")
+
+
 def ramp(t, top: float, ramp_time: float):
     return top * jnp.clip(t / ramp_time, 0.0, 1.0)
 

@@ -5,8 +5,9 @@ features (sin and cos of each frame's phases) and its action are known up front;
 the first layer is one matrix product over all sequences and steps, and the loop carries only the
 frames' 14 physical components. What `Dynamics.step` computes, rearranged (the normaliser folded
 into the weights). The planner runs it off a GPU (`fused.model_rollout(kernel="scan")`,
-cem.rollout=fused) and the multi-step loss when model.loss_rollout=carried; tests/test_fused.py
-and tests/test_dynamics.py check both against the step-by-step reference.
+cem.rollout=fused) and the multi-step loss when model.loss_rollout=carried (loss_rollout=fused:
+its loop as Pallas kernels, fused_loss.py); tests/test_fused.py, tests/test_dynamics.py and
+tests/test_fused_loss.py check them against the step-by-step reference.
 """
 
 from __future__ import annotations
@@ -69,14 +70,15 @@ def rollout_carried(fd: Folded, rec: Recursion, history0, samples):
     return jnp.concatenate([phys, ph], -1)
 
 
-def carried(fd: Folded, rec: Recursion, history0, actions):
-    """`rollout_carried` from one history per sequence: history0 (P, F, 18), actions (P, H, A) ->
-    (the predicted physical components (H, P, 14), the predicted differences that made them
-    (H, P, 14), before the yaw's wrap, and the phases (H, P, 4)): the multi-step loss's rollout."""
-    spec, activation, dtype, unroll = rec.spec, rec.activation, rec.dtype, rec.unroll
-    (p, f, _), horizon = history0.shape, actions.shape[1]
+def first_layer(fd: Folded, rec: Recursion, history0, actions):
+    """The first layer's share that does not depend on the model's predictions, for all steps at
+    once: history0 (P, F, 18), actions (P, H, A) -> (known (H, P, N): the phases' sin and cos, the
+    clipped action and b1 at every step; w_phys (F * 14, N): the rows the frames' physical
+    components meet, frame k's at k * 14, its yaw relative to the newest frame; the phases (H, P, 4)
+    after each step)."""
+    spec, dtype = rec.spec, rec.dtype
+    f, horizon = history0.shape[1], actions.shape[1]
     n_phys = O.PHYSICAL.stop
-    dot = matmul(dtype)
     a = spec._clip(jnp.swapaxes(actions, 0, 1))  # (H, P, A): time-major, as the loop reads it
     hist = jnp.swapaxes(history0, 0, 1)  # (F, P, 18)
     # the phases of every frame a step sees: the history's, then those after steps 1..H-1
@@ -86,8 +88,20 @@ def carried(fd: Folded, rec: Recursion, history0, actions):
     windows = jnp.concatenate([trig[k:k + horizon] for k in range(f)] + [a], -1)  # (H, P, F * 8 + A)
     # the first layer's rows of a frame k: its 22 features at k * 22 (physical 0..13, sin, cos)
     rows = lambda lo, hi: jnp.concatenate([fd.w1[k * 22 + lo:k * 22 + hi] for k in range(f)], 0)
-    known = dot(windows, jnp.concatenate([rows(n_phys, 22), fd.w1[f * 22:]], 0)) + fd.b1  # (H, P, N)
-    w_phys = rows(0, n_phys)  # (F * 14, N)
+    known = matmul(dtype)(windows, jnp.concatenate([rows(n_phys, 22), fd.w1[f * 22:]], 0)) + fd.b1  # (H, P, N)
+    return known, rows(0, n_phys), ph
+
+
+def carried(fd: Folded, rec: Recursion, history0, actions):
+    """`rollout_carried` from one history per sequence: history0 (P, F, 18), actions (P, H, A) ->
+    (the predicted physical components (H, P, 14), the predicted differences that made them
+    (H, P, 14), before the yaw's wrap, and the phases (H, P, 4)): the multi-step loss's rollout.
+    fused_loss.fused_carried runs the same loop as Pallas kernels (forward and backward)."""
+    activation, dtype, unroll = rec.activation, rec.dtype, rec.unroll
+    p, f, _ = history0.shape
+    n_phys = O.PHYSICAL.stop
+    dot = matmul(dtype)
+    known, w_phys, ph = first_layer(fd, rec, history0, actions)
 
     def step(carry, known_t):  # frames (P, F, 14), their yaws absolute
         frames, _ = carry

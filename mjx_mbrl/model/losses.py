@@ -1,5 +1,5 @@
 """The dynamics model's losses (paper Eq. 1-2): single- and multi-step, the multi-step one also
-through the planner's carried rollout (carried.py)."""
+through the planner's carried rollout (carried.py) or its Pallas kernels (fused_loss.py)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 
 from mjx_mbrl.model import carried as carried_rollout
+from mjx_mbrl.model import fused_loss
 from mjx_mbrl.model.network import _ACT, Dynamics, ModelParams, carried_unsupported
 
 
@@ -24,17 +25,17 @@ def single_step_loss(model: Dynamics, mp: ModelParams, history, action, next_obs
 
 
 def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid=None, steps=None, unroll=1,
-                    carried=False):
+                    rollout: str = "step"):
     """Eq. 2. hist0 (B, H, D) true history at t, actions (B, n, A), obs (B, n + 1, D) true
     observations t .. t + n. Each term compares the true difference s_{t+tau} - s_{t+tau-1} with
     the model's prediction from its own recursively predicted history; gradients flow through the
     whole recursion. `steps` (traced, <= n; default n) averages over the first `steps` terms only:
-    the rest is padding. `unroll`: recursion steps per loop iteration (the same sums). `carried`:
-    the recursion as the planner's carried rollout (carried.carried; Minitaur models of one hidden
-    layer), the same sums within rounding."""
-    if carried:
-        errs = _carried_errors(model, mp, hist0, actions, obs, unroll)
-    else:
+    the rest is padding. `unroll`: recursion steps per loop iteration (the same sums). `rollout`
+    (model.loss_rollout): "step" runs `Dynamics.step` each step (the reference); "carried" the
+    planner's carried rollout (carried.carried; Minitaur models of one hidden layer); "fused" the
+    same recursion as Pallas kernels, forward and backward (fused_loss.fused_carried; interpreted,
+    slowly, off a GPU): the same sums within rounding."""
+    if rollout == "step":
         def one(h0, acts, ob):
             def body(h, k):
                 pred = model.delta_normalized(mp, h, acts[k])
@@ -42,6 +43,10 @@ def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid
                 return model.advance(h, acts[k], mp.norm.y_mean + mp.norm.y_std * pred), jnp.sum(err**2)
             return jax.lax.scan(body, h0, jnp.arange(acts.shape[0]), unroll=unroll)[1]
         errs = jax.vmap(one)(hist0, actions, obs)  # (B, n)
+    elif rollout in ("carried", "fused"):
+        errs = _carried_errors(model, mp, (hist0, actions, obs), rollout, unroll)
+    else:
+        raise ValueError(f"multi_step_loss: unknown rollout {rollout!r}")
     if steps is None:
         per_window = jnp.mean(errs, 1)
     else:
@@ -49,17 +54,22 @@ def multi_step_loss(model: Dynamics, mp: ModelParams, hist0, actions, obs, valid
     return _masked_mean(per_window, valid)
 
 
-def _carried_errors(model: Dynamics, mp: ModelParams, hist0, actions, obs, unroll):
-    """The multi-step loss's squared errors (B, n) from carried.carried: its predicted differences
-    (normaliser folded into the weights) against the true ones, measured in the normaliser's units."""
+def _carried_errors(model: Dynamics, mp: ModelParams, data, rollout: str, unroll: int):
+    """The multi-step loss's squared errors (B, n) on data (hist0, actions, obs) from carried.carried
+    (`rollout` "carried") or its kernels ("fused"): its predicted differences (normaliser folded
+    into the weights) against the true ones, measured in the normaliser's units."""
+    hist0, actions, obs = data
     why = carried_unsupported(model)
     if why:
-        raise ValueError(f"the carried loss cannot run this model: {why}")
+        raise ValueError(f"the {rollout} loss cannot run this model: {why}")
     # float32 models multiply in their weights' own type (float64 under jax_enable_x64)
     dtype = jnp.dtype(model.dtype) if model.dtype != "float32" else mp.net["params"]["Dense_0"]["kernel"].dtype
     fd = carried_rollout.fold(mp, dtype)
     rec = carried_rollout.Recursion(model.spec, _ACT[model.activation], dtype, unroll)
-    pred = carried_rollout.carried(fd, rec, hist0, actions)[1]
+    if rollout == "fused":
+        pred = fused_loss.fused_carried(fd, rec, hist0, actions)
+    else:
+        pred = carried_rollout.carried(fd, rec, hist0, actions)[1]
     true = jax.vmap(jax.vmap(model.spec.delta))(obs[:, :-1], obs[:, 1:])  # (B, n, 14)
     return jnp.sum(((true - jnp.swapaxes(pred, 0, 1)) / mp.norm.y_std) ** 2, -1)
 

@@ -101,7 +101,7 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     the older ones' windows are drawn with weight mcfg.prior_weight. mcfg.finetune "last" keeps the
     normaliser and every layer but the last. mcfg.train_dtype sets the number type of the training
     loss's products (the validation loss stays float32); mcfg.loss_unroll the loss recursion's unroll;
-    mcfg.loss_rollout how it rolls out (multi_step_loss's `carried`).
+    mcfg.loss_rollout how it rolls out (multi_step_loss's `rollout`).
     An ensemble's members train alike, member k from its own weights with key split(key, members)[k]
     (its own minibatches and validation draw), each keeping its own best epoch; the metrics are
     their means.
@@ -116,10 +116,9 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
     params = state.params.replace(norm=norm)
     k_val, k_train = jax.random.split(key)
     val_batch = buf_lib.sample_windows(buf, k_val, mcfg.val_windows, n, model.spec.history, val_mask, m, weights)
-    carried = mcfg.loss_rollout == "carried"
 
     def val_loss(mp):
-        return multi_step_loss(model, mp, *val_batch, steps=m, unroll=mcfg.loss_unroll, carried=carried)
+        return multi_step_loss(model, mp, *val_batch, steps=m, unroll=mcfg.loss_unroll, rollout=mcfg.loss_rollout)
 
     fit_model = dataclasses.replace(model, dtype=mcfg.train_dtype)
 
@@ -127,7 +126,7 @@ def train(model: Dynamics, mcfg: ModelConfig, state: TrainState, buf: buf_lib.Bu
         net, opt_state = carry
         batch = buf_lib.sample_windows(buf, k, mcfg.batch_size, n, model.spec.history, train_mask, m, weights)
         loss, grads = jax.value_and_grad(lambda w: multi_step_loss(
-            fit_model, ModelParams(w, norm), *batch, steps=m, unroll=mcfg.loss_unroll, carried=carried))(net)
+            fit_model, ModelParams(w, norm), *batch, steps=m, unroll=mcfg.loss_unroll, rollout=mcfg.loss_rollout))(net)
         upd, opt_state = opt.update(grads, opt_state, net)
         if last_only:
             upd = _last_layer_only(upd)

@@ -94,7 +94,10 @@ class CEM:
     given, replaces the P scans of `step` by one call returning the states after each step (leaves
     (P, H, ...)), e.g. the fused model rollout of `fused.model_rollout`. `sample_rollout(state, mu,
     sigma, u, gamma, low, high)`, if given, also draws an iteration's samples from its raw draw u
-    (H, P, A) and returns (samples (P, H, A), states), e.g. `fused.model_sampler` (one kernel)."""
+    (H, P, A) and returns (samples (P, H, A), states), e.g. `fused.model_sampler` (one kernel).
+    `whole_plan(planner, ps, state, u, knobs)`, if given, replaces the whole loop of iterations:
+    from every iteration's raw draw u (iterations, H, P, A) it returns (mean, std, best, best
+    return, elite returns) as the loop would, e.g. `fused_plan.model_planner` (one kernel a plan)."""
 
     config: CEMConfig = struct.field(pytree_node=False)
     step: Callable = struct.field(pytree_node=False)
@@ -103,6 +106,7 @@ class CEM:
     high: jax.Array = None
     batch_rollout: Callable | None = struct.field(pytree_node=False, default=None)
     sample_rollout: Callable | None = struct.field(pytree_node=False, default=None)
+    whole_plan: Callable | None = struct.field(pytree_node=False, default=None)
 
     @property
     def horizon(self) -> int:
@@ -115,6 +119,11 @@ class CEM:
     @property
     def iterations(self) -> int:
         return self.config.iterations
+
+    @property
+    def floor(self) -> jax.Array:
+        """(A,) the least std of the sampling distribution: min_std of each action's half range."""
+        return self.config.min_std * (0.5 * (self.high - self.low))
 
     def _std0(self, mean):
         return jnp.broadcast_to(self.config.init_std * (0.5 * (self.high - self.low)), mean.shape)
@@ -129,8 +138,7 @@ class CEM:
         gamma, the rewarded horizon and the iterations run; iteration i of this plan draws its key
         as split(fold_in(ps.key, ps.count), iterations)[i]. Returns the state after it (the plan
         as its mean) and the result."""
-        c, low, high = self.config, self.low, self.high
-        floor = c.min_std * (0.5 * (high - low))
+        c, low, high, floor = self.config, self.low, self.high, self.floor
 
         def total(states, samples):
             r = jax.vmap(jax.vmap(self.reward))(states, samples)
@@ -162,15 +170,17 @@ class CEM:
             return carry, jnp.where(active, jnp.mean(top), jnp.nan)
 
         # every iteration's noise in one scan over time (elementwise, so each draw is what it would
-        # be alone): H dependent steps per plan, not per iteration; a sample_rollout gets the raw
-        # draw of correlated_noise instead and runs the recurrence itself
+        # be alone): H dependent steps per plan, not per iteration; a sample_rollout or whole_plan
+        # gets the raw draw of correlated_noise instead and runs the recurrence itself
         keys = jax.random.split(jax.random.fold_in(ps.key, ps.count), c.iterations)
-        if self.sample_rollout is None:
-            noise = jax.vmap(lambda k: correlated_noise(k, (c.population,) + ps.mean.shape, knobs.gamma))(keys)
+        raw = self.sample_rollout is not None or self.whole_plan is not None
+        draw_noise = raw_draw if raw else lambda k, shape: correlated_noise(k, shape, knobs.gamma)
+        noise = jax.vmap(lambda k: draw_noise(k, (c.population,) + ps.mean.shape))(keys)
+        if self.whole_plan is not None:  # the scan below in one call, from the same draws
+            mu, sigma, best, best_r, elite_returns = self.whole_plan(self, ps, state, noise, knobs)
         else:
-            noise = jax.vmap(lambda k: raw_draw(k, (c.population,) + ps.mean.shape))(keys)
-        (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
-            iteration, (ps.mean, ps.std, ps.mean, -jnp.inf), (jnp.arange(c.iterations), noise))
+            (mu, sigma, best, best_r), elite_returns = jax.lax.scan(
+                iteration, (ps.mean, ps.std, ps.mean, -jnp.inf), (jnp.arange(c.iterations), noise))
         return ps.replace(mean=mu, std=sigma, count=ps.count + 1), CEMResult(mu, sigma, best, best_r, elite_returns)
 
     def warm_start(self, ps: PlannerState, k: int, horizon) -> PlannerState:
