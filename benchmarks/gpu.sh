@@ -13,6 +13,8 @@
 #                    when the next call does not carry it; checked against its sha256 and installed
 #                    into /tmp/site, where later calls on the same machine find it (step-warp,
 #                    protocol-warp, --set sim.impl=warp).
+#   protocols:SEEDS  the paper protocol at SEEDS seeds through the previous fastest path and every
+#                    fused option (benchmarks/protocols.sh), each cold and warm: $OUT/protocol-*.jsonl;
 #   scale:K          a 64-seed paper-preset learning sweep on K GPUs of this host, one process over
 #                    all K and one process per GPU (jax.distributed), timed per phase, its rows
 #                    compared with the 1-GPU run's (scale:1 first, on the same machine):
@@ -57,6 +59,9 @@ for c in "$@"; do
         > "$out/$name.log" 2> "$out/$name.err"
       rc=$?; mkdir -p "$out/$name"; cp /tmp/reproduce/$name/{summary.json,report.md,figure.png} "$out/$name/" 2>/dev/null
       (exit $rc) ;;
+    protocols:*)
+      OUT=$out LIMIT=${LIMIT:-560} bash benchmarks/protocols.sh ${c#protocols:} > "$out/protocols.log" 2> "$out/protocols.err"
+      rc=$?; cat "$out/protocols.log"; (exit $rc) ;;
     scale:*)
       name=scale-${c#scale:}
       OUT=$out LIMIT=${LIMIT:-560} bash benchmarks/scaling.sh "${c#scale:}" > "$out/$name.log" 2> "$out/$name.err"
