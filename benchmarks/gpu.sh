@@ -13,6 +13,8 @@
 #                    when the next call does not carry it; checked against its sha256 and installed
 #                    into /tmp/site, where later calls on the same machine find it (step-warp,
 #                    protocol-warp, --set sim.impl=warp).
+#   train-graphs     a training phase under XLA's CUDA-graph settings: default, loops in the graphs,
+#                    off (benchmarks/train_graphs.sh): $OUT/train-graphs-*.jsonl;
 #   protocols:SEEDS  the paper protocol at SEEDS seeds through the previous fastest path and every
 #                    fused option (benchmarks/protocols.sh), each cold and warm: $OUT/protocol-*.jsonl;
 #   scale:K          a 64-seed paper-preset learning sweep on K GPUs of this host, one process over
@@ -59,6 +61,9 @@ for c in "$@"; do
         > "$out/$name.log" 2> "$out/$name.err"
       rc=$?; mkdir -p "$out/$name"; cp /tmp/reproduce/$name/{summary.json,report.md,figure.png} "$out/$name/" 2>/dev/null
       (exit $rc) ;;
+    train-graphs)
+      OUT=$out LIMIT=${LIMIT:-300} bash benchmarks/train_graphs.sh > "$out/train-graphs.log" 2> "$out/train-graphs.err"
+      rc=$?; cat "$out/train-graphs.log"; (exit $rc) ;;
     protocols:*)
       OUT=$out LIMIT=${LIMIT:-560} bash benchmarks/protocols.sh ${c#protocols:} > "$out/protocols.log" 2> "$out/protocols.err"
       rc=$?; cat "$out/protocols.log"; (exit $rc) ;;
