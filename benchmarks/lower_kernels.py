@@ -21,7 +21,6 @@ import time
 import traceback
 
 import jax
-import jax.numpy as jnp
 
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import preset
@@ -48,6 +47,21 @@ def loss_case(cfg, models: int, dtype: str, rollout: str = "fused"):
     return jax.vmap(fn), (nets,) + data, 2 if rollout == "fused" else 0
 
 
+def lowered(fn, args, expected: int) -> dict:
+    """Lower `fn(*args)` for CUDA: {ok, triton_calls, lower_s} (ok: `expected` Triton calls found),
+    or {ok: False, error, lower_s} where the lowering raises (its traceback on stderr)."""
+    t0 = time.perf_counter()
+    try:
+        text = jax.jit(fn).trace(*args).lower(lowering_platforms=("cuda",)).as_text()
+    except Exception as e:  # noqa: BLE001 - the failure is the report
+        traceback.print_exc()
+        row = {"ok": False, "error": f"{type(e).__name__}: {str(e)[:500]}"}
+    else:
+        found = text.count(TRITON_CALL)
+        row = {"ok": found == expected, "triton_calls": found, "expected": expected}
+    return {**row, "lower_s": round(time.perf_counter() - t0, 2)}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--preset", default="paper")
@@ -59,17 +73,7 @@ def main(argv=None) -> int:
     for dtype in a.dtypes.split(","):
         row = {"case": "fused_loss value_and_grad", "preset": a.preset, "models": a.models, "dtype": dtype,
                "hidden": list(cfg.model.hidden), "batch": cfg.model.batch_size, "multi_step": cfg.model.multi_step}
-        fn, args, expected = loss_case(cfg, a.models, dtype)
-        t0 = time.perf_counter()
-        try:
-            text = jax.jit(fn).trace(*args).lower(lowering_platforms=("cuda",)).as_text()
-        except Exception as e:  # noqa: BLE001 - the failure is the report
-            traceback.print_exc()
-            row.update(ok=False, error=f"{type(e).__name__}: {str(e)[:500]}")
-        else:
-            found = text.count(TRITON_CALL)
-            row.update(ok=found == expected, triton_calls=found, expected=expected)
-        row["lower_s"] = round(time.perf_counter() - t0, 2)
+        row.update(lowered(*loss_case(cfg, a.models, dtype)))
         failed |= not row["ok"]
         print(json.dumps(row), flush=True)
     return 1 if failed else 0

@@ -23,8 +23,6 @@ differences) and exits 1 if any case fails to lower or does not hold its one ker
 import argparse
 import json
 import sys
-import time
-import traceback
 
 import jax
 import jax.numpy as jnp
@@ -35,7 +33,7 @@ from mjx_mbrl.model import network
 from mjx_mbrl.plan import cem, controllers, fused_plan
 from mjx_mbrl.sim import tg
 
-TRITON_CALL = "__gpu$xla.gpu.triton"
+from lower_kernels import lowered  # beside this file (the scripts run as `python benchmarks/...`)
 
 
 def plan_case(cfg, plans: int, dtype: str, block: int, kernel: bool = True):
@@ -93,17 +91,7 @@ def main() -> int:
                 row = {"case": "fused_plan", "preset": a.preset, "plans": plans, "dtype": dtype, "block": block,
                        "iterations": c.iterations, "population": c.population, "horizon": c.horizon,
                        "hidden": list(cfg.model.hidden)}
-                fn, args = plan_case(cfg, plans, dtype, block)
-                t0 = time.perf_counter()
-                try:
-                    text = jax.jit(fn).trace(*args).lower(lowering_platforms=("cuda",)).as_text()
-                except Exception as e:  # noqa: BLE001 - the failure is the report
-                    traceback.print_exc()
-                    row.update(ok=False, error=f"{type(e).__name__}: {str(e)[:500]}")
-                else:
-                    found = text.count(TRITON_CALL)
-                    row.update(ok=found == 1, triton_calls=found)
-                row["lower_s"] = round(time.perf_counter() - t0, 2)
+                row.update(lowered(*plan_case(cfg, plans, dtype, block), expected=1))
                 if a.check and row["ok"] and dtype == "float32":
                     row.update(check(cfg, plans, block))
                 failed |= not row["ok"]

@@ -18,22 +18,17 @@ from mjx_mbrl.model import network
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ConfigError
 
+from kernel_model import model_and_history
+
 H, P = 24, 50  # P not a multiple of the block: padding is exercised
 
 
 @pytest.fixture(scope="module")
 def problem(cfg):
     """A model with a non-trivial normaliser, a start history whose yaw crosses +-pi, and samples."""
-    model = network.build(cfg)
-    k = jax.random.split(jax.random.PRNGKey(0), 8)
-    mp = model.init(k[0])
-    dx, dy = model.in_dim, model.spec.delta_dim
-    mp = mp.replace(norm=network.Normalizer(0.3 * jax.random.normal(k[1], (dx,)), jnp.exp(0.3 * jax.random.normal(k[2], (dx,))),
-                                      0.01 * jax.random.normal(k[3], (dy,)), 0.05 * jnp.exp(0.3 * jax.random.normal(k[4], (dy,)))))
-    hist = jnp.concatenate([0.5 * jax.random.normal(k[5], (4, 14)), 2 * jnp.pi * jax.random.uniform(k[6], (4, 4))], 1)
-    hist = hist.at[:, O.YAW].set(jnp.array([3.13, 3.139, -3.14, -3.135]))
+    model, mp, hist, key = model_and_history(cfg)
     low, high = tg.action_bounds(cfg.robot)
-    samples = low + (high - low) * jax.random.uniform(k[7], (P, H, 12))
+    samples = low + (high - low) * jax.random.uniform(key, (P, H, 12))
     return model, mp, controllers.ModelState(hist, jnp.int32(7)), samples, (low, high)
 
 
@@ -118,10 +113,10 @@ def test_model_controller_with_the_fused_rollout_plans_as_the_xla_one(cfg):
     start = controllers.ModelState(jnp.zeros((cfg.state_frames, O.DIM)), jnp.int32(0))
     mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
     plans = []
-    for rollout in ("xla", "fused", "fused_sample"):  # fused_sample runs as fused off a GPU
+    for rollout in ("xla", "fused", "fused_sample", "fused_plan"):  # both run as fused off a GPU
         c = cfg.override([f"cem.rollout={rollout}"]).validate()
         planner = controllers.model_controller(c, model, mp, low, high).planner
-        assert (planner.batch_rollout is None) == (rollout == "xla")
+        assert planner.whole_plan is None and (planner.batch_rollout is None) == (rollout == "xla")
         plans.append(jax.jit(lambda k: planner.plan(planner.init(mean, k), start, cem.knobs(c.cem))[1])(jax.random.PRNGKey(1)))
     for p in plans[1:]:
         np.testing.assert_allclose(p.elite_returns, plans[0].elite_returns, rtol=1e-5)

@@ -17,11 +17,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl.core import obs as O
 from mjx_mbrl.core.config import ConfigError
 from mjx_mbrl.model import network
 from mjx_mbrl.plan import cem, controllers, fused_plan
 from mjx_mbrl.sim import tg
+
+from kernel_model import model_and_history
 
 H, P, E, I = 24, 50, 8, 3  # P: not a power of 2 nor a multiple of a block
 FIELDS = ("mean", "std", "best", "best_return", "elite_returns")
@@ -31,14 +32,7 @@ FIELDS = ("mean", "std", "best", "best_return", "elite_returns")
 def problem(cfg):
     """A model with a non-trivial normaliser, a start history whose yaw crosses +-pi, the two
     planners (the kernel interpreted), a warm start."""
-    model = network.build(cfg)
-    k = jax.random.split(jax.random.PRNGKey(0), 8)
-    mp = model.init(k[0])
-    dx, dy = model.in_dim, model.spec.delta_dim
-    mp = mp.replace(norm=network.Normalizer(0.3 * jax.random.normal(k[1], (dx,)), jnp.exp(0.3 * jax.random.normal(k[2], (dx,))),
-                                            0.01 * jax.random.normal(k[3], (dy,)), 0.05 * jnp.exp(0.3 * jax.random.normal(k[4], (dy,)))))
-    hist = jnp.concatenate([0.5 * jax.random.normal(k[5], (4, 14)), 2 * jnp.pi * jax.random.uniform(k[6], (4, 4))], 1)
-    hist = hist.at[:, O.YAW].set(jnp.array([3.13, 3.139, -3.14, -3.135]))
+    model, mp, hist, _ = model_and_history(cfg)
     low, high = tg.action_bounds(cfg.robot)
     c = dataclasses.replace(cfg.cem, horizon=H, population=P, elites=E, iterations=I)
     step = lambda s, a: controllers.ModelState(model.step(mp, s.history, a), s.t + 1)
@@ -125,21 +119,12 @@ def test_bfloat16_products_plan_close_to_float32(problem):
     assert e16 != e32 and abs(e16 - e32) < 0.02 * abs(e32)
 
 
-def test_model_controller_falls_back_off_a_gpu_and_refuses_other_tasks(cfg):
-    """cem.rollout=fused_plan through controllers.model_controller: off a GPU the carried rollout
-    (the same plan as xla); any task but the tracking ones is refused, in one line naming it."""
+def test_other_tasks_are_refused_in_one_line(cfg):
+    """cem.rollout=fused_plan rewards the tracking tasks only: any other is refused in one line
+    naming it, by the config and by the kernel's builder. (Off a GPU the controller plans as
+    cem.rollout=fused: tests/test_fused.py.)"""
     model = network.build(cfg)
     mp = model.init(jax.random.PRNGKey(5))
-    low, high = tg.action_bounds(cfg.robot)
-    start = controllers.ModelState(jnp.zeros((cfg.state_frames, O.DIM)), jnp.int32(0))
-    mean = jnp.tile(tg.nominal_action(cfg.tg), (cfg.cem.horizon, 1))
-    plans = []
-    for rollout in ("xla", "fused_plan"):
-        c = cfg.override([f"cem.rollout={rollout}"]).validate()
-        planner = controllers.model_controller(c, model, mp, low, high).planner
-        assert planner.whole_plan is None and (planner.batch_rollout is None) == (rollout == "xla")
-        plans.append(jax.jit(lambda k: planner.plan(planner.init(mean, k), start, cem.knobs(c.cem))[1])(jax.random.PRNGKey(1)))
-    np.testing.assert_allclose(plans[1].mean, plans[0].mean, atol=1e-5)
     for task in ("backward", "speed:0.4"):
         cfg.override(["cem.rollout=fused_plan", f"task.name={task}"]).validate()
     with pytest.raises(ConfigError, match=r"fused_plan .*forward, backward, speed:<v>.*'turn_left'") as e:
