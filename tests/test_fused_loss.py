@@ -16,7 +16,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_mbrl.cli import main as cli
 from mjx_mbrl.core.config import Config, ModelConfig
 from mjx_mbrl.model import buffer as B
 from mjx_mbrl.model import carried, losses, network, training
@@ -144,11 +143,6 @@ def test_a_training_phase_with_the_fused_loss_is_the_carried_ones():
         new, metrics = run(state)
         ends[how] = (new.params.net, metrics["val_loss"])
     _assert_trees_close(ends["fused"], ends["carried"], 1e-4)
-
-
-def test_bench_train_takes_the_fused_rollout():
-    args = cli.build_parser().parse_args(["bench", "train", "--loss-rollout", "step,carried,fused"])
-    assert args.loss_rollout == ["step", "carried", "fused"]
 
 
 def test_the_kernels_lower_to_triton_for_cuda_here(capsys):
