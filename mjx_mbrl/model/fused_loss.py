@@ -38,6 +38,7 @@ import jax.numpy as jnp
 
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.model.carried import Folded, Recursion, first_layer, matmul
+from mjx_mbrl.model.fused import _pow2, _triton_params
 
 LANES = 16  # a frame tile: the 14 physical components and 2 zero lanes
 
@@ -53,10 +54,6 @@ class Kernels:
     block: int = 16
     num_warps: int = 4
     interpret: bool | None = None
-
-
-def _pow2(n: int) -> int:
-    return 1 << max(0, (n - 1).bit_length())
 
 
 def fused_carried(fd: Folded, rec: Recursion, history0, actions, block: int = 16, num_warps: int = 4,
@@ -226,9 +223,3 @@ def _on_platform(call, interpret, *args):
     return jax.lax.platform_dependent(*args, cuda=functools.partial(call, interpret=False),
                                       rocm=functools.partial(call, interpret=False),
                                       default=functools.partial(call, interpret=True))
-
-
-def _triton_params(num_warps: int):
-    from jax.experimental.pallas import triton as plt
-
-    return plt.CompilerParams(num_warps=num_warps, num_stages=1)
