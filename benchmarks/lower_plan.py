@@ -49,7 +49,7 @@ def plan_case(cfg, plans: int, dtype: str, block: int, kernel: bool = True):
         f = model.spec.history
         step = lambda s, a: controllers.ModelState(jnp.concatenate([s.history[1:], model.step(mp, s.history[-f:], a)[-1:]]),
                                                    s.t + 1)
-        whole = fused_plan.model_planner(model, mp, cfg.task, cfg.robot.control_dt, dtype=jnp.dtype(dtype),
+        whole = fused_plan.model_planner(model, mp, cfg.task, dtype=jnp.dtype(dtype),
                                          block=block, interpret=False) if kernel else None
         planner = cem.CEM(cfg.cem, step, controllers.task_reward(cfg), low, high, whole_plan=whole)
         return planner.plan(planner.init(mean, key), start, knobs)[1]

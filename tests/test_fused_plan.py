@@ -37,7 +37,7 @@ def problem(cfg):
     c = dataclasses.replace(cfg.cem, horizon=H, population=P, elites=E, iterations=I)
     step = lambda s, a: controllers.ModelState(model.step(mp, s.history, a), s.t + 1)
     ref = cem.CEM(c, step, controllers.task_reward(cfg), low, high)
-    whole = lambda **kw: fused_plan.model_planner(model, mp, cfg.task, cfg.robot.control_dt, interpret=True, **kw)
+    whole = lambda **kw: fused_plan.model_planner(model, mp, cfg.task, interpret=True, **kw)
     fast = dataclasses.replace(ref, whole_plan=whole())
     ps = ref.init(jnp.tile(tg.nominal_action(cfg.tg), (H, 1)), jax.random.PRNGKey(3))
     return ref, fast, ps, controllers.ModelState(hist, jnp.int32(7)), cem.knobs(c), whole
@@ -131,4 +131,4 @@ def test_other_tasks_are_refused_in_one_line(cfg):
         cfg.override(["cem.rollout=fused_plan", "task.name=turn_left"]).validate()
     assert "\n" not in str(e.value)
     with pytest.raises(ConfigError, match="turn_left_heading"):
-        fused_plan.model_planner(model, mp, cfg.override(["task.name=turn_left_heading"]).task, 0.006)
+        fused_plan.model_planner(model, mp, cfg.override(["task.name=turn_left_heading"]).task)

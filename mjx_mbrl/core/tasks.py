@@ -99,16 +99,21 @@ def yaw_rate_deg(history, dt: float, window: int = 1):
     return jnp.degrees(wrap(d)) / (window * dt)
 
 
+# the weights of the heading and tilt terms (plan/fused_plan.py computes tracking_terms with them too)
+YAW_WEIGHT = 0.001
+TILT_WEIGHT = 0.01
+
+
 def _tilt(obs):
     rpy = obs[..., RPY]
-    return -0.01 * (rpy[..., 0] ** 2 + rpy[..., 1] ** 2)
+    return -TILT_WEIGHT * (rpy[..., 0] ** 2 + rpy[..., 1] ** 2)
 
 
 def tracking_terms(history, v_des, yaw_unit: str) -> dict:
     """Speed tracking with the heading held: the forward task's three terms (yaw in `yaw_unit`)."""
     obs = history[..., -1, :]
     yaw = obs[..., RPY][..., 2] * (180.0 / math.pi if yaw_unit == "deg" else 1.0)
-    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des), "yaw": -0.001 * jnp.abs(yaw), "tilt": _tilt(obs)}
+    return {"speed": -jnp.abs(obs[..., VEL][..., 0] - v_des), "yaw": -YAW_WEIGHT * jnp.abs(yaw), "tilt": _tilt(obs)}
 
 
 def turning_terms(history, v_des, yaw_rate_des, weight: float, dt: float, window: int) -> dict:

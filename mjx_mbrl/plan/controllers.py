@@ -46,7 +46,7 @@ def model_controller(cfg: Config, model, params, low, high) -> Controller:
     batch = sampler = whole = None
     c, gpu = cfg.cem, jax.default_backend() == "gpu"
     if c.rollout == "fused_plan" and gpu:
-        whole = fused_plan.model_planner(model, params, cfg.task, cfg.robot.control_dt, dtype=jnp.dtype(c.fused_dtype),
+        whole = fused_plan.model_planner(model, params, cfg.task, dtype=jnp.dtype(c.fused_dtype),
                                          block=c.fused_block)
     elif c.rollout == "fused_sample" and gpu:
         sampler = fused.model_sampler(model, params, jnp.dtype(c.fused_dtype), c.fused_block)

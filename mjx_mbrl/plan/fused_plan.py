@@ -114,8 +114,8 @@ def _reward(r: _Refs, frame, v_des, yaw_scale: float):
     """(B, WIDTH) predicted frames -> (B,): tasks.tracking_terms on them, term by term in its order."""
     pick = lambda f, m: jnp.sum(f * r.reward[m], axis=1)
     speed = -jnp.abs(pick(frame, 0) - v_des)
-    yaw = -0.001 * jnp.abs(pick(frame, 1) * yaw_scale)
-    tilt = -0.01 * pick(frame * frame, 2)
+    yaw = -tasks.YAW_WEIGHT * jnp.abs(pick(frame, 1) * yaw_scale)
+    tilt = -tasks.TILT_WEIGHT * pick(frame * frame, 2)
     return speed + yaw + tilt
 
 
@@ -263,10 +263,10 @@ def _lane(*lanes):
     return jnp.zeros((WIDTH,), jnp.float32).at[jnp.asarray(lanes)].set(1.0)
 
 
-def model_planner(model, mp, task: TaskConfig, dt: float, **settings):
+def model_planner(model, mp, task: TaskConfig, **settings):
     """The whole-plan hook of `cem.CEM(..., whole_plan=...)`: (planner, PlannerState, ModelState,
     u (I, H, P, A) every iteration's raw draw, knobs) -> (mean, std, best, best return, elite
-    returns), as `CEM.plan`'s loop computes them, for task `task` (control steps of `dt` s).
+    returns), as `CEM.plan`'s loop computes them, for task `task`.
     `settings`: `Kernel`'s dtype, block, tile, resident, chunk, interpret, num_warps. Ensembles of
     one hidden layer as in `fused.model_rollout`."""
     if not tasks.tracking(task.name):
@@ -290,7 +290,7 @@ def model_planner(model, mp, task: TaskConfig, dt: float, **settings):
         k = dataclasses.replace(k, block=max(16, min(fused._pow2(k.block), fused._pow2(population))),
                                 tile=max(16, min(k.tile, fused._pow2(population))))
         rolled = -(-population // k.block) * k.block
-        t = (state.t + 1 + jnp.arange(horizon)) * dt  # the time of each predicted observation
+        t = (state.t + 1 + jnp.arange(horizon)) * spec.control_dt  # the time of each predicted observation
         knobs = knobs.replace(horizon=jnp.clip(knobs.horizon, 0, horizon), iterations=jnp.clip(knobs.iterations, 0, iters))
         limits = jnp.concatenate([jnp.stack([planner.low, planner.high]), model_limits, planner.floor[None]])
         x = Inputs(jnp.stack([knobs.gamma, jnp.sqrt(1.0 - knobs.gamma**2)]).astype(jnp.float32),
