@@ -62,14 +62,30 @@ def plan_case(cfg, plans: int, dtype: str, block: int, kernel: bool = True):
 
 
 def check(cfg, plans: int, block: int) -> dict:
-    """The largest difference of each result between the kernel's plans and the XLA plans."""
+    """The largest difference of each result between the kernel's plans and the XLA plans; with
+    plans > 1 also how many plans differ (mean off by > 1e-3) and the XLA best returns of the
+    first 8 of them, the first iteration's largest elite-return difference (the same draws, before
+    any elite set can differ), and the vmapped kernel against the kernel run alone on plan 0 and
+    the first 3 differing plans."""
     with jax.default_matmul_precision("highest"):
         fn, args = plan_case(cfg, plans, "float32", block)
         ref_fn, _ = plan_case(cfg, plans, "float32", block, kernel=False)
         got, want = jax.jit(fn)(*args), jax.jit(ref_fn)(*args)
-    diff = lambda x, y: float(jnp.nanmax(jnp.abs(x - y)))
-    return {f"max_diff_{f}": diff(getattr(got, f), getattr(want, f))
-            for f in ("mean", "std", "best", "best_return", "elite_returns")}
+        diff = lambda x, y: float(jnp.nanmax(jnp.abs(x - y)))
+        row = {f"max_diff_{f}": diff(getattr(got, f), getattr(want, f))
+               for f in ("mean", "std", "best", "best_return", "elite_returns")}
+        if plans > 1:
+            per_plan = jnp.abs(got.mean - want.mean).reshape(plans, -1).max(1)
+            differing = jnp.flatnonzero(per_plan > 1e-3).tolist()
+            row["plans_differing"] = len(differing)
+            row["differing_best_returns"] = [round(float(want.best_return[j]), 2) for j in differing[:8]]
+            row["largest_best_return"] = float(jnp.abs(want.best_return).max())
+            row["max_diff_first_elite_return"] = diff(got.elite_returns[:, 0], want.elite_returns[:, 0])
+            alone, _ = plan_case(cfg, 1, "float32", block)
+            alone = jax.jit(alone)
+            row["max_diff_vmapped_vs_alone"] = max(
+                diff(got.mean[j], alone(*jax.tree.map(lambda x: x[j], args)).mean) for j in [0] + differing[:3])
+    return row
 
 
 def main() -> int:

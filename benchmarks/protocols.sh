@@ -2,10 +2,11 @@
 # The paper protocol's figures on a GPU, the previous path beside the new one: `bash
 # benchmarks/protocols.sh SEEDS...` (or the case protocols:SEEDS of benchmarks/gpu.sh, which sets
 # up the host first; SEEDS e.g. 5 or 64). For each seed count, `bench protocol --preset paper` runs
-#   old: the fastest path before the fused training kernels (cem.rollout=fused_sample with
-#        bfloat16 products, MJX's JAX physics, the step loss);
-#   new: every fused option: the same planner, model.loss_rollout=fused, and MuJoCo Warp's physics
-#        where warp-lang is installed (sim.impl=warp; else the JAX path, said in the log);
+#   old: the fastest path on MJX's JAX physics (cem.rollout=fused_sample with
+#        bfloat16 products, the step loss);
+#   new: the same with MuJoCo Warp's physics where warp-lang is installed (sim.impl=warp; else the
+#        JAX path, said in the log), the one option measured faster on the card (the fused loss
+#        kernels and the whole-plan kernel are slower there: docs/BENCHMARKS.md);
 # each in a process of its own with an empty compilation cache (cold), then again on the cache it
 # filled (warm). Rows: $OUT/protocol-SEEDS-{old,new}-{cold,warm}.jsonl (the phases' breakdown:
 # compile, exploration, training, collection split into planning and simulation, host I/O; the
@@ -21,7 +22,7 @@ rows=()
 for seeds in "$@"; do
   for path in old new; do
     if [ $path = old ]; then sets="$planner ${OLD_SET:-}"; else
-      sets="$planner --set model.loss_rollout=fused --set sim.impl=$impl ${NEW_SET:-}"; fi
+      sets="$planner --set sim.impl=$impl ${NEW_SET:-}"; fi
     cache=$(mktemp -d /tmp/jaxcache-XXXX)
     for temp in cold warm; do
       name=protocol-$seeds-$path-$temp

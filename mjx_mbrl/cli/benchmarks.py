@@ -52,9 +52,9 @@ CASES = (
           "--block 16 --json",),
          "bench plan --preset smoke --seeds 1 --repeats 1 --rollout fused_sample --json"),
     Case("plan-fused_plan", "the same with the whole plan in one kernel (a program a plan), float32 and bfloat16, "
-         "16 to 64 samples a block",
+         "16 samples a block (32 spill their registers, 64 exceed a program's shared memory)",
          ("bench plan --preset paper --seeds 1,15,192 --repeats 20 --rollout fused_plan,fused_plan-bf16 "
-          "--block 16,32,64 --json",),
+          "--block 16 --json",),
          "bench plan --preset smoke --seeds 1 --repeats 1 --rollout fused_plan --json"),
     Case("train", "a training phase of the multi-step loss, 64 and 5 models vmapped (2 of a round's 20 epochs)",
          ("bench train --preset paper --seeds 64,5 --epochs 2 --updates 100 --loss-rollout step,carried,fused --json",),
