@@ -85,6 +85,31 @@ def test_warp_without_warp_lang_is_one_line(monkeypatch, tmp_path, capsys):
     assert not (tmp_path / "w").exists()
 
 
+@pytest.mark.parametrize("backend, warp, rough, worlds, want", [
+    ("cpu", True, False, 4, "jax"),  # this suite's machines: the JAX path
+    ("gpu", True, False, 4, "warp"),  # a learning run on a GPU with warp-lang
+    ("gpu", False, False, 4, "jax"),  # warp-lang missing: no refusal, the JAX path
+    ("gpu", True, True, 4, "jax"),  # the rough robot: JAX only
+    ("gpu", True, False, None, "jax"),  # a caller that does not size Warp's contact buffer
+])
+def test_auto_physics_takes_warp_only_where_it_can_run(monkeypatch, cfg, backend, warp, rough, worlds, want):
+    """sim.impl=auto (the default) picks MuJoCo Warp on a GPU where warp-lang is installed, for the
+    ideal robot of a caller that sizes its batch, and MJX's JAX path everywhere else; an explicit
+    sim.impl is taken as it is."""
+    import importlib.util
+
+    from mjx_mbrl.sim import robot as R
+
+    find = importlib.util.find_spec
+    monkeypatch.setattr(R.jax, "default_backend", lambda: backend)
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: (object() if warp else None) if name == "warp"
+                        else find(name, *a))
+    sim = cfg.override(["sim.noise_vel=0.1"] if rough else []).sim
+    assert sim.impl == "auto"
+    assert R.physics_impl(sim, worlds) == want
+    assert R.physics_impl(sim.__class__(impl="jax"), worlds) == "jax"
+
+
 def test_loop_stays_closed_during_tg_rollout(gait):
     _, _, done, _, residual, _ = gait
     three_s = 500

@@ -31,8 +31,8 @@ from brax.envs.base import Env, State  # noqa: E402
 
 class MinitaurEnv(Env):
     def __init__(self, cfg: Config, robot: Robot | None = None):
-        if cfg.sim.impl != "jax":  # Brax batches the env itself: MuJoCo Warp's contact buffer would not know its size
-            raise ConfigError("the Brax baselines run on sim.impl=jax")
+        if cfg.sim.impl == "warp":  # Brax batches the env itself: MuJoCo Warp's contact buffer would not know its size
+            raise ConfigError("the Brax baselines run on sim.impl=jax (or auto, which takes it for them)")
         self.cfg = cfg
         self.robot = robot or Robot(cfg.robot, cfg.tg, cfg.sim, cfg.state_frames)
         self.use_tg = bool(cfg.tg.enabled)

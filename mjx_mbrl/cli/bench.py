@@ -51,7 +51,7 @@ def bench_step(cfg: Config, envs: int, steps: int, repeats: int = 3) -> dict:
     physics = envs * steps * robot.substeps
     return {
         "bench": "step", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
-        "impl": cfg.sim.impl, "envs": envs, "control_steps": steps, "substeps": robot.substeps, "compile_s": round(compile_s, 2),
+        "impl": robot.impl, "envs": envs, "control_steps": steps, "substeps": robot.substeps, "compile_s": round(compile_s, 2),
         "run_s": round(best, 4), "physics_steps_per_s": round(physics / best),
         "control_steps_per_s": round(envs * steps / best),
     }
@@ -344,7 +344,8 @@ def bench_protocol(cfg: Config, seeds: int, directory, ahead: bool = True) -> di
     last = [r for r in rows if r["episode"] == rows[-1]["episode"]]  # the last episode
     return {"bench": "protocol", "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(),
             "seeds": seeds, "phases": len(loop.phases(cfg)), "compile_ahead": ahead,
-            "rollout": cfg.cem.rollout, "setup_s": round(setup, 2), "compiles": compile_summary(seen),
+            "rollout": cfg.cem.rollout, "physics": sim["impl"], "setup_s": round(setup, 2),
+            "compiles": compile_summary(seen),
             "explore": phase("explore"), "train": phase("train"), "collect": phase("collect"),
             "host_io_s": round(sum(io), 2), "host_io_per_phase_s": round(statistics.median(io), 3),
             "wall_s": round(setup + sum(map(sum, calls.values())) + sum(io), 1),

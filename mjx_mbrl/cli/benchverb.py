@@ -35,7 +35,7 @@ def _step_args(bsub) -> None:
     bs.add_argument("--envs", type=int_list, default=[1, 64, 1024],
                     help="comma-separated batch sizes (default: 1,64,1024)")
     bs.add_argument("--steps", type=int, default=100, help="control steps per timed run (default: 100)")
-    bs.add_argument("--impl", type=lambda s: s.split(","), default=None, metavar="jax,warp",
+    bs.add_argument("--impl", type=lambda s: s.split(","), default=None, metavar="auto,jax,warp",
                     help="physics implementations to time side by side (default: the config's sim.impl)")
     add(bs, "--preset", "--set", "--json", json="print one JSON object per batch size")
 
@@ -212,6 +212,6 @@ def _step(cfg, args, dumps) -> int:
         for n in args.envs:
             rows.append(bench_step(c, n, args.steps))
             if not args.json:
-                print(f"  {impl} envs={n}: {rows[-1]['physics_steps_per_s']:,} physics steps/s", file=sys.stderr)
+                print(f"  {rows[-1]['impl']} envs={n}: {rows[-1]['physics_steps_per_s']:,} physics steps/s", file=sys.stderr)
     print_table(rows, args.json)
     return 0

@@ -203,7 +203,7 @@ class ExploreConfig:
             raise ConfigError(f"explore.gamma must lie in [0, 1), got {self.gamma}")
 
 
-SIM_IMPLS = ("jax", "warp")
+SIM_IMPLS = ("auto", "jax", "warp")
 
 
 @dataclass(frozen=True)
@@ -224,7 +224,10 @@ class SimConfig:
     base_inertia: tuple[float, ...] = (1.0, 1.0)  # base inertia multiplier
     motor_strength: tuple[float, ...] = (1.0, 1.0)  # per-motor torque multiplier
     rough: bool = False  # take the rough path even with every option neutral (sweeps that vary them)
-    impl: str = "jax"  # physics: MJX's JAX path, or MuJoCo Warp ("warp": needs warp-lang; ideal robot only)
+    # physics: MJX's JAX path, or MuJoCo Warp ("warp": needs warp-lang; ideal robot only); "auto":
+    # Warp on a GPU where warp-lang is installed, for the ideal robot and the learning runs (which
+    # size Warp's contact buffer for their batch), else JAX (sim.robot.physics_impl)
+    impl: str = "auto"
 
     @property
     def enabled(self) -> bool:

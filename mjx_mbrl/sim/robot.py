@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import importlib.util
 import io
 import math
 
@@ -52,6 +53,18 @@ def quat_to_rpy(q):
     pitch = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return jnp.stack([roll, pitch, yaw], -1)
+
+
+def physics_impl(sim_cfg: SimConfig, worlds: int | None) -> str:
+    """The physics a Robot runs: sim.impl, or for "auto" MuJoCo Warp where it is measured faster
+    and learns the same (on a GPU: docs/BENCHMARKS.md) and can run: warp-lang installed, the
+    ideal robot, and a caller that sizes Warp's shared contact buffer for its batch (`worlds`
+    given); else MJX's JAX path."""
+    if sim_cfg.impl != "auto":
+        return sim_cfg.impl
+    warp = (worlds is not None and not sim_cfg.enabled and jax.default_backend() == "gpu"
+            and importlib.util.find_spec("warp") is not None)
+    return "warp" if warp else "jax"
 
 
 def _put_model(mj_model, impl: str):
@@ -134,14 +147,16 @@ class Robot:
     """Holds the (static) model; its methods are pure functions of their arguments."""
 
     def __init__(self, robot_cfg: RobotConfig, tg_cfg: TGConfig, sim_cfg: SimConfig = SimConfig(),
-                 frames: int | None = None, worlds: int = 1):
+                 frames: int | None = None, worlds: int | None = None):
         """frames: observations the state's history keeps (default robot_cfg.history; Config.state_frames
         when a task looks further back); worlds: the most robots one vmapped batch steps (sizes
-        MuJoCo Warp's shared contact buffer; unused by MJX's JAX path)."""
+        MuJoCo Warp's shared contact buffer; None: unsized, so sim.impl=auto takes the JAX path and
+        sim.impl=warp steps one robot at a time). The physics run is `self.impl`."""
         self.robot_cfg, self.tg_cfg, self.sim_cfg = robot_cfg, tg_cfg, sim_cfg
         self.frames = robot_cfg.history if frames is None else frames
+        self.impl = physics_impl(sim_cfg, worlds)
         self.mj_model, self.mjx_model, self.substeps, self._physics, self._forward = _simulator(
-            robot_cfg.xml_path, robot_cfg.control_dt, sim_cfg.impl)
+            robot_cfg.xml_path, robot_cfg.control_dt, self.impl)
         m = self.mj_model
         adr = lambda name: int(m.jnt_qposadr[m.joint(name).id])
         self.motor_qpos = jnp.array([adr(f"motor_{ab}_{n}") for n in legs.LEGS for ab in "ab"])
@@ -151,7 +166,7 @@ class Robot:
         self.toe_site = [m.site(f"toe_{n}").id for n in legs.LEGS]
         self.toe_radius = float(m.geom("toe_fl").size[0])
         self.action_low, self.action_high = tg.action_bounds(robot_cfg)
-        self._data0 = _make_data(m, self.mjx_model, sim_cfg.impl, worlds)
+        self._data0 = _make_data(m, self.mjx_model, self.impl, worlds or 1)
         if sim_cfg.enabled:
             self.base_body = m.body("base").id
             tm, kp, kv, saturation = _torque_model(robot_cfg.xml_path)
