@@ -1,6 +1,8 @@
 """Config validation and overrides: every bad value gets one line naming the field, before anything
 is compiled; argparse errors name the argument."""
 
+import json
+
 import jax
 import pytest
 
@@ -268,4 +270,6 @@ def test_arguable_inputs_get_a_refusal_or_a_word(tmp_path, monkeypatch, capsys):
     row = {"episode": 0, "env_steps": 1, "return": 0.0, "mean_speed_const": 0.0, "fell": False, "mean_yaw_rate_const": 0.0}
     monkeypatch.setattr(runner, "run", lambda *a: [row])
     assert cli.main(["train", "--preset", "smoke", "--set", "model.hidden=", "--out", str(tmp_path / "lin")]) == 0
-    assert "the dynamics model is linear" in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "the dynamics model is linear" in printed.err
+    assert json.loads(printed.out)["physics"] == "jax"  # the summary names the physics: auto on a CPU

@@ -238,9 +238,12 @@ def _train(args, on_saved=None) -> int:
 
     if not is_primary():
         return 0
+    from mjx_mbrl.sim.robot import physics_impl
+
     last = max(r["episode"] for r in rows)
     final = [r for r in rows if r["episode"] == last]
-    print(_dumps({"out": str(args.out), "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),
+    physics = "pybullet" if args.robot == "pybullet" else physics_impl(cfg.sim, worlds=args.seeds)  # as the runner's
+    print(_dumps({"out": str(args.out), "physics": physics, "episodes": last + 1, "env_steps": max(r["env_steps"] for r in rows),
                       "last_episode": {k: [r[k] for r in final] for k in ("return", "mean_speed_const", "fell")},
                   # heading drift: the mean yaw rate at constant desired speed (deg/s), per seed
                   "heading_drift_deg_s": [r["mean_yaw_rate_const"] for r in final]}))
