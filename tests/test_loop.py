@@ -48,6 +48,20 @@ def test_resume_with_other_seed_or_config_is_refused_naming_it(smoke_run, capsys
     assert (out / "metrics.jsonl").read_bytes() == before
 
 
+def test_resume_naming_the_physics_auto_picks_is_the_same_run(smoke_run, tmp_path, capsys):
+    """A run saved under sim.impl=auto (the default) resumes with `--set sim.impl=jax` where auto
+    takes the JAX path (a CPU), as a run saved with jax resumes under auto: the same physics, so
+    the same run; it was complete, so nothing changes."""
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(smoke_run[0], out)
+    before = (out / "metrics.jsonl").read_bytes()
+    args = ["train", "--preset", "smoke", "--seeds", "2", "--out", str(out), "--no-video", "--no-progress", "--resume"]
+    assert cli.main(args + ["--set", "sim.impl=jax"]) == 0, capsys.readouterr().err
+    assert (out / "metrics.jsonl").read_bytes() == before
+
+
 def test_a_round_of_training_predicts_unseen_episodes_better(smoke_run):
     """The first round's model (checkpoint 2, trained on the exploration episode) against the
     untrained one (checkpoint 1) on the 3 MPC episodes collected after it (never trained on):

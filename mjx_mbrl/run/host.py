@@ -30,6 +30,7 @@ from mjx_mbrl.core import devices
 from mjx_mbrl.core.config import Config
 from mjx_mbrl.io import checkpoint, results
 from mjx_mbrl.io.checkpoint import CheckpointError, RunMeta
+from mjx_mbrl.sim.robot import physics_impl
 
 
 @dataclass(frozen=True)
@@ -297,7 +298,8 @@ def _run(job: Job, opts: Options) -> Result:
 
 
 def _template_for(job: Job, ckpt: Path, saved_cfg: Config, meta: RunMeta):
-    changed = saved_cfg.differences(job.cfg)
+    changed = [f for f in saved_cfg.differences(job.cfg) if f != "sim.impl" or
+               physics_impl(saved_cfg.sim, worlds=1) != physics_impl(job.cfg.sim, worlds=1)]  # the same physics here
     if changed:
         raise CheckpointError(f"{ckpt} was written with another config ({', '.join(changed)} differ); rerun "
                               f"without --resume or with the same arguments")
