@@ -2,7 +2,7 @@
 # The paper protocol's figures on a GPU, the previous path beside the new one: `bash
 # benchmarks/protocols.sh SEEDS...` (or the case protocols:SEEDS of benchmarks/gpu.sh, which sets
 # up the host first; SEEDS e.g. 5 or 64). For each seed count, `bench protocol --preset paper` runs
-#   old: the fastest path on MJX's JAX physics (cem.rollout=fused_sample with
+#   old: the fastest path on MJX's JAX physics (--set sim.impl=jax, cem.rollout=fused_sample with
 #        bfloat16 products, the step loss);
 #   new: the same with MuJoCo Warp's physics where warp-lang is installed (sim.impl=warp; else the
 #        JAX path, said in the log), the one option measured faster on the card (the fused loss
@@ -21,7 +21,7 @@ echo "physics of the new path: $impl"
 rows=()
 for seeds in "$@"; do
   for path in old new; do
-    if [ $path = old ]; then sets="$planner ${OLD_SET:-}"; else
+    if [ $path = old ]; then sets="$planner --set sim.impl=jax ${OLD_SET:-}"; else
       sets="$planner --set sim.impl=$impl ${NEW_SET:-}"; fi
     cache=$(mktemp -d /tmp/jaxcache-XXXX)
     for temp in cold warm; do
