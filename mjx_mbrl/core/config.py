@@ -467,9 +467,8 @@ def _check_across(cfg: Config) -> None:
             f"a non-negative multiple of loop.episodes_per_round ({lp.episodes_per_round})")
     if c.rollout != "xla" and len(cfg.model.hidden) != 1:
         raise ConfigError(f"cem.rollout={c.rollout} runs models of one hidden layer; model.hidden is {cfg.model.hidden}")
-    if c.rollout == "fused_plan" and not tasks.tracking(cfg.task.name):
-        raise ConfigError(f"cem.rollout=fused_plan rewards the tracking tasks only ({', '.join(tasks.TRACKING)}), "
-                          f"not task.name={cfg.task.name!r}")
+    if c.rollout == "fused_plan":
+        tasks.check_tracking(cfg.task.name, "cem.rollout=fused_plan")
     if cfg.buffer.capacity < lp.total_episodes:
         raise ConfigError(f"buffer.capacity ({cfg.buffer.capacity}) must hold loop.total_episodes "
                           f"({lp.total_episodes})")

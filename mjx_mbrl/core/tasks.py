@@ -18,7 +18,7 @@ Registered tasks (v = forward speed in the heading frame, (r, p, y) = roll, pitc
               heading integrates the oscillation away. See docs/RESULTS.md.)
   speed:<v>   forward's reward with a constant v_des = <v> m/s, e.g. speed:0.4
 
-Add your own with `register(name, terms, speed, yaw_rate=None)`; see README.md.
+Add your own with `register(name, terms, speed, yaw_rate=None, tracking=False)`; see README.md.
 """
 
 from __future__ import annotations
@@ -42,16 +42,20 @@ class Task:
     terms: Callable  # (history (..., H, 18), action, t (s), TaskConfig, dt) -> {term: reward}
     speed: Callable  # (t, TaskConfig) -> desired forward speed (m/s)
     yaw_rate: Optional[Callable] = None  # (t, TaskConfig) -> desired yaw rate (deg/s), if tracked
+    # terms are tracking_terms with v_des = speed(t): what the fused plan kernel (plan/fused_plan.py)
+    # computes in place of `terms`
+    tracking: bool = False
 
 
 _REGISTRY: dict[str, Task] = {}
 
 
-def register(name: str, terms: Callable, speed: Callable, yaw_rate: Optional[Callable] = None) -> Task:
+def register(name: str, terms: Callable, speed: Callable, yaw_rate: Optional[Callable] = None,
+             tracking: bool = False) -> Task:
     """Make a task available by name (to --task, TaskConfig.name and the planner)."""
     if ":" in name:
         raise ValueError(f"task names may not contain ':' (reserved for speed:<v>): {name!r}")
-    _REGISTRY[name] = Task(name, terms, speed, yaw_rate)
+    _REGISTRY[name] = Task(name, terms, speed, yaw_rate, tracking)
     return _REGISTRY[name]
 
 
@@ -67,20 +71,19 @@ def get(name: str) -> Task:
             v = math.nan
         if not math.isfinite(v):
             raise ConfigError(f"task.name: cannot read a finite speed from {name!r}; use e.g. speed:0.4")
-        return Task(name, lambda h, a, t, c, dt: tracking_terms(h, v + 0.0 * t, c.yaw_unit), lambda t, c: v + 0.0 * t)
+        return Task(name, lambda h, a, t, c, dt: tracking_terms(h, v + 0.0 * t, c.yaw_unit), lambda t, c: v + 0.0 * t,
+                    tracking=True)
     if name not in _REGISTRY:
         raise ConfigError(f"task.name: unknown task {name!r}; known: {', '.join(names())}")
     return _REGISTRY[name]
 
 
-# the tasks whose reward is tracking_terms with a desired speed of time alone (what the fused plan
-# kernel, plan/fused_plan.py, computes in place of `reward`)
-TRACKING = ("forward", "backward", "speed:<v>")
-
-
-def tracking(name: str) -> bool:
-    """Whether task `name` is rewarded by tracking_terms with v_des = its speed(t)."""
-    return name in TRACKING[:2] or name.startswith("speed:")
+def check_tracking(name: str, what: str) -> None:
+    """Refuse in one line, for `what` that computes tracking_terms only, a task that is not a
+    tracking one (Task.tracking)."""
+    if not get(name).tracking:
+        known = [n for n, t in _REGISTRY.items() if t.tracking] + ["speed:<v>"]
+        raise ConfigError(f"{what} rewards the tracking tasks only ({', '.join(known)}), not task.name={name!r}")
 
 
 def ramp(t, top: float, ramp_time: float):
@@ -137,8 +140,10 @@ def _backward_speed(t, c: TaskConfig):
     return ramp(t, c.backward_speed, c.ramp_time)
 
 
-register("forward", lambda h, a, t, c, dt: tracking_terms(h, _forward_speed(t, c), c.yaw_unit), _forward_speed)
-register("backward", lambda h, a, t, c, dt: tracking_terms(h, _backward_speed(t, c), c.yaw_unit), _backward_speed)
+register("forward", lambda h, a, t, c, dt: tracking_terms(h, _forward_speed(t, c), c.yaw_unit), _forward_speed,
+         tracking=True)
+register("backward", lambda h, a, t, c, dt: tracking_terms(h, _backward_speed(t, c), c.yaw_unit), _backward_speed,
+         tracking=True)
 for _name, _sign in (("turn_left", 1.0), ("turn_right", -1.0)):
     register(_name,
              lambda h, a, t, c, dt, s=_sign: turning_terms(h, _forward_speed(t, c), s * c.yaw_rate,

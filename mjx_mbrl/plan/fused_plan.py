@@ -37,7 +37,6 @@ from jax.experimental import pallas as pl
 from mjx_mbrl.core import obs as O
 from mjx_mbrl.core import tasks
 from mjx_mbrl.core.config import TaskConfig
-from mjx_mbrl.core.errors import ConfigError
 from mjx_mbrl.model import fused
 from mjx_mbrl.model.carried import matmul
 from mjx_mbrl.model.fused import WIDTH, Packed
@@ -269,9 +268,7 @@ def model_planner(model, mp, task: TaskConfig, **settings):
     returns), as `CEM.plan`'s loop computes them, for task `task`.
     `settings`: `Kernel`'s dtype, block, tile, resident, chunk, interpret, num_warps. Ensembles of
     one hidden layer as in `fused.model_rollout`."""
-    if not tasks.tracking(task.name):
-        raise ConfigError(f"the fused plan rewards the tracking tasks only ({', '.join(tasks.TRACKING)}), "
-                          f"not task {task.name!r}")
+    tasks.check_tracking(task.name, "the fused plan")
     model, mp = model.merged(mp)
     why = carried_unsupported(model)
     if why:
