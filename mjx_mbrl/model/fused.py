@@ -176,15 +176,30 @@ def action_lanes(x):
     return jnp.where(src >= 0, jnp.take(x, jnp.maximum(src, 0), axis=-1), 0.0)
 
 
+def load_packed(fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, n_frames: int, resident: bool,
+                chunk: int | None) -> Packed:
+    """Inside a kernel, the model as `step` takes it from its refs: with `chunk` every weight stays
+    a ref, loaded a slice at a time inside the step; else loaded here, once a program (`resident`),
+    or the frame weights left as refs, loaded every step."""
+    masks = tuple(m_ref[i] for i in range(4))
+    if chunk:
+        return Packed(fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref[...], masks)
+    per_frame = (lambda r: tuple(r[k] for k in range(n_frames))) if resident else (lambda r: r)
+    return Packed(per_frame(fw_ref), per_frame(yw_ref), aw_ref[...], b1_ref[...], w2_ref[...], b2_ref[...], masks)
+
+
+def draw(t, n, u, mu_t, sig_t, gamma, scale, low, high):
+    """One step of the sampling inside a kernel: the noise's recurrence (paper Eq. 3) from the raw
+    N(0, 1) draw u (n_0 = u_0, n_t = gamma n_{t-1} + sqrt(1 - gamma^2) u_t), then the sample
+    clip(mu + sigma n) to the planner's bounds -> (n, a)."""
+    n = jnp.where(t == 0, u, gamma * n + scale * u)
+    return n, jnp.clip(mu_t + sig_t * n, low, high)
+
+
 def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref,
                    m_ref, a_ref, o_ref, *, activation, dtype, n_frames, dt, resident, chunk):
     block, horizon = u_ref.shape[1], u_ref.shape[0]
-    masks = tuple(m_ref[i] for i in range(4))
-    if chunk:  # every weight stays a ref, loaded a slice at a time inside the step
-        pk = Packed(fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref[...], masks)
-    else:  # resident: loaded here, once a program; else the frame weights are loaded every step
-        per_frame = (lambda r: tuple(r[k] for k in range(n_frames))) if resident else (lambda r: r)
-        pk = Packed(per_frame(fw_ref), per_frame(yw_ref), aw_ref[...], b1_ref[...], w2_ref[...], b2_ref[...], masks)
+    pk = load_packed(fw_ref, yw_ref, aw_ref, b1_ref, w2_ref, b2_ref, m_ref, n_frames, resident, chunk)
     gamma, scale = g_ref[0], g_ref[1]
     low, high, m_low, m_high = (lim_ref[i] for i in range(4))
     phase = (pk.masks[1] + pk.masks[2]) * dt
@@ -192,9 +207,7 @@ def _sample_kernel(h_ref, mu_ref, sig_ref, u_ref, g_ref, lim_ref, fw_ref, yw_ref
 
     def body(t, carry):
         fr, n = carry
-        u = u_ref[t]
-        n = jnp.where(t == 0, u, gamma * n + scale * u)
-        a = jnp.clip(mu_ref[t] + sig_ref[t] * n, low, high)
+        n, a = draw(t, n, u_ref[t], mu_ref[t], sig_ref[t], gamma, scale, low, high)
         a_ref[t] = a
         a_model = jnp.clip(a, m_low, m_high)
         new = step(pk, fr, a_model, a_model * phase, activation, matmul(dtype), chunk)

@@ -99,16 +99,6 @@ class _Refs(NamedTuple):
     rank: Any  # scratch out (slots,) int32
 
 
-def _weights(r: _Refs, k: Kernel) -> Packed:
-    """The model as `fused.step` takes it: loaded here (resident) or left as refs."""
-    masks = tuple(r.masks[i] for i in range(4))
-    if k.chunk:
-        return Packed(r.fw, r.yw, r.aw, r.b1, r.w2, r.b2[...], masks)
-    n_frames = r.frames.shape[0]
-    per_frame = (lambda x: tuple(x[f] for f in range(n_frames))) if k.resident else (lambda x: x)
-    return Packed(per_frame(r.fw), per_frame(r.yw), r.aw[...], r.b1[...], r.w2[...], r.b2[...], masks)
-
-
 def _reward(r: _Refs, frame, v_des, yaw_scale: float):
     """(B, WIDTH) predicted frames -> (B,): tasks.tracking_terms on them, term by term in its order."""
     pick = lambda f, m: jnp.sum(f * r.reward[m], axis=1)
@@ -121,16 +111,14 @@ def _reward(r: _Refs, frame, v_des, yaw_scale: float):
 def _draw_block(r: _Refs, k: Kernel, i, b, yaw_scale: float):
     """Block b of iteration i: draw its samples, roll them out over the horizon knob's steps (the
     rest are only drawn: they earn nothing), write samples and returns."""
-    pk = _weights(r, k)
+    pk = fused.load_packed(r.fw, r.yw, r.aw, r.b1, r.w2, r.b2, r.masks, r.frames.shape[0], k.resident, k.chunk)
     rows = pl.ds(b * k.block, k.block)
     gamma, scale = r.scalars[0], r.scalars[1]
     low, high, m_low, m_high = (r.limits[j] for j in range(4))
     phase = (pk.masks[1] + pk.masks[2]) * k.dt
 
     def sample(t, n):
-        u = r.u[i, t, rows]
-        n = jnp.where(t == 0, u, gamma * n + scale * u)
-        a = jnp.clip(r.mean[t] + r.std[t] * n, low, high)
+        n, a = fused.draw(t, n, r.u[i, t, rows], r.mean[t], r.std[t], gamma, scale, low, high)
         r.samples[t, rows] = a
         return n, a
 
